@@ -1,0 +1,14 @@
+"""zmpwalk: receding-horizon ZMP walking testbed for legged robots in MuJoCo."""
+
+from zmpwalk.errors import ModelError, ScenarioError, SolverError, UsageError, ZmpwalkError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ModelError",
+    "ScenarioError",
+    "SolverError",
+    "UsageError",
+    "ZmpwalkError",
+    "__version__",
+]
