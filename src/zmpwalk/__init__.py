@@ -1,6 +1,7 @@
 """zmpwalk: receding-horizon ZMP walking testbed for legged robots in MuJoCo."""
 
 from zmpwalk.errors import ModelError, ScenarioError, SolverError, UsageError, ZmpwalkError
+from zmpwalk.scenario import load_scenario
 
 __version__ = "0.1.0"
 
@@ -11,4 +12,5 @@ __all__ = [
     "UsageError",
     "ZmpwalkError",
     "__version__",
+    "load_scenario",
 ]
