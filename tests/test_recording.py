@@ -1,0 +1,93 @@
+"""Recorders: the Rerun file is valid and holds the logged entities; the null one is inert."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zmpwalk.recording import NullRecorder, RerunRecorder
+
+
+def rerun_cli() -> str:
+    local = Path(sys.executable).parent / "rerun"
+    found = str(local) if local.is_file() else shutil.which("rerun")
+    if found is None:
+        pytest.fail("the rerun CLI (installed with rerun-sdk) is missing")
+    return found
+
+
+def rrd(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [rerun_cli(), "rrd", *args], capture_output=True, text=True, timeout=60, check=False
+    )
+
+
+def test_rerun_recording_is_valid_and_lists_entities(tmp_path):
+    path = tmp_path / "sub" / "recording.rrd"
+    t = np.linspace(0.0, 1.0, 51)
+    with RerunRecorder(path, recording_name="test") as rec:
+        rec.series("zmp/measured", t, np.c_[np.sin(t), np.cos(t)], names=["x", "y"])
+        rec.series("solver/time", t, 1e-4 * np.ones_like(t))
+        rec.points_series("world/com", t, np.c_[t, 0 * t, 0.9 + 0 * t])
+        rec.points_series("ground/zmp", t, np.c_[t, t])
+        rec.text("notes/readme", "# zmpwalk test")
+    assert path.is_file()
+    assert not path.with_name(path.name + ".part").exists()
+    verify = rrd("verify", str(path))
+    assert verify.returncode == 0, verify.stderr
+    listing = rrd("print", "-v", str(path))
+    assert listing.returncode == 0, listing.stderr
+    chunks = [line for line in listing.stdout.splitlines() if line.startswith("Chunk(")]
+    for entity, component in [
+        ("/zmp/measured", "Scalars:scalars"),
+        ("/zmp/measured", "SeriesLines:names"),
+        ("/solver/time", "Scalars:scalars"),
+        ("/world/com", "Points3D:positions"),
+        ("/ground/zmp", "Points2D:positions"),
+        ("/notes/readme", "TextDocument:text"),
+    ]:
+        assert any(f" - {entity} - " in c and component in c for c in chunks), (entity, chunks)
+    # Batched: one chunk of 51 rows per series, not 51 log calls of one row.
+    (scalars,) = [c for c in chunks if " - /zmp/measured - " in c and "Scalars" in c]
+    assert "with 51 rows" in scalars
+
+
+def test_empty_recording_closes_cleanly(tmp_path):
+    path = tmp_path / "empty.rrd"
+    rec = RerunRecorder(path)
+    rec.close()
+    rec.close()  # idempotent
+    assert rrd("verify", str(path)).returncode == 0
+    with pytest.raises(RuntimeError, match="closed"):
+        rec.series("x", [0.0], [1.0])
+
+
+def test_shapes_are_checked(tmp_path):
+    for rec in (NullRecorder(), RerunRecorder(tmp_path / "r.rrd")):
+        with rec:
+            with pytest.raises(ValueError, match="values must have shape"):
+                rec.series("x", [0.0, 1.0], [1.0, 2.0, 3.0])
+            with pytest.raises(ValueError, match="points must have shape"):
+                rec.points_series("p", [0.0], [[1.0, 2.0, 3.0, 4.0]])
+    with RerunRecorder(tmp_path / "n.rrd") as rec, pytest.raises(ValueError, match="names"):
+        rec.series("x", [0.0], [[1.0, 2.0]], names=["only one"])
+
+
+def test_null_recorder_does_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with NullRecorder() as rec:
+        rec.series("a", [0.0, 1.0], [[1.0, 2.0], [3.0, 4.0]], names=["u", "v"])
+        rec.points_series("b", [0.0], [[0.0, 0.0]])
+        rec.text("c", "hello")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_recording_module_imports_rerun_lazily():
+    code = "import zmpwalk.recording, sys; print('rerun' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
