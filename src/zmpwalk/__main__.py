@@ -1,0 +1,5 @@
+"""``python -m zmpwalk``: the same as the ``zmpwalk`` command."""
+
+from zmpwalk.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,290 @@
+"""The ``zmpwalk`` command line: a thin layer over the Python API.
+
+Exit codes: 0 every criterion passed, 1 a criterion failed (or the robot fell, the solver
+diverged), 2 bad input (scenario errors, unknown case or option), 130 interrupted. User errors
+print one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, NoReturn, TextIO
+
+from zmpwalk.errors import UsageError, ZmpwalkError
+
+__all__ = ["main"]
+
+EXIT_PASSED = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"zmpwalk: error: {message} (see '{self.prog} --help')\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="zmpwalk",
+        description="Receding-horizon ZMP walking in MuJoCo: run scenarios, reproduce the seed.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run one closed-loop scenario")
+    run.add_argument("scenario", metavar="SCENARIO", help="scenario .toml file or bundled name")
+    run.add_argument("--out", type=Path, help="run directory (default: runs/<scenario name>)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key by dotted path, value in TOML (repeatable), "
+        "e.g. gait.step_length=0.25 or disturbances.0.force=[0,80,0]",
+    )
+    run.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
+
+    rep = sub.add_parser("reproduce", help="model-only reproduction of a seed example")
+    rep.add_argument("case", metavar="CASE", help="case name (see 'zmpwalk list')")
+    rep.add_argument("--out", type=Path, help="output directory (default: runs/<case>)")
+    rep.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
+
+    check = sub.add_parser("check", help="validate scenario files")
+    check.add_argument("files", nargs="+", metavar="FILE", help="scenario files or names")
+
+    sub.add_parser("list", help="list bundled scenarios and reproduction cases")
+    return parser
+
+
+# --------------------------------------------------------------------------------------------
+# Output helpers
+
+
+class _Progress:
+    """A one-line progress bar on a TTY, redrawn at most 10 times a second."""
+
+    def __init__(self, stream: TextIO, label: str):
+        self.stream = stream
+        self.label = label
+        self.start = time.monotonic()
+        self.last = -math.inf
+        self.drawn = False
+
+    def __call__(self, t_sim: float, duration: float) -> None:
+        now = time.monotonic()
+        if now - self.last < 0.1 and t_sim < duration:
+            return
+        self.last = now
+        fraction = min(max(t_sim / duration, 0.0), 1.0) if duration > 0 else 1.0
+        width = 30
+        bar = "#" * round(fraction * width)
+        elapsed = now - self.start
+        rate = f"{t_sim / elapsed:5.2f}x realtime" if elapsed > 0 else ""
+        self.stream.write(f"\r{self.label} [{bar:<{width}}] {t_sim:6.2f}/{duration:.2f} s {rate}")
+        self.stream.flush()
+        self.drawn = True
+
+    def finish(self) -> None:
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _fmt(value: Any, unit: str = "", digits: int = 4) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int | float):
+        return f"{value:.{digits}g}{(' ' + unit) if unit else ''}"
+    return str(value)
+
+
+def _print_run_summary(summary: Mapping[str, Any], out_dir: Path, written: Sequence[str]) -> None:
+    from zmpwalk.criteria import CRITERIA
+
+    verdict = "PASSED" if summary.get("passed") else "FAILED"
+    print(f"{summary.get('scenario', '')}: status {summary.get('status')} — {verdict}")
+    criteria: Mapping[str, Any] = summary.get("criteria") or {}
+    if criteria:
+        print("criteria:")
+        width = max(len(n) for n in criteria)
+        for name, c in criteria.items():
+            crit = CRITERIA.get(name)
+            unit = crit.unit if crit and crit.unit in ("m", "deg", "m/s") else ""
+            op = "<=" if crit is None or crit.kind == "max" else ">="
+            mark = "PASS" if c.get("passed") else "FAIL"
+            print(
+                f"  {name:<{width}}  {_fmt(c.get('value'), unit):>14} {op} "
+                f"{_fmt(c.get('threshold'), unit):<12} {mark}"
+            )
+    else:
+        print("criteria: none set (pass = ran to the end)")
+    ms = 1e3
+    median, p99 = summary.get("solver_time_median"), summary.get("solver_time_p99")
+    rows = (
+        ("distance", _fmt(summary.get("distance"), "m")),
+        ("min ZMP margin", _fmt(summary.get("min_zmp_margin"), "m")),
+        ("ZMP tracking RMS", _fmt(summary.get("zmp_tracking_rms"), "m")),
+        ("realtime factor", _fmt(summary.get("realtime_factor"), "x")),
+        (
+            "solver time",
+            f"median {_fmt(None if median is None else median * ms, 'ms')}, "
+            f"p99 {_fmt(None if p99 is None else p99 * ms, 'ms')}",
+        ),
+    )
+    for label, text in rows:
+        print(f"{label:<17} {text}")
+    print(f"wrote {out_dir}/ ({', '.join(written)})")
+
+
+# --------------------------------------------------------------------------------------------
+# Commands
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from zmpwalk.recording import NullRecorder, Recorder, RerunRecorder
+    from zmpwalk.rundir import RECORDING_FILE, write_run_dir
+    from zmpwalk.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    simulation = _import_optional("zmpwalk.simulation", "closed-loop simulation")
+    out_dir: Path = args.out if args.out is not None else Path("runs") / scenario.name
+    record = scenario.record.enabled and not args.no_record
+    progress = _Progress(sys.stderr, scenario.name) if sys.stderr.isatty() else None
+    recorder: Recorder
+    if record:
+        recorder = RerunRecorder(
+            out_dir / RECORDING_FILE, application_id="zmpwalk", recording_name=scenario.name
+        )
+    else:
+        recorder = NullRecorder()
+    try:
+        with recorder:
+            result = simulation.run_scenario(scenario, recorder=recorder, progress=progress)
+    finally:
+        if progress is not None:
+            progress.finish()
+    write_run_dir(out_dir, result, scenario)
+    written = ["summary.json", "timeseries.npz", "scenario.toml"]
+    if result.model is not None:
+        written.append("model.mjb")
+    if record:
+        written.append(RECORDING_FILE)
+    _print_run_summary(result.summary, out_dir, written)
+    return EXIT_PASSED if result.passed else EXIT_FAILED
+
+
+def _import_optional(module: str, what: str) -> Any:
+    """Import a zmpwalk module that may not be part of this install yet."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name != module:
+            raise
+        raise UsageError(f"{what} is not available in this install ({module} is missing)") from None
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    reproductions = _import_optional("zmpwalk.reproductions", "reproductions")
+    cases: Mapping[str, str] = reproductions.CASES
+    if args.case not in cases:
+        raise UsageError(f"unknown case {args.case!r}: allowed cases are {', '.join(cases)}")
+    out_dir: Path = args.out if args.out is not None else Path("runs") / args.case
+    summary = reproductions.run_case(args.case, out_dir, record=not args.no_record)
+    verdict = "PASSED" if summary.get("passed") else "FAILED"
+    print(f"{args.case}: {verdict}")
+    headline = summary.get("headline")
+    if headline is not None:
+        print(headline if isinstance(headline, str) else _scalars(headline))
+    else:
+        print(_scalars(summary))
+    print(f"wrote {out_dir}/")
+    return EXIT_PASSED if summary.get("passed") else EXIT_FAILED
+
+
+def _scalars(mapping: Any) -> str:
+    if not isinstance(mapping, Mapping):
+        return str(mapping)
+    return "\n".join(
+        f"  {k}: {_fmt(v)}"
+        for k, v in mapping.items()
+        if v is None or isinstance(v, bool | int | float | str)
+    )
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from zmpwalk.errors import ScenarioError
+    from zmpwalk.scenario import load_scenario
+
+    ok = True
+    for file in args.files:
+        try:
+            load_scenario(file)
+        except ScenarioError as exc:
+            ok = False
+            print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
+        else:
+            print(f"ok {file}")
+    return EXIT_PASSED if ok else EXIT_BAD_INPUT
+
+
+def _cmd_list(_args: argparse.Namespace) -> int:
+    from zmpwalk.scenario import list_bundled_scenarios, load_scenario
+
+    print("scenarios:")
+    names = list_bundled_scenarios()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
+        try:
+            description = load_scenario(name).description
+        except ZmpwalkError as exc:
+            description = f"(invalid: {_one_line(str(exc))})"
+        print(f"  {name:<{width}}  {description}")
+    if not names:
+        print("  (none bundled)")
+    try:
+        reproductions = importlib.import_module("zmpwalk.reproductions")
+    except ModuleNotFoundError as exc:
+        if exc.name != "zmpwalk.reproductions":
+            raise
+        return EXIT_PASSED
+    print("reproduction cases:")
+    width = max((len(n) for n in reproductions.CASES), default=0)
+    for case, description in reproductions.CASES.items():
+        print(f"  {case:<{width}}  {description}")
+    return EXIT_PASSED
+
+
+_COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "check": _cmd_check, "list": _cmd_list}
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``zmpwalk`` console script; returns the exit code."""
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), already printed
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    try:
+        return _COMMANDS[args.command](args)
+    except ZmpwalkError as exc:
+        print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("zmpwalk: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

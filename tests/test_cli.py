@@ -1,0 +1,282 @@
+"""The command line: exit codes, one-line errors without tracebacks, thin layer over the API."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from zmpwalk import cli
+from zmpwalk.errors import ModelError
+from zmpwalk.results import RunResult, RunStatus, make_summary
+
+REPO = Path(__file__).resolve().parents[1]
+GOOD = 'robot = "biped"\nduration = 1.0\n[criteria]\nmin_zmp_margin = 0.005\n'
+
+
+def zmpwalk(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "zmpwalk", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+        check=False,
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess[str], code: int = 2) -> str:
+    assert proc.returncode == code, (proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("zmpwalk: error: ")
+    return lines[0]
+
+
+@pytest.fixture
+def good_file(tmp_path: Path) -> Path:
+    path = tmp_path / "good.toml"
+    path.write_text(GOOD)
+    return path
+
+
+@pytest.fixture
+def bad_file(tmp_path: Path) -> Path:
+    path = tmp_path / "bad.toml"
+    path.write_text(GOOD + "[gait]\nstep_lenght = 0.2\n")
+    return path
+
+
+# --- subprocess: exit codes and one-line errors ---------------------------------------------
+
+
+def test_unknown_subcommand():
+    line = assert_one_line_error(zmpwalk("fly"))
+    assert "invalid choice: 'fly'" in line
+
+
+def test_unknown_option(good_file):
+    line = assert_one_line_error(zmpwalk("check", str(good_file), "--frobnicate"))
+    assert "--frobnicate" in line
+
+
+def test_missing_argument():
+    assert "required" in assert_one_line_error(zmpwalk("run"))
+
+
+def test_help_exits_zero():
+    proc = zmpwalk("--help")
+    assert proc.returncode == 0 and "reproduce" in proc.stdout
+
+
+def test_check_good_and_bad_files(good_file, bad_file):
+    proc = zmpwalk("check", str(good_file))
+    assert proc.returncode == 0 and proc.stdout == f"ok {good_file}\n"
+    proc = zmpwalk("check", str(good_file), str(bad_file))
+    assert proc.returncode == 2
+    assert proc.stdout == f"ok {good_file}\n"
+    line = assert_one_line_error(proc)
+    assert str(bad_file) in line and "gait.step_lenght" in line
+
+
+def test_check_missing_and_non_toml_file(tmp_path):
+    not_toml = tmp_path / "x.toml"
+    not_toml.write_text("robot: biped\n")
+    proc = zmpwalk("check", str(tmp_path / "absent.toml"), str(not_toml))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.splitlines()) == 2
+
+
+def test_run_with_bad_scenario_is_bad_input(bad_file, tmp_path):
+    line = assert_one_line_error(zmpwalk("run", str(bad_file), "--out", str(tmp_path / "o")))
+    assert "unknown key 'step_lenght'" in line
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "fragment"),
+    [
+        ("gait.step_length", "without '='"),
+        ("disturbances.0.force=[0,80,0]", "index '0' out of range"),
+        ("gait.step_length=true", "expected a number"),
+    ],
+)
+def test_run_with_bad_override_is_bad_input(good_file, tmp_path, override, fragment):
+    proc = zmpwalk("run", str(good_file), "--set", override, "--out", str(tmp_path / "o"))
+    assert fragment in assert_one_line_error(proc)
+
+
+def test_unknown_reproduce_case():
+    proc = zmpwalk("reproduce", "no-such-case")
+    line = assert_one_line_error(proc)
+    try:
+        import zmpwalk.reproductions as reproductions
+    except ModuleNotFoundError:
+        assert "not available" in line
+    else:
+        assert "unknown case 'no-such-case': allowed cases are" in line
+        assert all(case in line for case in reproductions.CASES)
+
+
+def test_list_runs():
+    proc = zmpwalk("list")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("scenarios:")
+
+
+def test_every_repo_scenario_passes_check():
+    files = sorted((REPO / "scenarios").glob("*.toml"))
+    if not files:
+        pytest.skip("scenarios/ has no files yet")
+    proc = zmpwalk("check", *map(str, files))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [f"ok {f}" for f in files]
+
+
+# --- in process: run and reproduce over fake back ends --------------------------------------
+
+
+class FakeSimulation(types.ModuleType):
+    """Stands in for zmpwalk.simulation: records its call, returns a canned result."""
+
+    def __init__(self, margin: float = 0.01, error: BaseException | None = None):
+        super().__init__("zmpwalk.simulation")
+        self.margin = margin
+        self.error = error
+        self.calls: list = []
+
+    def run_scenario(self, scenario, *, recorder, progress=None):
+        self.calls.append((scenario, recorder, progress))
+        if self.error is not None:
+            raise self.error
+        recorder.series("metrics/zmp_margin", [0.0, 0.002], [self.margin, self.margin])
+        metrics = {
+            "min_zmp_margin": self.margin,
+            "distance": 0.0,
+            "realtime_factor": 3.2,
+            "solver_time_median": 1e-4,
+            "solver_time_p99": 3e-4,
+        }
+        summary = make_summary(RunStatus.OK, scenario, metrics, {})
+        return RunResult(RunStatus.OK, summary, {"t": [0.0, 0.002]}, None)
+
+
+def test_run_passes_writes_run_dir_and_prints_summary(good_file, tmp_path, monkeypatch, capsys):
+    fake = FakeSimulation(margin=0.01)
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    out = tmp_path / "run"
+    code = cli.main(["run", str(good_file), "--out", str(out), "--set", "gait.kind=sway"])
+    assert code == 0
+    ((scenario, recorder, progress),) = fake.calls
+    assert scenario.gait.kind == "sway"  # the override reached the API
+    assert progress is None  # stderr is not a TTY under pytest
+    assert type(recorder).__name__ == "RerunRecorder"
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["recording.rrd", "scenario.toml", "summary.json", "timeseries.npz"]
+    assert json.loads((out / "summary.json").read_text())["passed"] is True
+    text = capsys.readouterr().out
+    assert "PASSED" in text and "min_zmp_margin" in text and "PASS" in text
+    assert "realtime factor" in text and "solver time" in text and str(out) in text
+
+
+def test_run_fails_criterion_exit_1_and_no_record(good_file, tmp_path, monkeypatch, capsys):
+    fake = FakeSimulation(margin=0.001)
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(good_file), "--out", str(out), "--no-record"]) == 1
+    assert type(fake.calls[0][1]).__name__ == "NullRecorder"
+    assert not (out / "recording.rrd").exists()
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_run_respects_record_disabled_in_scenario(good_file, tmp_path, monkeypatch):
+    fake = FakeSimulation()
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    out = tmp_path / "run"
+    assert (
+        cli.main(["run", str(good_file), "--out", str(out), "--set", "record.enabled=false"]) == 0
+    )
+    assert not (out / "recording.rrd").exists()
+
+
+def test_run_default_out_dir_is_runs_name(good_file, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation())
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", str(good_file), "--no-record"]) == 0
+    assert (tmp_path / "runs" / "good" / "summary.json").is_file()
+
+
+def test_errors_from_the_api_are_one_line(good_file, tmp_path, monkeypatch, capsys):
+    fake = FakeSimulation(error=ModelError("good.toml: disturbances.0.body: no body 'torsoo'"))
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    assert cli.main(["run", str(good_file), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err == "zmpwalk: error: good.toml: disturbances.0.body: no body 'torsoo'\n"
+
+
+def test_keyboard_interrupt_exits_130(good_file, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(
+        sys.modules, "zmpwalk.simulation", FakeSimulation(error=KeyboardInterrupt())
+    )
+    assert cli.main(["run", str(good_file), "--out", str(tmp_path / "o")]) == 130
+    assert capsys.readouterr().err == "zmpwalk: interrupted\n"
+
+
+def fake_reproductions(passed: bool, calls: list) -> types.ModuleType:
+    module = types.ModuleType("zmpwalk.reproductions")
+    module.CASES = {"vdp": "2-state example of seed §2.1", "three-link": "Table 2 arm"}
+
+    def run_case(name, out_dir, record=True):
+        calls.append((name, Path(out_dir), record))
+        return {"passed": passed, "headline": f"{name}: transversality error 1e-6", "n": 3}
+
+    module.run_case = run_case
+    return module
+
+
+def test_reproduce_known_case(tmp_path, monkeypatch, capsys):
+    calls: list = []
+    monkeypatch.setitem(sys.modules, "zmpwalk.reproductions", fake_reproductions(True, calls))
+    assert cli.main(["reproduce", "vdp", "--out", str(tmp_path), "--no-record"]) == 0
+    assert calls == [("vdp", tmp_path, False)]
+    assert "transversality error 1e-6" in capsys.readouterr().out
+    monkeypatch.setitem(sys.modules, "zmpwalk.reproductions", fake_reproductions(False, calls))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["reproduce", "three-link"]) == 1
+    assert calls[-1] == ("three-link", Path("runs") / "three-link", True)
+
+
+def test_reproduce_unknown_case_lists_allowed(monkeypatch, capsys):
+    calls: list = []
+    monkeypatch.setitem(sys.modules, "zmpwalk.reproductions", fake_reproductions(True, calls))
+    assert cli.main(["reproduce", "vdpp"]) == 2
+    assert calls == []  # validated before running
+    err = capsys.readouterr().err
+    assert err == "zmpwalk: error: unknown case 'vdpp': allowed cases are vdp, three-link\n"
+
+
+def test_list_shows_scenarios_and_cases(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "zmpwalk.reproductions", fake_reproductions(True, []))
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "scenarios:" in out
+    assert "reproduction cases:" in out and "three-link  Table 2 arm" in out
+
+
+def test_progress_bar_is_rate_limited():
+    import io
+
+    stream = io.StringIO()
+    progress = cli._Progress(stream, "demo")
+    for k in range(1000):  # a fast loop: far more calls than redraws
+        progress(k * 0.001, 1.0)
+    progress(1.0, 1.0)  # the final state is always drawn
+    progress.finish()
+    text = stream.getvalue()
+    assert 2 <= text.count("\r") <= 10
+    assert "1.00/1.00 s" in text and text.endswith("\n")
