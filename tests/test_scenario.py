@@ -113,8 +113,8 @@ def test_bundled_name_resolves_to_bundled_file():
     assert names == tuple(sorted(p.stem for p in resources.data_dir("scenarios").glob("*.toml")))
     if names:  # scenarios/ is filled by the scenario authors
         assert load_scenario(names[0]).source == str(resources.bundled_scenario(names[0]))
-    with pytest.raises(ScenarioError, match="scenario file not found"):
-        load_scenario("no_such_bundled_scenario")
+    with pytest.raises(ScenarioError, match="no bundled scenario named 'no_such_bundled'"):
+        load_scenario("no_such_bundled")
 
 
 def test_every_bundled_scenario_is_valid():
@@ -476,3 +476,16 @@ def test_docs_example_is_a_valid_scenario(tmp_path):
     example = doc.split("```toml\n", 1)[1].split("```", 1)[0]
     s = load_scenario(write(tmp_path, example))
     assert s.name == "biped_walk_push" and s.disturbances[0].force == (0.0, 60.0, 0.0)
+
+
+def test_bare_name_loads_the_bundled_file(tmp_path, monkeypatch):
+    real = resources.data_dir
+    (tmp_path / "demo.toml").write_text(MINIMAL)
+    monkeypatch.setattr(
+        resources, "data_dir", lambda kind: tmp_path if kind == "scenarios" else real(kind)
+    )
+    assert list_bundled_scenarios() == ("demo",)
+    s = load_scenario("demo", ["seed=9"])
+    assert (s.name, s.source, s.seed) == ("demo", str(tmp_path / "demo.toml"), 9)
+    with pytest.raises(ScenarioError, match="bundled scenarios are demo"):
+        load_scenario("demo2")

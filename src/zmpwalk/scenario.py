@@ -760,12 +760,15 @@ def _resolve_path(path_or_name: str | os.PathLike) -> Path:
     )
     if is_path:
         return path
-    try:
-        return resources.bundled_scenario(text)
-    except FileNotFoundError:
+    bundled = list_bundled_scenarios()
+    if text not in bundled:
+        allowed = f"bundled scenarios are {', '.join(bundled)}" if bundled else "none installed"
         raise ScenarioError(
-            "no bundled scenarios in this install; pass a path to a .toml file", path=text
-        ) from None
+            f"no bundled scenario named {text!r} and no such file: {allowed}; "
+            "or pass a path to a .toml file",
+            path=text,
+        )
+    return resources.bundled_scenario(text)
 
 
 def load_scenario(path_or_name: str | os.PathLike, overrides: Sequence[str] = ()) -> Scenario:
