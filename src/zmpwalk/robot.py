@@ -1,0 +1,612 @@
+"""Robots: MJCF loading, validation, variants (MjSpec) and a frozen name index.
+
+A robot is an MJCF file that describes the whole world (the robot and a plane geom named
+``floor``). :func:`load_robot` reads it with MuJoCo's model-editing API (``mujoco.MjSpec``),
+checks it is something zmpwalk can control (DESIGN.md §5-§6), applies the scenario's robot
+variation and terrain to the spec, compiles it and resolves every name once into a
+:class:`RobotIndex`. Anything malformed or incompatible raises
+:class:`~zmpwalk.errors.ModelError` naming the file and what is wrong.
+
+Two families are recognised by their foot body names:
+
+* biped: ``left_foot``, ``right_foot``, trunk ``torso``; each foot carries one box geom (the sole)
+  whose bottom face is the contact area;
+* quadruped: ``FL_foot``, ``FR_foot``, ``RL_foot``, ``RR_foot``, trunk ``trunk``; each foot
+  carries a sphere geom (a point contact).
+
+The floating base is the body with the model's only free joint: the trunk itself or an
+ancestor of it (e.g. a ``pelvis`` with a ``torso`` child). In the bundled biped it is ``torso``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from zmpwalk import resources
+from zmpwalk.errors import ModelError
+
+__all__ = [
+    "BIPED_FEET",
+    "QUADRUPED_FEET",
+    "FootKind",
+    "FootPose",
+    "Robot",
+    "RobotIndex",
+    "build_model",
+    "load_robot",
+    "load_spec",
+]
+
+BIPED_FEET = ("left_foot", "right_foot")
+QUADRUPED_FEET = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
+FLOOR = "floor"
+STEP = "terrain_step"
+STAND_KEY = "stand"
+
+
+class FootKind(enum.Enum):
+    """Contact geometry of the feet."""
+
+    SOLE = "sole"  # flat box sole: an area of support
+    POINT = "point"  # sphere foot: a point of support
+
+
+@dataclass(frozen=True)
+class FootPose:
+    """Pose of a foot's contact frame in the world.
+
+    Attributes:
+        position: (3,) [m] centre of the sole's bottom face (box) or the sphere's lowest point.
+        rotation: (3, 3) foot-to-world rotation (columns: the sole's x, y, z axes).
+    """
+
+    position: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """Every id zmpwalk needs, resolved once from names on one compiled model.
+
+    Attributes:
+        family: ``"biped"`` or ``"quadruped"``.
+        base_body: Id of the floating-base body (the one with the free joint).
+        base_qpos: Address of the free joint in qpos (7 entries: position, quaternion).
+        base_dof: Address of the free joint in qvel (6 entries).
+        trunk_body: Id of ``torso`` (biped) or ``trunk`` (quadruped).
+        foot_names: Foot body names, in the family's order.
+        foot_bodies: (nfeet,) foot body ids.
+        foot_geoms: Per foot, the ids of the collidable geoms of the foot's subtree.
+        contact_geoms: (nfeet,) the sole box (biped) or foot sphere (quadruped) geom id.
+        foot_kind: Sole or point feet.
+        robot_bodies: Ids of the robot's bodies (the base's subtree).
+        foot_of_body: (nbody,) foot index of each body (subtree of a foot body), −1 otherwise.
+        ground_geoms: Ids of the world's collidable geoms (floor, terrain).
+        floor_geom: Id of the ``floor`` plane.
+        actuator_names: (nu,) names.
+        actuator_joint: (nu,) id of the joint each motor drives.
+        actuator_qpos: (nu,) qpos address of that joint.
+        actuator_dof: (nu,) qvel address of that joint.
+        actuator_gear: (nu,) joint torque per unit ctrl [N·m].
+        ctrl_low, ctrl_high: (nu,) ctrlrange.
+    """
+
+    family: str
+    base_body: int
+    base_qpos: int
+    base_dof: int
+    trunk_body: int
+    foot_names: tuple[str, ...]
+    foot_bodies: tuple[int, ...]
+    foot_geoms: tuple[tuple[int, ...], ...]
+    contact_geoms: tuple[int, ...]
+    foot_kind: FootKind
+    robot_bodies: tuple[int, ...]
+    foot_of_body: NDArray[np.int_]
+    ground_geoms: tuple[int, ...]
+    floor_geom: int
+    actuator_names: tuple[str, ...]
+    actuator_joint: NDArray[np.int_]
+    actuator_qpos: NDArray[np.int_]
+    actuator_dof: NDArray[np.int_]
+    actuator_gear: NDArray[np.float64]
+    ctrl_low: NDArray[np.float64]
+    ctrl_high: NDArray[np.float64]
+
+    @property
+    def nfeet(self) -> int:
+        return len(self.foot_bodies)
+
+
+def _robot_path(robot: str | os.PathLike) -> Path:
+    text = str(robot)
+    if text.endswith(".xml") or os.sep in text or "/" in text:
+        return Path(text).expanduser()
+    return resources.bundled_robot(text)
+
+
+def load_spec(robot: str | os.PathLike) -> tuple[mujoco.MjSpec, Path]:
+    """Parse a robot's MJCF into an MjSpec (bundled name such as ``"biped"`` or a path).
+
+    Raises:
+        ModelError: The file is missing or is not valid MJCF.
+    """
+    path = _robot_path(robot)
+    if not path.is_file():
+        raise ModelError(f"robot model {str(path)!r} does not exist")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # MuJoCo's parser raises ValueError with the XML error
+        raise ModelError(f"{path}: cannot parse the MJCF: {exc}") from exc
+    return spec, path
+
+
+def _family(spec: mujoco.MjSpec, where: str) -> tuple[str, tuple[str, ...], str]:
+    names = {b.name for b in spec.bodies}
+    if all(n in names for n in BIPED_FEET):
+        return "biped", BIPED_FEET, "torso"
+    if all(n in names for n in QUADRUPED_FEET):
+        return "quadruped", QUADRUPED_FEET, "trunk"
+    raise ModelError(
+        f"{where}: no foot bodies found: a biped needs bodies named {', '.join(BIPED_FEET)} "
+        f"(trunk 'torso'), a quadruped {', '.join(QUADRUPED_FEET)} (trunk 'trunk')"
+    )
+
+
+def _ancestors(body: Any) -> list[Any]:
+    out = []
+    b = body
+    while b is not None and b.name != "world" and b.parent is not None and b.parent is not b:
+        out.append(b)
+        b = b.parent
+        if b.name == "world" or b.id == 0:
+            break
+    return out
+
+
+def _validate_spec(spec: mujoco.MjSpec, where: str) -> None:
+    """Checks that need only the spec (before compiling)."""
+    family, feet, trunk_name = _family(spec, where)
+    names = {b.name for b in spec.bodies}
+    if trunk_name not in names:
+        raise ModelError(f"{where}: a {family} needs its trunk body named {trunk_name!r}")
+    floor = spec.geom(FLOOR)
+    if floor is None or floor.type != mujoco.mjtGeom.mjGEOM_PLANE:
+        raise ModelError(
+            f"{where}: the MJCF must contain the ground as a plane geom named {FLOOR!r} "
+            "in the worldbody (the model is the whole world; terrain variants edit it)"
+        )
+    free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    if len(free) != 1:
+        raise ModelError(
+            f"{where}: expected exactly one free joint (the floating base), found {len(free)}"
+        )
+    for j in spec.joints:
+        if j.type == mujoco.mjtJoint.mjJNT_BALL:
+            raise ModelError(f"{where}: joint {j.name!r} is a ball joint: use hinges (motors)")
+    if len(spec.actuators) == 0:
+        raise ModelError(f"{where}: the model has no actuators: add one <motor> per joint")
+    free_name = free[0].name
+    for a in spec.actuators:
+        label = a.name or "(unnamed)"
+        if a.trntype != mujoco.mjtTrn.mjTRN_JOINT:
+            raise ModelError(f"{where}: actuator {label!r} must drive a joint (<motor joint=...>)")
+        if free_name and a.target == free_name:
+            raise ModelError(
+                f"{where}: actuator {label!r} acts on the free joint {free_name!r}: nothing "
+                "may actuate the floating base"
+            )
+
+
+def _validate_model(model: mujoco.MjModel, where: str) -> None:
+    """Checks on the compiled model (actuator types, limits, joint coverage)."""
+    free_joints = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    actuated = []
+    for i in range(model.nu):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"#{i}"
+        j = int(model.actuator_trnid[i, 0])
+        if j in free_joints:
+            raise ModelError(
+                f"{where}: actuator {name!r} acts on the free joint: nothing may actuate the "
+                "floating base"
+            )
+        if model.actuator_gaintype[i] != mujoco.mjtGain.mjGAIN_FIXED or model.actuator_biastype[
+            i
+        ] != mujoco.mjtBias.mjBIAS_NONE or model.actuator_dyntype[i] != mujoco.mjtDyn.mjDYN_NONE:
+            raise ModelError(
+                f"{where}: actuator {name!r} is not a torque motor: zmpwalk computes joint "
+                "torques, so use <motor> (no position/velocity servos, no activation dynamics)"
+            )
+        low, high = model.actuator_ctrlrange[i]
+        if not model.actuator_ctrllimited[i] or not (np.isfinite(low) and np.isfinite(high)):
+            raise ModelError(
+                f"{where}: actuator {name!r} has no torque limits: set ctrlrange (and "
+                'ctrllimited="true") to the motor\'s peak torque'
+            )
+        if not low < 0.0 < high:
+            raise ModelError(
+                f"{where}: actuator {name!r} has ctrlrange [{low:g}, {high:g}]: it must contain 0"
+            )
+        if model.actuator_gainprm[i, 0] <= 0.0 or model.actuator_gear[i, 0] <= 0.0:
+            raise ModelError(f"{where}: actuator {name!r} needs a positive gain and gear")
+        actuated.append(j)
+    if len(set(actuated)) != len(actuated):
+        raise ModelError(f"{where}: a joint is driven by more than one actuator")
+    for j in range(model.njnt):
+        if j in free_joints:
+            continue
+        if j not in actuated:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+            raise ModelError(
+                f"{where}: joint {name!r} has no motor: the posture controller needs every "
+                "joint actuated"
+            )
+    g = model.opt.gravity
+    if not (g[2] < 0.0 and abs(g[0]) < 1e-12 and abs(g[1]) < 1e-12):
+        raise ModelError(f"{where}: gravity must point along −z, got {tuple(g)}")
+    if model.opt.timestep > 0.001:
+        raise ModelError(f"{where}: timestep {model.opt.timestep:g} s: must be ≤ 1 ms")
+
+
+def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
+    return [b for b in range(model.nbody) if _is_descendant(model, b, root)]
+
+
+def _is_descendant(model: mujoco.MjModel, body: int, root: int) -> bool:
+    b = body
+    while b > 0:
+        if b == root:
+            return True
+        b = int(model.body_parentid[b])
+    return root == 0
+
+
+def _collides(model: mujoco.MjModel, g1: int, g2: int) -> bool:
+    return bool(
+        (model.geom_contype[g1] & model.geom_conaffinity[g2])
+        or (model.geom_contype[g2] & model.geom_conaffinity[g1])
+    )
+
+
+def _index(model: mujoco.MjModel, where: str) -> RobotIndex:
+    def body_id(name: str) -> int:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if i < 0:
+            raise ModelError(f"{where}: body {name!r} is missing")
+        return i
+
+    names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)}
+    if all(n in names for n in BIPED_FEET):
+        family, feet, trunk_name, kind = "biped", BIPED_FEET, "torso", FootKind.SOLE
+    elif all(n in names for n in QUADRUPED_FEET):
+        family, feet, trunk_name, kind = "quadruped", QUADRUPED_FEET, "trunk", FootKind.POINT
+    else:
+        raise ModelError(f"{where}: no foot bodies found (see docs/robots.md)")
+    free = int(np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0])
+    base = int(model.jnt_bodyid[free])
+    trunk = body_id(trunk_name)
+    if not _is_descendant(model, trunk, base):
+        raise ModelError(
+            f"{where}: trunk {trunk_name!r} must be the floating base or one of its descendants"
+        )
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+    foot_bodies = tuple(body_id(n) for n in feet)
+    foot_of_body = np.full(model.nbody, -1, dtype=int)
+    for k, fb in enumerate(foot_bodies):
+        if not _is_descendant(model, fb, base):
+            raise ModelError(f"{where}: foot {feet[k]!r} is not part of the floating robot")
+        for b in _subtree(model, fb):
+            foot_of_body[b] = k
+    robot_bodies = tuple(_subtree(model, base))
+    ground = tuple(
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == 0 and (model.geom_contype[g] or model.geom_conaffinity[g])
+    )
+    foot_geoms = []
+    contact_geoms = []
+    want = mujoco.mjtGeom.mjGEOM_BOX if kind is FootKind.SOLE else mujoco.mjtGeom.mjGEOM_SPHERE
+    for k, fb in enumerate(foot_bodies):
+        geoms = tuple(
+            g
+            for g in range(model.ngeom)
+            if foot_of_body[model.geom_bodyid[g]] == k and _collides(model, g, floor)
+        )
+        if not geoms:
+            raise ModelError(
+                f"{where}: foot {feet[k]!r} has no geom that collides with the floor "
+                "(check contype/conaffinity)"
+            )
+        own = [g for g in geoms if model.geom_bodyid[g] == fb and model.geom_type[g] == want]
+        if not own:
+            shape = "a box geom (the sole)" if kind is FootKind.SOLE else "a sphere geom"
+            raise ModelError(f"{where}: foot body {feet[k]!r} needs {shape} touching the floor")
+        foot_geoms.append(geoms)
+        contact_geoms.append(own[0])
+    nu = model.nu
+    joint = model.actuator_trnid[:, 0].astype(int).copy()
+    return RobotIndex(
+        family=family,
+        base_body=base,
+        base_qpos=int(model.jnt_qposadr[free]),
+        base_dof=int(model.jnt_dofadr[free]),
+        trunk_body=trunk,
+        foot_names=feet,
+        foot_bodies=foot_bodies,
+        foot_geoms=tuple(foot_geoms),
+        contact_geoms=tuple(contact_geoms),
+        foot_kind=kind,
+        robot_bodies=robot_bodies,
+        foot_of_body=foot_of_body,
+        ground_geoms=ground,
+        floor_geom=int(floor),
+        actuator_names=tuple(
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator{i}"
+            for i in range(nu)
+        ),
+        actuator_joint=joint,
+        actuator_qpos=model.jnt_qposadr[joint].astype(int).copy(),
+        actuator_dof=model.jnt_dofadr[joint].astype(int).copy(),
+        actuator_gear=model.actuator_gear[:, 0].copy(),
+        ctrl_low=model.actuator_ctrlrange[:, 0].copy(),
+        ctrl_high=model.actuator_ctrlrange[:, 1].copy(),
+    )
+
+
+def _compile(spec: mujoco.MjSpec, where: str) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except Exception as exc:  # MuJoCo's compiler raises ValueError with its message
+        raise ModelError(f"{where}: MuJoCo cannot compile the model: {exc}") from exc
+
+
+def _attr(obj: Any, name: str, default: Any = None) -> Any:
+    return default if obj is None else getattr(obj, name, default)
+
+
+def _apply_variation(
+    spec: mujoco.MjSpec, model: mujoco.MjModel, family: str, variation: Any, where: str
+) -> None:
+    """Edit ``spec`` in place: sole size, masses/inertias, trunk CoM, friction."""
+    sole_length = _attr(variation, "sole_length")
+    sole_width = _attr(variation, "sole_width")
+    feet = BIPED_FEET if family == "biped" else QUADRUPED_FEET
+    if sole_length is not None or sole_width is not None:
+        if family != "biped":
+            raise ModelError(
+                f"{where}: robot_variation.sole_length/sole_width apply to box soles; this "
+                "robot has point feet"
+            )
+        for foot in feet:
+            body = spec.body(foot)
+            boxes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_BOX]
+            if not boxes:
+                raise ModelError(f"{where}: foot {foot!r} has no box sole to resize")
+            size = np.array(boxes[0].size, dtype=float)
+            if sole_length is not None:
+                size[0] = 0.5 * float(sole_length)
+            if sole_width is not None:
+                size[1] = 0.5 * float(sole_width)
+            boxes[0].size = size
+    mass_scale = float(_attr(variation, "mass_scale", 1.0))
+    com_offset = np.asarray(_attr(variation, "com_offset", (0.0, 0.0, 0.0)), dtype=float)
+    if mass_scale != 1.0 or np.any(com_offset != 0.0):
+        trunk_name = "torso" if family == "biped" else "trunk"
+        # Freeze the compiled inertial of every body into the spec, then scale it: mass and
+        # inertia scale together (a uniform density error); the trunk's CoM moves by com_offset.
+        for b in range(1, model.nbody):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+            body = spec.body(name) if name else None
+            if body is None:
+                raise ModelError(f"{where}: mass_scale/com_offset need every body named")
+            body.explicitinertial = True
+            body.mass = float(model.body_mass[b]) * mass_scale
+            body.inertia = model.body_inertia[b] * mass_scale
+            body.fullinertia = np.full(6, np.nan)
+            body.ipos = model.body_ipos[b] + (com_offset if name == trunk_name else 0.0)
+            body.iquat = model.body_iquat[b]
+        for g in spec.geoms:  # the geoms' masses are now folded into the explicit inertials
+            g.mass = 0.0
+            g.density = 0.0
+    friction = _attr(variation, "friction")
+    if friction is not None:
+        # MuJoCo combines the two geoms' friction by taking the maximum, so the feet and the
+        # ground both get the value: then it is the contact's friction.
+        for foot in feet:
+            for g in spec.body(foot).geoms:
+                g.friction = [float(friction), g.friction[1], g.friction[2]]
+        for g in spec.worldbody.geoms:
+            g.friction = [float(friction), g.friction[1], g.friction[2]]
+
+
+def _apply_terrain(spec: mujoco.MjSpec, terrain: Any) -> None:
+    """Tilt the floor (slope, uphill along +x) and add a step (a box, edge at step_x)."""
+    slope = math.radians(float(_attr(terrain, "slope", 0.0)))
+    height = float(_attr(terrain, "step_height", 0.0))
+    step_x = float(_attr(terrain, "step_x", 1.0))
+    # rotation about −y by the slope: the plane's x axis becomes (cos, 0, sin), uphill along +x
+    quat = np.array([math.cos(-slope / 2), 0.0, math.sin(-slope / 2), 0.0])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    rot = rot.reshape(3, 3)
+    floor = spec.geom(FLOOR)
+    if slope != 0.0:
+        floor.quat = quat
+    if height == 0.0:
+        return
+    half_len = 20.0
+    if height > 0.0:  # a step up: a box standing on the floor beyond step_x
+        center = np.array([step_x + half_len, 0.0, 0.5 * height])
+    else:  # a step down: the floor drops by |h| and a box keeps z = 0 before step_x
+        floor.pos = rot @ np.array([0.0, 0.0, height])
+        center = np.array([step_x - half_len, 0.0, 0.5 * height])
+    step = spec.worldbody.add_geom()
+    step.name = STEP
+    step.type = mujoco.mjtGeom.mjGEOM_BOX
+    step.size = [half_len, 20.0, 0.5 * abs(height)]
+    step.pos = rot @ center
+    step.quat = quat
+    step.contype = floor.contype
+    step.conaffinity = floor.conaffinity
+    step.condim = floor.condim
+    step.friction = floor.friction
+    step.rgba = [0.75, 0.7, 0.65, 1.0]
+
+
+def build_model(
+    robot: str | os.PathLike, variation: Any = None, terrain: Any = None
+) -> mujoco.MjModel:
+    """Compile a robot with a robot variation and terrain applied through ``MjSpec``.
+
+    Args:
+        robot: Bundled robot name (``"biped"``, ``"quadruped"``) or an MJCF path.
+        variation: Object with the ``robot_variation`` fields (``sole_length``, ``sole_width``,
+            ``mass_scale``, ``com_offset``, ``friction``); None keeps the model as authored.
+        terrain: Object with ``slope`` [deg], ``step_height`` [m], ``step_x`` [m]; None: flat.
+
+    Raises:
+        ModelError: The model is malformed, incompatible, or the variation does not apply.
+    """
+    return load_robot(robot, variation, terrain).model
+
+
+def load_robot(robot: str | os.PathLike, variation: Any = None, terrain: Any = None) -> Robot:
+    """Load, validate, vary and compile a robot; see :func:`build_model` for the arguments."""
+    spec, path = load_spec(robot)
+    where = str(path)
+    _validate_spec(spec, where)
+    family, _, _ = _family(spec, where)
+    nominal = _compile(spec, where)
+    _validate_model(nominal, where)
+    _index(nominal, where)  # fail on names before editing
+    if variation is not None or terrain is not None:
+        _apply_variation(spec, nominal, family, variation, where)
+        _apply_terrain(spec, terrain)
+        model = _compile(spec, where)
+    else:
+        model = nominal
+    return Robot(model, source=where)
+
+
+class Robot:
+    """A compiled robot model with its name index and physical quantities.
+
+    The methods read an ``MjData`` whose kinematics are current (after ``mj_forward`` or
+    ``mj_kinematics`` + ``mj_comPos``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, source: str = "<model>"):
+        self.model = model
+        self.source = source
+        self.index = _index(model, source)
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, STAND_KEY)
+        self._stand_key = int(key)
+
+    @property
+    def family(self) -> str:
+        return self.index.family
+
+    @property
+    def foot_names(self) -> tuple[str, ...]:
+        return self.index.foot_names
+
+    def total_mass(self) -> float:
+        """Mass of the robot (the floating base's subtree) [kg]."""
+        return float(self.model.body_subtreemass[self.index.base_body])
+
+    def weight(self) -> float:
+        """Robot weight m·|g| [N]."""
+        return self.total_mass() * float(np.linalg.norm(self.model.opt.gravity))
+
+    def com_position(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """(3,) [m] robot centre of mass in the world."""
+        return data.subtree_com[self.index.base_body].copy()
+
+    def com_velocity(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """(3,) [m/s] CoM velocity (the Jacobian of the subtree CoM times qvel)."""
+        jac = np.zeros((3, self.model.nv))
+        mujoco.mj_jacSubtreeCom(self.model, data, jac, self.index.base_body)
+        return jac @ data.qvel
+
+    def momentum(self, data: mujoco.MjData) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """CoM velocity (3,) [m/s] and centroidal angular momentum (3,) [kg·m²/s].
+
+        Calls ``mj_subtreeVel`` (which writes only ``data.subtree_*``); the angular momentum is
+        about the robot's CoM, world axes.
+        """
+        mujoco.mj_subtreeVel(self.model, data)
+        b = self.index.base_body
+        return data.subtree_linvel[b].copy(), data.subtree_angmom[b].copy()
+
+    def foot_pose(self, data: mujoco.MjData, foot: int | str) -> FootPose:
+        """Pose of a foot's contact frame (sole bottom centre, or sphere's lowest point)."""
+        k = self._foot(foot)
+        g = self.index.contact_geoms[k]
+        rot = data.geom_xmat[g].reshape(3, 3).copy()
+        if self.index.foot_kind is FootKind.SOLE:
+            pos = data.geom_xpos[g] - rot[:, 2] * self.model.geom_size[g, 2]
+        else:
+            pos = data.geom_xpos[g] - np.array([0.0, 0.0, self.model.geom_size[g, 0]])
+        return FootPose(position=pos, rotation=rot)
+
+    def sole_corners(self, data: mujoco.MjData, foot: int | str) -> NDArray[np.float64]:
+        """World corners of a foot's bottom face: (4, 3) for a box sole, (1, 3) for a point."""
+        k = self._foot(foot)
+        g = self.index.contact_geoms[k]
+        if self.index.foot_kind is FootKind.POINT:
+            return self.foot_pose(data, k).position[None, :]
+        rot = data.geom_xmat[g].reshape(3, 3)
+        hx, hy, hz = self.model.geom_size[g]
+        local = np.array([[hx, hy, -hz], [-hx, hy, -hz], [-hx, -hy, -hz], [hx, -hy, -hz]])
+        return data.geom_xpos[g] + local @ rot.T
+
+    def sole_size(self, foot: int | str = 0) -> NDArray[np.float64]:
+        """(2,) [m] length and width of a box sole (zeros for point feet)."""
+        g = self.index.contact_geoms[self._foot(foot)]
+        if self.index.foot_kind is FootKind.POINT:
+            return np.zeros(2)
+        return 2.0 * self.model.geom_size[g, :2].copy()
+
+    def trunk_tilt(self, data: mujoco.MjData) -> float:
+        """Angle [rad] between the trunk's z axis and the world's vertical."""
+        z = data.xmat[self.index.trunk_body].reshape(3, 3)[:, 2]
+        return float(np.arccos(np.clip(z[2], -1.0, 1.0)))
+
+    def joint_positions(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """(nu,) [rad] positions of the actuated joints, in actuator order."""
+        return data.qpos[self.index.actuator_qpos].copy()
+
+    def joint_velocities(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """(nu,) [rad/s] velocities of the actuated joints, in actuator order."""
+        return data.qvel[self.index.actuator_dof].copy()
+
+    def stand_qpos(self) -> NDArray[np.float64]:
+        """(nq,) the ``stand`` keyframe (or qpos0 without one)."""
+        if self._stand_key >= 0:
+            return self.model.key_qpos[self._stand_key].copy()
+        return self.model.qpos0.copy()
+
+    def _foot(self, foot: int | str) -> int:
+        if isinstance(foot, str):
+            try:
+                return self.index.foot_names.index(foot)
+            except ValueError:
+                raise KeyError(
+                    f"unknown foot {foot!r}: expected one of {', '.join(self.foot_names)}"
+                ) from None
+        return int(foot)
+
+
+def foot_names(family: str) -> Sequence[str]:
+    """Foot body names of a robot family."""
+    return BIPED_FEET if family == "biped" else QUADRUPED_FEET
