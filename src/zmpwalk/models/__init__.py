@@ -1,0 +1,1 @@
+"""Optimal control problems of the seed paper and of the walking planner."""
