@@ -163,20 +163,9 @@ def _family(spec: mujoco.MjSpec, where: str) -> tuple[str, tuple[str, ...], str]
     )
 
 
-def _ancestors(body: Any) -> list[Any]:
-    out = []
-    b = body
-    while b is not None and b.name != "world" and b.parent is not None and b.parent is not b:
-        out.append(b)
-        b = b.parent
-        if b.name == "world" or b.id == 0:
-            break
-    return out
-
-
 def _validate_spec(spec: mujoco.MjSpec, where: str) -> None:
     """Checks that need only the spec (before compiling)."""
-    family, feet, trunk_name = _family(spec, where)
+    family, _, trunk_name = _family(spec, where)
     names = {b.name for b in spec.bodies}
     if trunk_name not in names:
         raise ModelError(f"{where}: a {family} needs its trunk body named {trunk_name!r}")
@@ -220,9 +209,11 @@ def _validate_model(model: mujoco.MjModel, where: str) -> None:
                 f"{where}: actuator {name!r} acts on the free joint: nothing may actuate the "
                 "floating base"
             )
-        if model.actuator_gaintype[i] != mujoco.mjtGain.mjGAIN_FIXED or model.actuator_biastype[
-            i
-        ] != mujoco.mjtBias.mjBIAS_NONE or model.actuator_dyntype[i] != mujoco.mjtDyn.mjDYN_NONE:
+        if (
+            model.actuator_gaintype[i] != mujoco.mjtGain.mjGAIN_FIXED
+            or model.actuator_biastype[i] != mujoco.mjtBias.mjBIAS_NONE
+            or model.actuator_dyntype[i] != mujoco.mjtDyn.mjDYN_NONE
+        ):
             raise ModelError(
                 f"{where}: actuator {name!r} is not a torque motor: zmpwalk computes joint "
                 "torques, so use <motor> (no position/velocity servos, no activation dynamics)"

@@ -9,12 +9,15 @@ nonlinear layer, before the RHC planner provides references). It has two parts:
    keeps its orientation, the CoM is at c0 + (0, s, 0). The family is computed once, by
    Gauss-Newton on a grid of s, and interpolated by cubic splines, so q̇_ref = q'(s) ṡ and
    q̈_ref = q''(s) ṡ² + q'(s) s̈ are exact derivatives of a smooth reference.
-2. **Computed torque with the feet held**: the desired joint accelerations
-   q̈*_j = q̈_ref + Kp (q_ref − q) + Kd (q̇_ref − q̇), the base acceleration that keeps the feet
-   still (J_c q̈ + J̇_c q̇ = 0, least squares), then the floating-base inverse dynamics
-   M q̈ + h − q_passive = Sᵀτ + J_cᵀλ: the 6 base rows fix the foot wrenches λ (weighted
-   minimum norm: foot moments cost more than forces, which centres each foot's CoP), the joint
-   rows give τ. Torques are clipped to the motors' ctrlrange and saturations are counted.
+2. **Computed torque with the feet held**, τ = τ_ff + Kp (q_ref − q) + Kd (q̇_ref − q̇):
+   the feedforward τ_ff is the floating-base inverse dynamics of the reference motion with the
+   feet that touch the ground held: joint accelerations q̈_ref, the base acceleration that keeps
+   those feet still (J_c q̈ + J̇_c q̇ = 0, least squares), then M q̈ + h − q_passive = Sᵀτ + J_cᵀλ,
+   whose 6 base rows fix the foot wrenches λ (weighted minimum norm: foot moments cost more
+   than forces, which centres each foot's CoP) and whose joint rows give τ_ff (gravity
+   compensation included). With no foot on the ground the free-floating inverse dynamics is
+   used. The PD gains are per joint (:class:`PostureGains`). Torques are clipped to the
+   motors' ctrlrange and saturations are counted.
 
 Sway: s(t) = A sin(2π (t − t0) / T) for t ≥ t0 (start_delay), 0 before, its amplitude ramped
 in smoothly over the first period (see :class:`SwayProfile`); the ZMP reference is
@@ -45,19 +48,31 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PostureGains:
-    """Joint-space PD gains of the computed-torque law, as accelerations.
+    """Joint PD gains of the posture controller, set per joint from two inertias.
+
+    Joint j sees a large inertia I_c when its foot is held (it moves the trunk: Tᵀ M T of the
+    stance with all feet fixed) and a small one I_o when its foot rocks on an edge or is in the
+    air (the diagonal of the floating-base M, armature included). Gains sized on I_c alone
+    make the ankle loop of a foot on its edge ~√(I_c/I_o) ≈ 50× faster than meant, which the
+    500 Hz loop cannot follow (found by perturbing single joints by 1 mrad). So
+    Kp = min(ω² I_c, ω_max² I_o) and Kd = min(2ζω I_c, κ I_o / control_period).
 
     Attributes:
-        omega: Closed-loop natural frequency [rad/s] (Kp = ω², Kd = 2ζω). Default 30: stiff
-            enough to hold a posture against model errors, well below the 500 Hz control rate
-            (ω·control_period ≈ 0.06). Higher tracks better and excites contact chatter.
-        damping_ratio: ζ, default 1 (critically damped).
-        moment_weight: Cost of a foot moment relative to a foot force in the wrench
-            distribution [1/m²]; default 1/0.02² keeps each foot's CoP near its centre.
+        omega: ω [rad/s], the posture-tracking bandwidth. Default 30 (the ankles, bounded by
+            ω_max, end up near 7 rad/s for the trunk's sway over the feet); the reference's
+            accelerations are fed forward, so the feedback only corrects errors.
+        damping_ratio: ζ, default 1.
+        omega_max: ω_max [rad/s], bound on the bandwidth of a free (unheld) link. Default 150,
+            about a quarter of the 2 ms loop's Nyquist rate (1571 rad/s) with its delay.
+        damping_limit: κ, bound on the explicit damping per control period (stable below ~1).
+        moment_weight: Cost of a foot moment relative to a foot force in the feedforward's
+            wrench distribution [1/m²]; default 1/0.02² keeps each foot's CoP near its centre.
     """
 
     omega: float = 30.0
     damping_ratio: float = 1.0
+    omega_max: float = 150.0
+    damping_limit: float = 0.5
     moment_weight: float = 1.0 / 0.02**2
 
 
@@ -164,6 +179,16 @@ def _stance_residual_and_jacobian(
     return np.concatenate(rows_r), np.vstack(rows_j)
 
 
+def _align(a: NDArray, b: NDArray) -> NDArray:
+    """(3, 3) the smallest rotation that turns unit vector ``a`` into unit vector ``b``."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)  # aligned already (antiparallel never happens for an upright robot)
+    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
 def _rot_error(rot: NDArray, target: NDArray) -> NDArray:
     """World-frame rotation vector from ``target`` to ``rot`` (small-angle log map)."""
     quat = np.zeros(4)
@@ -215,14 +240,16 @@ class PostureController:
             (e.g. the ``stand`` keyframe placed on the ground).
         sway: Lateral CoM sway profile (amplitude 0 holds the stance).
         gains: PD gains.
+        control_period: Period of :meth:`update` calls [s] (bounds the damping gains).
     """
 
     def __init__(
         self,
         robot: Robot,
         stance_qpos: NDArray,
-        sway: SwayProfile = SwayProfile(),  # noqa: B008 (frozen, immutable default)
-        gains: PostureGains = PostureGains(),  # noqa: B008
+        sway: SwayProfile = SwayProfile(),
+        gains: PostureGains = PostureGains(),
+        control_period: float = 0.002,
     ):
         self.robot = robot
         self.sway = sway
@@ -234,12 +261,23 @@ class PostureController:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         idx = robot.index
+        # The stance targets are where the feet are, put flat on the ground: soles parallel to
+        # the floor, contact points on it; the trunk upright. A reference that disagrees with
+        # the feet's real placement (e.g. after a perturbed start) would make the legs push
+        # against each other through the ground: feet slide, soles tip.
+        floor = idx.floor_geom
+        up = data.geom_xmat[floor].reshape(3, 3)[:, 2].copy()
+        p0 = data.geom_xpos[floor].copy()
         self._foot_targets = []
         for k in range(idx.nfeet):
             pose = robot.foot_pose(data, k)
-            rot = data.xmat[idx.foot_bodies[k]].reshape(3, 3).copy()
-            self._foot_targets.append((pose.position, rot))
-        self._trunk_rot = data.xmat[idx.trunk_body].reshape(3, 3).copy()
+            rot = data.xmat[idx.foot_bodies[k]].reshape(3, 3)
+            sole_z = data.geom_xmat[idx.contact_geoms[k]].reshape(3, 3)[:, 2]
+            position = pose.position - up * float(up @ (pose.position - p0))
+            target_rot = _align(sole_z, up) @ rot if idx.foot_kind is FootKind.SOLE else rot
+            self._foot_targets.append((position, target_rot.copy()))
+        trunk = data.xmat[idx.trunk_body].reshape(3, 3)
+        self._trunk_rot = _align(trunk[:, 2], np.array([0.0, 0.0, 1.0])) @ trunk
         self.com0 = robot.com_position(data)
         ground_z = np.mean([p for p, _ in self._foot_targets], axis=0)[2]
         self.com_height = float(self.com0[2] - ground_z)
@@ -250,11 +288,56 @@ class PostureController:
         self._spline = None
         if sway.amplitude != 0.0:
             self._spline = self._posture_family(1.25 * abs(sway.amplitude))
+        self._scratch = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))
+        self._inertia, self._inertia_open = self._stance_inertia()
+        self._kp, self._kd = self._torque_gains(control_period)
         nu = model.nu
         self._low = idx.ctrl_low
         self._high = idx.ctrl_high
-        self._scratch = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))
         self._nu = nu
+
+    def _stance_inertia(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(nu,) held-feet joint inertia I_c and (nu,) free inertia I_o at the stance [kg·m²].
+
+        With the feet fixed, q̇ = T q̇_j (T: joint rates to all rates through J_c q̇ = 0), and the
+        joint-space inertia is Tᵀ M T. Its diagonal scales the PD gains per joint, so each joint
+        gets the same closed-loop frequency ω whether it moves a foot or the whole trunk.
+        """
+        model = self.robot.model
+        idx = self.robot.index
+        data = self._data
+        data.qpos[:] = self._q_stance
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        jc, _ = self._contact_jacobian(data, list(range(idx.nfeet)))
+        base = np.arange(idx.base_dof, idx.base_dof + 6)
+        dof = idx.actuator_dof
+        t = np.zeros((model.nv, len(dof)))
+        t[dof, np.arange(len(dof))] = 1.0
+        t[base] = -np.linalg.lstsq(jc[:, base], jc[:, dof], rcond=None)[0]
+        mass = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, mass)
+        return np.diag(t.T @ mass @ t).copy(), np.diag(mass)[dof].copy()
+
+    def _torque_gains(self, period: float) -> tuple[NDArray, NDArray]:
+        """Kp [N·m/rad] and Kd [N·m·s/rad] per joint (see :class:`PostureGains`)."""
+        g = self.gains
+        kp = np.minimum(g.omega**2 * self._inertia, g.omega_max**2 * self._inertia_open)
+        kd = np.minimum(
+            2.0 * g.damping_ratio * g.omega * self._inertia,
+            g.damping_limit * self._inertia_open / period,
+        )
+        return kp, kd
+
+    @property
+    def stance_qpos(self) -> NDArray[np.float64]:
+        """(nq,) the stance posture: feet flat where they were given, trunk upright."""
+        return self._q_stance.copy()
+
+    @property
+    def foot_positions(self) -> NDArray[np.float64]:
+        """(nfeet, 3) [m] the stance's foot contact points (held by the controller)."""
+        return np.array([p for p, _ in self._foot_targets])
 
     def _posture_family(self, s_max: float) -> CubicSpline:
         """Cubic spline of the posture's tangent coordinates over s ∈ [−s_max, s_max]."""
@@ -306,18 +389,16 @@ class PostureController:
         ref = self.reference(t)
         nv = model.nv
         g = self.gains
-        kp = g.omega**2
-        kd = 2.0 * g.damping_ratio * g.omega
-        qj = data.qpos[idx.actuator_qpos]
-        vj = data.qvel[idx.actuator_dof]
-        qacc = np.zeros(nv)
         dof = idx.actuator_dof
-        qacc[dof] = (
-            ref.qacc[dof]
-            + kp * (ref.qpos[idx.actuator_qpos] - qj)
-            + kd * (ref.qvel[dof] - vj)
-        )
+        qpos_err = ref.qpos[idx.actuator_qpos] - data.qpos[idx.actuator_qpos]
+        qvel_err = ref.qvel[dof] - data.qvel[dof]
+        feedback = self._kp * qpos_err + self._kd * qvel_err  # (nu,) [N·m]
+        qacc = np.zeros(nv)
+        qacc[dof] = ref.qacc[dof]  # the feedforward follows the reference's accelerations
         held = self._feet_on_ground(data)
+        # passive forces along the reference velocity only: the joint damping then acts
+        # (implicitly, stably) on the velocity error instead of being cancelled
+        passive = -model.dof_damping * ref.qvel
         base = np.arange(idx.base_dof, idx.base_dof + 6)
         mass = np.zeros((nv, nv))
         mujoco.mj_fullM(model, data, mass)
@@ -325,15 +406,15 @@ class PostureController:
             # no foot on the ground: free-floating inverse dynamics, the base rows with λ = 0
             # give the base acceleration the joint accelerations imply
             rest = mass[np.ix_(base, dof)] @ qacc[dof] + data.qfrc_bias[base]
-            rest = rest - data.qfrc_passive[base]
+            rest = rest - passive[base]
             qacc[base] = np.linalg.solve(mass[np.ix_(base, base)], -rest)
-            gen = mass @ qacc + data.qfrc_bias - data.qfrc_passive
+            gen = mass @ qacc + data.qfrc_bias - passive
             tau = gen[dof]
         else:
             jc, jdv = self._contact_jacobian(data, held)  # (nc, nv), (nc,)
             rhs = -(jdv + jc[:, dof] @ qacc[dof])
             qacc[base] = np.linalg.lstsq(jc[:, base], rhs, rcond=None)[0]
-            gen = mass @ qacc + data.qfrc_bias - data.qfrc_passive  # (nv,) = Sᵀτ + J_cᵀλ
+            gen = mass @ qacc + data.qfrc_bias - passive  # (nv,) = Sᵀτ + J_cᵀλ
             # foot wrenches from the base rows: min λᵀWλ s.t. J_c,baseᵀ λ = gen_base
             w_inv = np.ones(jc.shape[0])
             if idx.foot_kind is FootKind.SOLE:
@@ -343,7 +424,7 @@ class PostureController:
             aw = a * w_inv
             lam = aw.T @ np.linalg.lstsq(aw @ a.T, gen[base], rcond=None)[0]
             tau = gen[dof] - jc[:, dof].T @ lam
-        ctrl = tau / idx.actuator_gear
+        ctrl = (tau + feedback) / idx.actuator_gear
         clipped = np.clip(ctrl, self._low, self._high)
         return TrackingOutput(ctrl=clipped, saturated=clipped != ctrl, reference=ref)
 
@@ -352,15 +433,15 @@ class PostureController:
         idx = self.robot.index
         model = self.robot.model
         ground = set(idx.ground_geoms)
-        feet = set()
+        count = np.zeros(idx.nfeet, dtype=int)
         for i in range(data.ncon):
             g0, g1 = (int(x) for x in data.contact[i].geom)
             other = g1 if g0 in ground else g0 if g1 in ground else -1
             if other >= 0:
                 k = idx.foot_of_body[model.geom_bodyid[other]]
                 if k >= 0:
-                    feet.add(int(k))
-        return sorted(feet)
+                    count[k] += 1
+        return [int(k) for k in np.flatnonzero(count)]
 
     def _contact_jacobian(self, data: mujoco.MjData, feet: list[int]) -> tuple[NDArray, NDArray]:
         """Jacobian (nc, nv) of the held feet's contact frames and J̇q̇ (nc,)."""

@@ -88,7 +88,7 @@ class SupportPolygon:
     vertices: NDArray[np.float64]
 
     def margin(self, point: ArrayLike) -> float:
-        """Signed distance [m] of an xy point to the boundary, positive inside (≤ 0 if degenerate)."""
+        """Signed distance [m] of an xy point to the boundary: > 0 inside, ≤ 0 if degenerate."""
         return geometry.signed_margin(point, self.vertices)
 
     def padded(self, size: int) -> NDArray[np.float64]:

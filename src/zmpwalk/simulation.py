@@ -1,0 +1,399 @@
+"""The closed-loop run: scenario in, :class:`~zmpwalk.results.RunResult` out.
+
+Each control tick k (t_k = k · control_period):
+
+1. the disturbances active at t_k are written to ``xfrc_applied``;
+2. ``mj_forward`` at the state (q_k, v_k); the controller computes ctrl_k from it;
+3. ``mj_forward`` again with ctrl_k, and the row k is recorded from it: state, ctrl, applied
+   forces, the contact forces and measured ZMP of *this* state and ctrl (the same-instant
+   convention of DESIGN.md §5: replaying qpos, qvel, ctrl, xfrc_applied of row k through
+   ``mj_forward`` on ``model.mjb`` reproduces its ``zmp_measured``);
+4. ``control_period / timestep`` physics steps (``mj_step``), checking MuJoCo's warning counters
+   and the accelerations after each; no sleeping.
+
+The run stops early when the robot falls (status ``fell``: base below half its initial height
+above the ground, trunk tilted more than 45°, or a robot geom other than a foot touching the
+ground) or the physics diverges (status ``diverged``: a MuJoCo warning or a non-finite
+acceleration). Arrays are collected in memory and handed to the recorder in batched calls at
+the end.
+
+The whole-body-dynamics ZMP (``zmp_wbd``) uses no contact force: the CoM acceleration and the
+rate of the centroidal angular momentum are central differences, over the neighbouring ticks,
+of the logged CoM velocity and angular momentum about the CoM (``mj_subtreeVel``), then
+:func:`zmpwalk.zmp.zmp_from_dynamics`. The difference quotient is the mean ground wrench over
+[t_{k−1}, t_{k+1}], so it agrees with the instantaneous CoP to O(Δt²) in smooth motion; the
+first and last rows are NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from zmpwalk import metrics as metrics_mod
+from zmpwalk.errors import ScenarioError
+from zmpwalk.recording import NullRecorder, Recorder
+from zmpwalk.results import RunResult, RunStatus, make_summary
+from zmpwalk.robot import Robot, load_robot
+from zmpwalk.scenario import Scenario
+from zmpwalk.tracking import PostureController, SwayProfile
+from zmpwalk.zmp import GroundPlane, ground_plane, measure, zmp_from_dynamics
+
+__all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
+
+POLYGON_SIZE = 16
+"""Rows P of ``support_polygon`` (K, P, 2): a hull of 4 sole corners × 2 feet has ≤ 8."""
+
+FALL_TILT = math.radians(45.0)
+FALL_HEIGHT_FRACTION = 0.5
+SWAY_MIN_LOAD = 0.1  # each foot keeps ≥ 10 % of the weight at the sway's extremes
+
+
+def _plane_height(plane: GroundPlane, point: np.ndarray) -> float:
+    return float(plane.normal @ (point - plane.point))
+
+
+def initial_state(robot: Robot, data: mujoco.MjData, seed: int, perturbation: float) -> np.ndarray:
+    """The ``stand`` keyframe, perturbed (seeded), standing on the ground.
+
+    A Gaussian perturbation of standard deviation ``perturbation`` is added to the joint angles
+    [rad] and the base position [m] (``np.random.default_rng(seed)``); then the robot is moved
+    vertically so that its lowest foot contact point lies on the floor plane. The vertical part
+    of the base perturbation is therefore absorbed: the start is a perturbed posture resting on
+    the ground, not a drop (a drop from a few mm excites contact transients that have nothing
+    to do with the controller or the ZMP measurement).
+
+    Returns:
+        (nq,) the unperturbed standing posture on the ground.
+    """
+    model = robot.model
+    idx = robot.index
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = robot.stand_qpos()
+    _place_on_ground(robot, data)
+    stance = data.qpos.copy()
+    rng = np.random.default_rng(seed)
+    data.qpos[idx.base_qpos : idx.base_qpos + 3] += rng.normal(0.0, perturbation, 3)
+    joints = idx.actuator_qpos
+    q = data.qpos[joints] + rng.normal(0.0, perturbation, len(joints))
+    low = model.jnt_range[idx.actuator_joint, 0]
+    high = model.jnt_range[idx.actuator_joint, 1]
+    limited = model.jnt_limited[idx.actuator_joint].astype(bool)
+    data.qpos[joints] = np.where(limited, np.clip(q, low, high), q)
+    _place_on_ground(robot, data)
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+    return stance
+
+
+def _place_on_ground(robot: Robot, data: mujoco.MjData) -> None:
+    """Shift the base along z so that the lowest foot contact point is on the floor plane."""
+    model = robot.model
+    idx = robot.index
+    mujoco.mj_kinematics(model, data)
+    plane = ground_plane(model, data, idx.floor_geom)
+    lowest = min(
+        _plane_height(plane, p) for k in range(idx.nfeet) for p in robot.sole_corners(data, k)
+    )
+    data.qpos[idx.base_qpos + 2] -= lowest / plane.normal[2]
+    mujoco.mj_kinematics(model, data)
+
+
+def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray) -> PostureController:
+    gait = scenario.gait
+    if gait.kind not in ("stand", "sway"):
+        raise ScenarioError(
+            f"gait kind {gait.kind!r} is not available yet: the posture controller runs "
+            '"stand" and "sway"',
+            path=scenario.source,
+            key="gait.kind",
+        )
+    sway = SwayProfile()
+    if gait.kind == "sway":
+        sway = SwayProfile(gait.sway_amplitude, gait.sway_period, gait.start_delay)
+    controller = PostureController(robot, stance, sway, control_period=scenario.sim.control_period)
+    if gait.kind == "sway":
+        _check_sway(scenario, robot, controller)
+    return controller
+
+
+def _check_sway(scenario: Scenario, robot: Robot, controller: PostureController) -> None:
+    """The sway keeps both (all) feet loaded: its LIPM ZMP stays between the feet."""
+    gait = scenario.gait
+    w = 2.0 * math.pi / gait.sway_period
+    zmp_amplitude = gait.sway_amplitude * (1.0 + w * w * controller.com_height / controller.gravity)
+    feet_y = controller.foot_positions[:, 1]
+    c_y = controller.com0[1]
+    reach = min(feet_y.max() - c_y, c_y - feet_y.min())  # lateral distance to the outer feet
+    allowed = (1.0 - 2.0 * SWAY_MIN_LOAD) * reach
+    if zmp_amplitude > allowed:
+        a_max = allowed / (1.0 + w * w * controller.com_height / controller.gravity)
+        raise ScenarioError(
+            f"a sway of {gait.sway_amplitude:g} m every {gait.sway_period:g} s moves the ZMP "
+            f"{zmp_amplitude:.3f} m sideways (CoM height {controller.com_height:.2f} m), beyond "
+            f"the {allowed:.3f} m that keeps every foot loaded with ≥ "
+            f"{100 * SWAY_MIN_LOAD:.0f} % of the weight: use gait.sway_amplitude ≤ "
+            f"{a_max:.3f} or a longer gait.sway_period",
+            path=scenario.source,
+            key="gait.sway_amplitude",
+        )
+
+
+def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
+    ids = []
+    for i, d in enumerate(scenario.disturbances):
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, d.body)
+        if b < 0:
+            names = [
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, j) for j in range(model.nbody)
+            ]
+            raise ScenarioError(
+                f"unknown body {d.body!r}: expected one of the model's bodies "
+                f"({', '.join(n for n in names if n and n != 'world')})",
+                path=scenario.source,
+                key=f"disturbances.{i}.body",
+            )
+        ids.append(b)
+    return ids
+
+
+def _warnings(data: mujoco.MjData) -> int:
+    return int(sum(w.number for w in data.warning))
+
+
+def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
+    now = np.array([w.number for w in data.warning])
+    return [mujoco.mjtWarning(i).name for i in np.flatnonzero(now > before)]
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    recorder: Recorder = NullRecorder(),  # noqa: B008 (stateless)
+    progress: Callable[[float, float], None] | None = None,
+) -> RunResult:
+    """Run one closed-loop scenario (stand or sway under the posture controller).
+
+    Args:
+        scenario: The validated scenario.
+        recorder: Receives the run's arrays in batched calls at the end.
+        progress: Called as ``progress(t_sim, duration)`` at most every 0.1 s of simulated
+            time (and once at the end).
+
+    Returns:
+        Status, summary (``results.make_summary``), the per-tick arrays of DESIGN.md §5 plus
+        extras (``zmp_wbd``, ``contact_force_total``, ``foot_contact``, ``foot_force``,
+        ``com_velocity``, ``angular_momentum``, ``base_height``, ``trunk_tilt``,
+        ``saturation``), and the compiled model simulated.
+
+    Raises:
+        ScenarioError: A disturbance names an unknown body, or the gait is not available.
+        ModelError: The robot model is malformed or the variation does not apply.
+    """
+    robot = load_robot(scenario.robot, scenario.robot_variation, scenario.terrain)
+    model = robot.model
+    model.opt.timestep = scenario.sim.timestep
+    idx = robot.index
+    data = mujoco.MjData(model)
+    initial_state(robot, data, scenario.seed, scenario.initial_perturbation)
+    # the controller's stance starts from the perturbed state: it keeps the feet where they
+    # are (put flat) and the trunk upright, so its reference is consistent with the ground
+    controller = _controller(scenario, robot, data.qpos.copy())
+    # start in that stance (the perturbed posture projected onto flat feet and an upright
+    # trunk), so the start is consistent with the ground; the perturbation survives in the
+    # foot placement, the heading and the posture's CoM
+    data.qpos[:] = controller.stance_qpos
+    _place_on_ground(robot, data)
+    mujoco.mj_forward(model, data)
+    dist_bodies = _disturbance_bodies(scenario, model)
+    plane = ground_plane(model, data, idx.floor_geom)
+
+    period = scenario.sim.control_period
+    n_sub = round(period / scenario.sim.timestep)
+    n_ticks = max(1, round(scenario.duration / period))
+    nq, nv, nu, nb, nf = model.nq, model.nv, model.nu, model.nbody, idx.nfeet
+    ts: dict[str, np.ndarray] = {
+        "t": np.zeros(n_ticks),
+        "qpos": np.zeros((n_ticks, nq)),
+        "qvel": np.zeros((n_ticks, nv)),
+        "ctrl": np.zeros((n_ticks, nu)),
+        "xfrc_applied": np.zeros((n_ticks, nb, 6)),
+        "zmp_ref": np.zeros((n_ticks, 2)),
+        "zmp_measured": np.full((n_ticks, 2), np.nan),
+        "zmp_margin": np.full(n_ticks, np.nan),
+        "support_polygon": np.full((n_ticks, POLYGON_SIZE, 2), np.nan),
+        "cog_ref": np.zeros((n_ticks, 3)),
+        "cog": np.zeros((n_ticks, 3)),
+        "solver_time": np.full(n_ticks, np.nan),  # no solver in the posture controller
+        "opt_error": np.full(n_ticks, np.nan),
+        "zmp_wbd": np.full((n_ticks, 2), np.nan),
+        "contact_force_total": np.zeros((n_ticks, 3)),
+        "foot_contact": np.zeros((n_ticks, nf), dtype=bool),
+        "foot_force": np.zeros((n_ticks, nf, 3)),
+        "com_velocity": np.zeros((n_ticks, 3)),
+        "angular_momentum": np.zeros((n_ticks, 3)),
+        "external_force": np.zeros((n_ticks, 3)),
+        "external_moment": np.zeros((n_ticks, 3)),
+        "base_height": np.zeros(n_ticks),
+        "trunk_tilt": np.zeros(n_ticks),
+        "saturation": np.zeros(n_ticks, dtype=int),
+    }
+    base_height0 = _plane_height(plane, data.xpos[idx.base_body])
+    status = RunStatus.OK
+    reason = ""
+    last_progress = -math.inf
+    warnings0 = _warnings(data)
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n_ticks):
+            t = k * period
+            data.xfrc_applied[:] = 0.0
+            for d, b in zip(scenario.disturbances, dist_bodies, strict=True):
+                if d.start <= t < d.start + d.duration:
+                    data.xfrc_applied[b, :3] += d.force
+            mujoco.mj_forward(model, data)
+            out = controller.update(data, t)
+            data.ctrl[:] = out.ctrl
+            mujoco.mj_forward(model, data)
+            meas = measure(robot, data, plane)
+            com = robot.com_position(data)
+            com_vel, angmom = robot.momentum(data)
+            ts["t"][k] = t
+            ts["qpos"][k] = data.qpos
+            ts["qvel"][k] = data.qvel
+            ts["ctrl"][k] = data.ctrl
+            ts["xfrc_applied"][k] = data.xfrc_applied
+            ts["zmp_ref"][k] = out.reference.zmp
+            ts["zmp_measured"][k] = meas.zmp[:2]
+            ts["zmp_margin"][k] = meas.margin
+            ts["support_polygon"][k] = meas.support.padded(POLYGON_SIZE)
+            ts["cog_ref"][k] = out.reference.com
+            ts["cog"][k] = com
+            ts["contact_force_total"][k] = meas.force
+            ts["foot_contact"][k] = meas.in_contact
+            ts["foot_force"][k] = [f.force for f in meas.feet]
+            ts["com_velocity"][k] = com_vel
+            ts["angular_momentum"][k] = angmom
+            if dist_bodies:
+                f = data.xfrc_applied[:, :3]
+                arm = data.xipos - com
+                ts["external_force"][k] = f.sum(axis=0)
+                ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + data.xfrc_applied[
+                    :, 3:
+                ].sum(axis=0)
+            height = _plane_height(plane, data.xpos[idx.base_body])
+            tilt = robot.trunk_tilt(data)
+            ts["base_height"][k] = height
+            ts["trunk_tilt"][k] = math.degrees(tilt)
+            ts["saturation"][k] = int(out.saturated.sum())
+            if progress is not None and t - last_progress >= 0.1:
+                progress(t, scenario.duration)
+                last_progress = t
+            if (
+                meas.other_contact
+                or tilt > FALL_TILT
+                or height < FALL_HEIGHT_FRACTION * base_height0
+            ):
+                status = RunStatus.FELL
+                reason = (
+                    "a robot geom other than a foot touches the ground"
+                    if meas.other_contact
+                    else f"trunk tilted {math.degrees(tilt):.0f}° (> 45°)"
+                    if tilt > FALL_TILT
+                    else f"base {height:.3f} m above the ground (< half of {base_height0:.3f} m)"
+                )
+                break
+            before = np.array([w.number for w in data.warning])
+            for _ in range(n_sub):
+                mujoco.mj_step(model, data)
+                if _warnings(data) != warnings0 or not np.all(np.isfinite(data.qacc)):
+                    status = RunStatus.DIVERGED
+                    names = _warning_names(data, before) or ["non-finite qacc"]
+                    reason = f"physics diverged after t = {t:.3f} s: {', '.join(names)}"
+                    break
+            if status is RunStatus.DIVERGED:
+                break
+    except KeyboardInterrupt:
+        status = RunStatus.INTERRUPTED
+        reason = f"interrupted at t = {k * period:.3f} s"
+        k -= 1
+    wall = time.perf_counter() - wall0
+    n_done = k + 1
+    ts = {key: value[:n_done] for key, value in ts.items()}
+    gravity = model.opt.gravity.copy()
+    ts["zmp_wbd"] = _wbd_zmp(ts, robot.total_mass(), gravity, plane, period)
+    sim_time = n_done * period
+    if progress is not None:
+        progress(min(sim_time, scenario.duration), scenario.duration)
+
+    values = metrics_mod.run_metrics(
+        ts, mass=robot.total_mass(), gravity=float(np.linalg.norm(gravity))
+    )
+    values["realtime_factor"] = sim_time / wall if wall > 0 else math.nan
+    extra: dict[str, Any] = {
+        "robot": robot.family,
+        "robot_mass": robot.total_mass(),
+        "simulated_time": sim_time,
+        "wall_time": wall,
+        "ticks": n_done,
+        "controller": "posture (computed torque)",
+        "gait": scenario.gait.kind,
+    }
+    if reason:
+        extra["reason"] = reason
+    summary = make_summary(status, scenario, values, extra)
+    _record(recorder, ts, robot)
+    return RunResult(status=status, summary=summary, timeseries=ts, model=model)
+
+
+def _wbd_zmp(
+    ts: dict[str, np.ndarray], mass: float, gravity: np.ndarray, plane: GroundPlane, dt: float
+) -> np.ndarray:
+    """(K, 2) ZMP from central differences of CoM velocity and angular momentum (see module)."""
+    n = len(ts["t"])
+    out = np.full((n, 2), np.nan)
+    if n < 3:
+        return out
+    v, ang = ts["com_velocity"], ts["angular_momentum"]
+    acc = (v[2:] - v[:-2]) / (2.0 * dt)  # (K-2, 3)
+    dl = (ang[2:] - ang[:-2]) / (2.0 * dt)
+    # the external wrench is piecewise constant over ticks: its mean over [t_{k-1}, t_{k+1}]
+    f_ext = 0.5 * (ts["external_force"][:-2] + ts["external_force"][1:-1])
+    m_ext = 0.5 * (ts["external_moment"][:-2] + ts["external_moment"][1:-1])
+    for i in range(n - 2):
+        p = zmp_from_dynamics(
+            mass, ts["cog"][i + 1], acc[i], dl[i], gravity, plane, f_ext[i], m_ext[i]
+        )
+        out[i + 1] = p[:2]
+    return out
+
+
+def _record(recorder: Recorder, ts: dict[str, np.ndarray], robot: Robot) -> None:
+    """Hand the run's signals to the recorder, one batched call per signal."""
+    t = ts["t"]
+    if len(t) == 0:
+        return
+    recorder.series("zmp/measured", t, ts["zmp_measured"], names=["x", "y"])
+    recorder.series("zmp/reference", t, ts["zmp_ref"], names=["x", "y"])
+    recorder.series("zmp/whole_body", t, ts["zmp_wbd"], names=["x", "y"])
+    recorder.series("zmp/margin", t, ts["zmp_margin"])
+    recorder.series("com/position", t, ts["cog"], names=["x", "y", "z"])
+    recorder.series("com/reference", t, ts["cog_ref"], names=["x", "y", "z"])
+    recorder.series("contact/force_total", t, ts["contact_force_total"], names=["x", "y", "z"])
+    recorder.series(
+        "contact/normal_force", t, ts["foot_force"][:, :, 2], names=list(robot.foot_names)
+    )
+    recorder.series("ctrl", t, ts["ctrl"], names=list(robot.index.actuator_names))
+    recorder.series("base/height", t, ts["base_height"])
+    recorder.series("base/tilt_deg", t, ts["trunk_tilt"])
+    finite = np.all(np.isfinite(ts["zmp_measured"]), axis=1)
+    if finite.any():
+        zmp3 = np.column_stack([ts["zmp_measured"][finite], np.zeros(finite.sum())])
+        recorder.points_series("world/zmp", t[finite], zmp3)
+    recorder.points_series("world/com", t, ts["cog"])
