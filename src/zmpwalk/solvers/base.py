@@ -1,0 +1,151 @@
+"""What every solver shares: status, result, horizon schedule, parameters along the horizon.
+
+Every receding-horizon solver has the same public face::
+
+    u = solver.update(t, x)        # first input of the optimal input over [t, t + T(t)]
+    solver.status, solver.opt_error, solver.horizon_length, solver.iterations
+    solver.result()                # a frozen SolverResult of the last update
+
+``opt_error`` is the optimality residual of the last update, as the RMS over the horizon's
+stages of the stacked optimality conditions [H_u; C] (C/GMRES, RHGM), or the norm of the
+transversality error λ(t, T) − φ_x(x(t, T)) (seed eq. 2.6; backward sweep), so it does not grow
+with the number of divisions.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from zmpwalk.errors import SolverError
+
+__all__ = ["HorizonSchedule", "ParamsFn", "SolverResult", "SolverStatus", "horizon_at"]
+
+
+class SolverStatus(enum.IntEnum):
+    """Outcome of one solver update."""
+
+    OK = 0  # residual below the solver's tolerance
+    NOT_CONVERGED = 1  # finite, but the residual is above tolerance (iteration cap reached)
+    DIVERGED = 2  # non-finite values: the solution cannot be used
+    NOT_STARTED = 3  # no update yet
+
+
+@dataclass(frozen=True)
+class SolverResult:
+    """The outcome of one update.
+
+    Attributes:
+        t: Time of the update [s].
+        u: First input of the horizon, (nu,).
+        status: See :class:`SolverStatus`.
+        opt_error: Optimality residual (see the module docstring).
+        horizon: Horizon length T(t) [s].
+        iterations: Inner iterations used (GMRES, gradient steps or Newton steps).
+    """
+
+    t: float
+    u: np.ndarray
+    status: SolverStatus
+    opt_error: float
+    horizon: float
+    iterations: int
+
+
+_KIND_CODES = {"fixed": 0, "linear": 1, "exponential": 2}
+
+
+@dataclass(frozen=True)
+class HorizonSchedule:
+    """Horizon length T(t) over real time.
+
+    Attributes:
+        t_max: Final horizon length [s] (> 0).
+        growth: ``"linear"``: T = min(T_max, T0 + t) (the seed's T_{i+1} = T_i + dτ with
+            dτ = dt); ``"exponential"``: T = T_max (1 − e^{−αt}) (Ohtsuka 2004); ``"fixed"``:
+            T = T_max from the start.
+        rate: α [1/s] of the exponential growth; ignored otherwise.
+        t0: Time at which growth starts [s]: T(t0) = 0 for growing schedules.
+    """
+
+    t_max: float
+    growth: str = "linear"
+    rate: float = 1.0
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_max) and self.t_max > 0):
+            raise SolverError(f"horizon t_max must be a positive number, got {self.t_max!r}")
+        if self.growth not in _KIND_CODES:
+            raise SolverError(
+                f"horizon growth {self.growth!r}: expected one of {list(_KIND_CODES)}"
+            )
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise SolverError(f"horizon rate must be a positive number, got {self.rate!r}")
+
+    @property
+    def code(self) -> int:
+        return _KIND_CODES[self.growth]
+
+    def __call__(self, t: float) -> float:
+        return horizon_at(self.code, self.t_max, self.rate, self.t0, t)
+
+    def derivative(self, t: float) -> float:
+        return horizon_rate_at(self.code, self.t_max, self.rate, self.t0, t)
+
+
+@numba.njit(cache=True)
+def horizon_at(code: int, t_max: float, rate: float, t0: float, t: float) -> float:
+    s = max(t - t0, 0.0)
+    if code == 0:
+        return t_max
+    if code == 1:
+        return min(t_max, s)
+    return t_max * (1.0 - math.exp(-rate * s))
+
+
+@numba.njit(cache=True)
+def horizon_rate_at(code: int, t_max: float, rate: float, t0: float, t: float) -> float:
+    s = t - t0
+    if code == 0 or s < 0.0:
+        return 0.0
+    if code == 1:
+        return 1.0 if s < t_max else 0.0
+    return t_max * rate * math.exp(-rate * s)
+
+
+# A stage-parameter provider: absolute times (N+1,) -> parameters (N+1, np).
+ParamsFn = Callable[[np.ndarray], np.ndarray]
+
+
+class ParameterTrack:
+    """Stage parameters along the horizon: constant, or from a provider of absolute times."""
+
+    def __init__(self, np_: int, default: np.ndarray, provider: ParamsFn | None, n_nodes: int):
+        self.provider = provider
+        self.np = np_
+        self.constant = np.tile(np.asarray(default, dtype=float), (n_nodes, 1))  # (N+1, np)
+
+    def at(self, t: float, horizon: float, n_div: int) -> np.ndarray:
+        """Parameters at the nodes t + i T/N, i = 0..N, (N+1, np)."""
+        if self.provider is None:
+            return self.constant[: n_div + 1]
+        times = t + np.linspace(0.0, horizon, n_div + 1)
+        params = np.ascontiguousarray(self.provider(times), dtype=float)
+        if params.shape != (n_div + 1, self.np):
+            raise SolverError(
+                f"parameter provider returned shape {params.shape}, expected {(n_div + 1, self.np)}"
+            )
+        return params
+
+
+def check_state(x, nx: int) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (nx,):
+        raise SolverError(f"state has shape {x.shape}, expected ({nx},)")
+    return x

@@ -1,0 +1,345 @@
+"""C/GMRES: continuation with forward-difference GMRES (Ohtsuka 2004).
+
+The horizon [t, t + T(t)] is split into N stages of length Δτ = T/N. With the input sequence
+and the constraint multipliers stacked as U = [u_0, ρ_0, …, u_{N−1}, ρ_{N−1}], the states follow
+forward Euler and the co-states their discrete adjoint,
+
+    x_{i+1} = x_i + f(x_i, u_i) Δτ,   λ_N = φ_x(x_N),   λ_i = λ_{i+1} + H_x(x_i, u_i, λ_{i+1}, ρ_i) Δτ,
+
+and the optimality conditions are F(U, x, t) = [H_u(x_i, u_i, λ_{i+1}, ρ_i); C(x_i, u_i)]_i = 0.
+Instead of solving F = 0 at every instant, the continuation method makes F decay,
+
+    dF/dt = −ζ F   ⇒   F_U U̇ = −ζ F − F_x ẋ − F_t,
+
+solved for U̇ by GMRES with forward-difference products F_U v ≈ (F(U + h v, x + h ẋ, t + h) −
+F(U, x + h ẋ, t + h)) / h, and U is integrated over one sampling period. GMRES sees only "apply
+the operator" and "the right-hand side". ``update(t, x)`` applies the first input of U(t) and
+reports ‖F(U(t), x(t), t)‖, both about the same instant, then advances U to t + dt. The first
+solution comes from the zero-horizon problem
+(Newton on [H_u; C] at λ = φ_x(x)), exact when T(t0) = 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from zmpwalk.errors import SolverError
+from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers.base import (
+    HorizonSchedule,
+    ParameterTrack,
+    ParamsFn,
+    SolverResult,
+    SolverStatus,
+    check_state,
+    horizon_at,
+)
+
+__all__ = ["CGMRES"]
+
+
+@numba.njit(cache=True)
+def _gmres_givens(hess, g, k, cs, sn):
+    """Apply the k previous Givens rotations to column k of the Hessenberg matrix, add one."""
+    for i in range(k):
+        a = cs[i] * hess[i, k] + sn[i] * hess[i + 1, k]
+        b = -sn[i] * hess[i, k] + cs[i] * hess[i + 1, k]
+        hess[i, k] = a
+        hess[i + 1, k] = b
+    r = math.hypot(hess[k, k], hess[k + 1, k])
+    if r == 0.0:
+        cs[k] = 1.0
+        sn[k] = 0.0
+    else:
+        cs[k] = hess[k, k] / r
+        sn[k] = hess[k + 1, k] / r
+    hess[k, k] = r
+    hess[k + 1, k] = 0.0
+    g[k + 1] = -sn[k] * g[k]
+    g[k] = cs[k] * g[k]
+
+
+def _build_kernels(ocp: CompiledOcp):
+    """numba kernels specialised to one problem (its generated functions are compile-time constants)."""
+    k = ocp.kernels
+    f, hx, hu, c, phix, huu, cu = k.f, k.hx, k.hu, k.c, k.phix, k.huu, k.cu
+    nx, nu, nc = ocp.nx, ocp.nu, ocp.nc
+    nb = nu + nc  # unknowns per stage
+
+    @numba.njit(cache=False)
+    def residual(U, x0, T, P, N, X, L, dx, out):
+        """F(U, x0, T) into out (N*nb,); X (N+1, nx) and L (N+1, nx) are work arrays."""
+        dtau = T / N
+        X[0, :] = x0
+        for i in range(N):
+            f(X[i], U[i * nb : i * nb + nu], P[i], dx)
+            for j in range(nx):
+                X[i + 1, j] = X[i, j] + dtau * dx[j]
+        phix(X[N], P[N], L[N])
+        for i in range(N - 1, -1, -1):
+            ui = U[i * nb : i * nb + nu]
+            rhoi = U[i * nb + nu : (i + 1) * nb]
+            hx(X[i], ui, L[i + 1], rhoi, P[i], dx)
+            for j in range(nx):
+                L[i, j] = L[i + 1, j] + dtau * dx[j]
+        for i in range(N):
+            ui = U[i * nb : i * nb + nu]
+            rhoi = U[i * nb + nu : (i + 1) * nb]
+            hu(X[i], ui, L[i + 1], rhoi, P[i], out[i * nb : i * nb + nu])
+            c(X[i], ui, P[i], out[i * nb + nu : (i + 1) * nb])
+
+    @numba.njit(cache=False)
+    def dot(a, b):
+        s = 0.0
+        for j in range(a.size):
+            s += a[j] * b[j]
+        return s
+
+    @numba.njit(cache=False)
+    def rms(v, N):
+        s = 0.0
+        for j in range(v.size):
+            s += v[j] * v[j]
+        return math.sqrt(s / N)
+
+    @numba.njit(cache=False)
+    def step(
+        U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P0, P1, N, X, L, dx, work, u_out
+    ):
+        """One continuation step from U(t): u_out ← first input of U(t), U̇ by FD-GMRES,
+        U ← U + U̇ dt. Returns (‖F(U(t), x, t)‖ as RMS over stages, GMRES iterations)."""
+        n = N * nb
+        F0, F1, Fw, b, Uh = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
+        V = work[5 : 5 + kmax + 1, :n]
+        T0 = horizon_at(hcode, tmax, hrate, ht0, t)
+        T1 = horizon_at(hcode, tmax, hrate, ht0, t + h)
+        # ẋ from the model at the current first input.
+        xdot = np.empty(nx)
+        f(x, U[:nu], P0[0], xdot)
+        x1 = x + h * xdot
+        residual(U, x, T0, P0, N, X, L, dx, F0)
+        residual(U, x1, T1, P1, N, X, L, dx, F1)
+        for j in range(n):
+            Uh[j] = U[j] + h * Udot[j]
+        residual(Uh, x1, T1, P1, N, X, L, dx, Fw)
+        # b − A(U̇_prev): GMRES solves for the correction to the previous U̇ (warm start).
+        for j in range(n):
+            b[j] = -zeta * F0[j] - (F1[j] - F0[j]) / h - (Fw[j] - F1[j]) / h
+        beta = math.sqrt(dot(b, b))
+        iters = 0
+        if beta > 0.0:
+            hess = np.zeros((kmax + 1, kmax))
+            g = np.zeros(kmax + 1)
+            cs = np.zeros(kmax)
+            sn = np.zeros(kmax)
+            g[0] = beta
+            for j in range(n):
+                V[0, j] = b[j] / beta
+            for kk in range(kmax):
+                for j in range(n):
+                    Uh[j] = U[j] + h * V[kk, j]
+                residual(Uh, x1, T1, P1, N, X, L, dx, Fw)
+                w = V[kk + 1]
+                for j in range(n):
+                    w[j] = (Fw[j] - F1[j]) / h
+                for i in range(kk + 1):  # modified Gram–Schmidt
+                    hij = dot(w, V[i])
+                    hess[i, kk] = hij
+                    for j in range(n):
+                        w[j] -= hij * V[i, j]
+                hnorm = math.sqrt(dot(w, w))
+                hess[kk + 1, kk] = hnorm
+                if hnorm > 0.0:
+                    for j in range(n):
+                        w[j] /= hnorm
+                _gmres_givens(hess, g, kk, cs, sn)
+                iters = kk + 1
+                if hnorm == 0.0 or abs(g[kk + 1]) < 1e-14 * beta:
+                    break
+            y = np.zeros(iters)
+            for i in range(iters - 1, -1, -1):
+                s = g[i]
+                for m in range(i + 1, iters):
+                    s -= hess[i, m] * y[m]
+                y[i] = s / hess[i, i] if hess[i, i] != 0.0 else 0.0
+            for i in range(iters):
+                for j in range(n):
+                    Udot[j] += y[i] * V[i, j]
+        err = rms(F0, N)
+        for j in range(nu):
+            u_out[j] = U[j]
+        for j in range(n):
+            U[j] += dt * Udot[j]
+        return err, iters
+
+    @numba.njit(cache=False)
+    def zero_horizon(x, p, z, tol, max_iter):
+        """Newton on [H_u(x, u, φ_x(x), ρ); C(x, u)] = 0 for z = [u, ρ]. Returns (‖res‖, iters)."""
+        lmd = np.empty(nx)
+        phix(x, p, lmd)
+        res = np.empty(nb)
+        jac = np.zeros((nb, nb))
+        hblock = np.empty((nu, nu))
+        cblock = np.empty((nc, nu))
+        err = math.inf
+        for it in range(max_iter):
+            u = z[:nu]
+            rho = z[nu:]
+            hu(x, u, lmd, rho, p, res[:nu])
+            c(x, u, p, res[nu:])
+            err = math.sqrt(np.dot(res, res))
+            if err < tol:
+                return err, it
+            huu(x, u, lmd, rho, p, hblock)
+            cu(x, u, p, cblock)
+            jac[:nu, :nu] = hblock
+            jac[:nu, nu:] = cblock.T
+            jac[nu:, :nu] = cblock
+            jac[nu:, nu:] = 0.0
+            z -= np.linalg.solve(jac, res)
+        return err, max_iter
+
+    return residual, step, zero_horizon
+
+
+class CGMRES:
+    """C/GMRES receding-horizon solver (see the module docstring).
+
+    Args:
+        ocp: The compiled problem.
+        horizon: Horizon schedule T(t).
+        n_div: Number of horizon stages N (default 10; cost and accuracy grow with N).
+        dt: Sampling period [s]: U is integrated over this interval per update.
+        zeta: Stabilisation ζ [1/s] of dF/dt = −ζF (default 1/dt; stable for ζ·dt ≤ ~1).
+        gmres_iterations: Krylov dimension k_max per update (default 5).
+        h: Forward-difference step (default 1e-8; too small loses digits, too large biases).
+        params: Provider of stage parameters at absolute times (None: the model's defaults).
+        tol: Residual below which the status is OK (default 1e-2).
+    """
+
+    name = "cgmres"
+
+    def __init__(
+        self,
+        ocp: CompiledOcp,
+        horizon: HorizonSchedule,
+        *,
+        n_div: int = 10,
+        dt: float,
+        zeta: float | None = None,
+        gmres_iterations: int = 5,
+        h: float = 1e-8,
+        params: ParamsFn | None = None,
+        tol: float = 1e-2,
+    ):
+        if n_div < 1 or gmres_iterations < 1:
+            raise SolverError("n_div and gmres_iterations must be ≥ 1")
+        if not dt > 0:
+            raise SolverError(f"dt must be positive, got {dt}")
+        self.ocp = ocp
+        self.horizon = horizon
+        self.n_div = int(n_div)
+        self.dt = float(dt)
+        self.zeta = float(1.0 / dt if zeta is None else zeta)
+        self.kmax = int(gmres_iterations)
+        self.h = float(h)
+        self.tol = float(tol)
+        key = ("cgmres",)
+        if key not in ocp._solver_cache:
+            ocp._solver_cache[key] = _build_kernels(ocp)
+        self._residual, self._step, self._zero_horizon = ocp._solver_cache[key]
+        nb = ocp.nu + ocp.nc
+        n = self.n_div * nb
+        self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
+        self.U = np.zeros(n)  # (N*(nu+nc),) inputs and multipliers per stage
+        self.Udot = np.zeros(n)
+        self._X = np.zeros((self.n_div + 1, ocp.nx))
+        self._L = np.zeros((self.n_div + 1, ocp.nx))
+        self._dx = np.zeros(ocp.nx)
+        self._work = np.zeros((5 + self.kmax + 1, n))
+        self._u = np.zeros(ocp.nu)  # first input of U(t) of the last update
+        self._initialised = False
+        self._t = math.nan
+        self.status = SolverStatus.NOT_STARTED
+        self.opt_error = math.nan
+        self.horizon_length = math.nan
+        self.iterations = 0
+
+    def reset(self) -> None:
+        """Forget the solution: the next update re-initialises from the zero horizon."""
+        self._initialised = False
+        self.Udot[:] = 0.0
+        self.status = SolverStatus.NOT_STARTED
+
+    def initialise(self, t: float, x) -> None:
+        """Zero-horizon solution, copied to every stage (exact when T(t) = 0)."""
+        x = check_state(x, self.ocp.nx)
+        nb = self.ocp.nu + self.ocp.nc
+        p = self._params.at(t, 0.0, 0)[0]
+        z = np.zeros(nb)
+        z[: self.ocp.nu] = self.U[: self.ocp.nu] if self._initialised else 0.0
+        err, _ = self._zero_horizon(x, p, z, 1e-12, 50)
+        if not math.isfinite(err):
+            raise SolverError(f"{self.ocp.name}: zero-horizon initialisation did not converge")
+        self.U[:] = np.tile(z, self.n_div)
+        self.Udot[:] = 0.0
+        self._initialised = True
+
+    def warm_start(self, U) -> None:
+        """Set the stacked inputs/multipliers, (N*(nu+nc),) or (N, nu+nc)."""
+        U = np.asarray(U, dtype=float).reshape(-1)
+        if U.shape != self.U.shape:
+            raise SolverError(f"warm start has {U.size} values, expected {self.U.size}")
+        self.U[:] = U
+        self._initialised = True
+
+    def update(self, t: float, x) -> np.ndarray:
+        """Advance the solution over one sampling period from (t, x); return the first input."""
+        x = check_state(x, self.ocp.nx)
+        if not self._initialised:
+            self.initialise(t, x)
+        hz = self.horizon
+        T0 = hz(t)
+        P0 = self._params.at(t, T0, self.n_div)
+        P1 = (
+            P0
+            if self._params.provider is None
+            else self._params.at(t + self.h, hz(t + self.h), self.n_div)
+        )
+        err, iters = self._step(
+            self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
+            hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, self.n_div,
+            self._X, self._L, self._dx, self._work, self._u,
+        )  # fmt: skip
+        self._t = t
+        self.horizon_length = T0
+        self.opt_error = err
+        self.iterations = iters
+        if not math.isfinite(err):
+            self.status = SolverStatus.DIVERGED
+        else:
+            self.status = SolverStatus.OK if err <= self.tol else SolverStatus.NOT_CONVERGED
+        return self._u.copy()
+
+    def predicted(self, t: float, x) -> tuple[np.ndarray, np.ndarray]:
+        """States (N+1, nx) and inputs (N, nu) predicted over the horizon by the current U."""
+        x = check_state(x, self.ocp.nx)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        out = np.zeros(self.U.size)
+        self._residual(self.U, x, T, P, self.n_div, self._X, self._L, self._dx, out)
+        nb = self.ocp.nu + self.ocp.nc
+        return self._X.copy(), self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
+
+    def result(self) -> SolverResult:
+        return SolverResult(
+            t=self._t,
+            u=self._u.copy(),
+            status=self.status,
+            opt_error=self.opt_error,
+            horizon=self.horizon_length,
+            iterations=self.iterations,
+        )

@@ -1,0 +1,340 @@
+"""Receding Horizon Gradient Method (seed §2.1), and the offline Fletcher–Reeves baseline.
+
+RHGM, the seed's algorithm (1)-(11) with dτ = dt fixed, so the grid gets longer, not coarser:
+
+1. t = 0: the trivial (zero-horizon) solution, u from H_u(x, u, φ_x(x)) = 0.
+2. T_{i+1} = min(T_i + dτ, T_max): N grows by one stage per update up to N_max = T_max/dτ.
+3. Rescale the input array (Fig. 2): with dτ = dt this is a shift by one sample (the applied
+   first input drops out), padded with the last value up to the new length.
+4.-6. States forward (Euler), co-states backward (discrete adjoint), gradient H_u per stage:
+   with J = φ(x_N) + Σ L(x_i, u_i) dτ, ∂J/∂u_i = H_u(x_i, u_i, λ_{i+1}) dτ exactly.
+7. Stop when the RMS of H_u over the stages is below ``tol``.
+8.-9. Descent u ← u − α H_u (the seed prints "+ α · gradient"; DESIGN.md §2). Step size
+   (unspecified in the seed): Armijo backtracking, J(u − α g) ≤ J(u) − 1e-4 α dτ ‖g‖²,
+   starting from twice the last accepted α and halving on failure; at most ``max_iterations``
+   (Table 1: 40) gradient steps per update.
+10.-11. Apply the first input; the plant moves to the next state.
+
+Equality constraints are not handled by RHGM (it is unconstrained gradient descent): a problem
+with C(x, u) = 0 is refused.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from zmpwalk.errors import SolverError
+from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers.base import ParameterTrack, ParamsFn, SolverResult, SolverStatus, check_state
+
+__all__ = ["RHGM", "GradientResult", "fletcher_reeves"]
+
+
+def _build_kernels(ocp: CompiledOcp, substeps: int):
+    k = ocp.kernels
+    f, hx, hu, phix, huu = k.f, k.hx, k.hu, k.phix, k.huu
+    stage_cost, terminal_cost = k.stage_cost, k.terminal_cost
+    nx, nu = ocp.nx, ocp.nu
+    M = substeps  # Euler sub-steps per input sample (1 for RHGM)
+
+    @numba.njit(cache=False)
+    def cost(U, x0, dtau, P, N):
+        """J = φ(x_NM) + Σ L dτ/M over N held inputs with M Euler sub-steps each."""
+        x = x0.copy()
+        dx = np.empty(nx)
+        h = dtau / M
+        J = 0.0
+        for i in range(N):
+            for _ in range(M):
+                J += h * stage_cost(x, U[i], P[i])
+                f(x, U[i], P[i], dx)
+                x += h * dx
+        return J + terminal_cost(x, P[N])
+
+    @numba.njit(cache=False)
+    def gradient(U, x0, dtau, P, N, G):
+        """G[i] = Σ_substeps H_u / M (so ∂J/∂u_i = G[i] dτ). Returns J."""
+        h = dtau / M
+        X = np.empty((N * M + 1, nx))
+        X[0] = x0
+        dx = np.empty(nx)
+        J = 0.0
+        for i in range(N):
+            for m in range(M):
+                s = i * M + m
+                J += h * stage_cost(X[s], U[i], P[i])
+                f(X[s], U[i], P[i], dx)
+                X[s + 1] = X[s] + h * dx
+        J += terminal_cost(X[N * M], P[N])
+        lmd = np.empty(nx)
+        phix(X[N * M], P[N], lmd)
+        rho = np.empty(0)
+        g = np.empty(nu)
+        for i in range(N - 1, -1, -1):
+            G[i] = 0.0
+            for m in range(M - 1, -1, -1):
+                s = i * M + m
+                hu(X[s], U[i], lmd, rho, P[i], g)
+                G[i] += g / M
+                hx(X[s], U[i], lmd, rho, P[i], dx)
+                lmd = lmd + h * dx
+        return J
+
+    @numba.njit(cache=False)
+    def trivial(x, p, u):
+        """Newton on H_u(x, u, φ_x(x)) = 0 (zero horizon)."""
+        lmd = np.empty(nx)
+        phix(x, p, lmd)
+        rho = np.empty(0)
+        g = np.empty(nu)
+        Huu = np.empty((nu, nu))
+        for _ in range(30):
+            hu(x, u, lmd, rho, p, g)
+            if math.sqrt(np.sum(g * g)) < 1e-12:
+                break
+            huu(x, u, lmd, rho, p, Huu)
+            u -= np.linalg.solve(Huu, g)
+
+    @numba.njit(cache=False)
+    def descend(U, x0, dtau, P, N, alpha, max_iter, tol):
+        """Gradient descent with Armijo backtracking. Returns (RMS H_u, iterations, α)."""
+        G = np.empty((N, nu))
+        Utrial = np.empty((N, nu))
+        J = gradient(U, x0, dtau, P, N, G)
+        gn2 = np.sum(G * G)
+        err = math.sqrt(gn2 / N)
+        it = 0
+        while it < max_iter and err > tol:
+            a = min(2.0 * alpha, 1e6)
+            accepted = False
+            for _ in range(40):
+                Utrial[:] = U - a * G
+                Jt = cost(Utrial, x0, dtau, P, N)
+                if Jt <= J - 1e-4 * a * dtau * gn2:
+                    accepted = True
+                    break
+                a *= 0.5
+            if not accepted:
+                break
+            U[:, :] = Utrial
+            alpha = a
+            it += 1
+            J = gradient(U, x0, dtau, P, N, G)
+            gn2 = np.sum(G * G)
+            err = math.sqrt(gn2 / N)
+        return err, it, alpha
+
+    return cost, gradient, trivial, descend
+
+
+def _kernels(ocp: CompiledOcp, substeps: int):
+    key = ("gradient", substeps)
+    if key not in ocp._solver_cache:
+        ocp._solver_cache[key] = _build_kernels(ocp, substeps)
+    return ocp._solver_cache[key]
+
+
+class RHGM:
+    """Receding Horizon Gradient Method (see the module docstring).
+
+    Args:
+        ocp: The compiled, unconstrained problem.
+        t_max: Maximum horizon T_max [s].
+        dt: Sampling period [s], equal to the horizon step dτ.
+        max_iterations: Gradient steps per update (Table 1: 40).
+        tol: RMS of H_u below which an update stops early and reports OK (default 1e-3).
+        params: Provider of stage parameters at absolute times (None: the model's defaults).
+    """
+
+    name = "rhgm"
+
+    def __init__(
+        self,
+        ocp: CompiledOcp,
+        *,
+        t_max: float,
+        dt: float,
+        max_iterations: int = 40,
+        tol: float = 1e-3,
+        params: ParamsFn | None = None,
+    ):
+        if ocp.nc:
+            raise SolverError(
+                f"{ocp.name}: RHGM handles unconstrained problems only (nc = {ocp.nc})"
+            )
+        if not (dt > 0 and t_max >= dt):
+            raise SolverError(f"RHGM needs 0 < dt ≤ t_max, got dt={dt}, t_max={t_max}")
+        self.ocp = ocp
+        self.dt = float(dt)
+        self.n_max = round(t_max / dt)
+        self.max_iterations = int(max_iterations)
+        self.tol = float(tol)
+        _, _, self._trivial, self._descend = _kernels(ocp, 1)
+        self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_max + 1)
+        self.U = np.zeros((self.n_max, ocp.nu))  # (N_max, nu); the first N are in use
+        self.n = 0
+        self._alpha = 0.5
+        self._t = math.nan
+        self.status = SolverStatus.NOT_STARTED
+        self.opt_error = math.nan
+        self.horizon_length = 0.0
+        self.iterations = 0
+
+    def reset(self) -> None:
+        self.n = 0
+        self.status = SolverStatus.NOT_STARTED
+
+    def update(self, t: float, x) -> np.ndarray:
+        x = check_state(x, self.ocp.nx)
+        n_old = self.n
+        n_new = min(self.n_max, n_old + 1)
+        if n_old == 0:  # step (1): the trivial solution fills the first stage
+            u0 = np.zeros(self.ocp.nu)
+            self._trivial(x, self._params.at(t, 0.0, 0)[0], u0)
+            self.U[:n_new] = u0
+        else:  # step (3): shift by one sample, pad with the last value
+            self.U[: n_old - 1] = self.U[1:n_old]
+            self.U[n_old - 1 : n_new] = self.U[max(n_old - 2, 0)]
+        self.n = n_new
+        T = n_new * self.dt
+        P = self._params.at(t, T, n_new)
+        err, iters, self._alpha = self._descend(
+            self.U[:n_new], x, self.dt, P, n_new, self._alpha, self.max_iterations, self.tol
+        )
+        self._t = t
+        self.horizon_length = T
+        self.opt_error = err
+        self.iterations = iters
+        if not math.isfinite(err):
+            self.status = SolverStatus.DIVERGED
+        else:
+            self.status = (
+                SolverStatus.OK if err <= max(self.tol, 1e-2) else SolverStatus.NOT_CONVERGED
+            )
+        return self.U[0].copy()
+
+    def result(self) -> SolverResult:
+        return SolverResult(
+            t=self._t,
+            u=self.U[0].copy(),
+            status=self.status,
+            opt_error=self.opt_error,
+            horizon=self.horizon_length,
+            iterations=self.iterations,
+        )
+
+
+class GradientResult:
+    """Result of the offline gradient method over the whole interval.
+
+    Attributes:
+        u: Held inputs, (N, nu), one per input interval of length ``dt``.
+        cost: Final cost of the discretised problem.
+        gradient_norm: RMS of H_u over the intervals at the end.
+        iterations: Conjugate-gradient iterations performed.
+        history: Cost after each iteration, (iterations + 1,).
+    """
+
+    def __init__(self, u, cost, gradient_norm, iterations, history, dt):
+        self.u = u
+        self.cost = cost
+        self.gradient_norm = gradient_norm
+        self.iterations = iterations
+        self.history = history
+        self.dt = dt
+
+    def input_at(self, t: float) -> np.ndarray:
+        """The held input at time t (zero-order hold; the last one past the end)."""
+        i = min(max(int(math.floor(t / self.dt + 1e-9)), 0), len(self.u) - 1)
+        return self.u[i].copy()
+
+
+def fletcher_reeves(
+    ocp: CompiledOcp,
+    x0,
+    *,
+    t_final: float,
+    dt: float,
+    iterations: int = 30,
+    substeps: int = 10,
+    params=None,
+) -> GradientResult:
+    """The conventional gradient method over the whole interval (the seed's baseline, Table 1).
+
+    Minimises J = φ(x(t_f)) + ∫ L dt over inputs held for ``dt`` (Table 1: 50 ms), states by
+    Euler with ``substeps`` sub-steps per interval, by Fletcher–Reeves conjugate gradients with
+    an exact line search (bracketing, then golden section to 1e-10 relative), restarting along
+    the steepest descent every N iterations or when the direction is not one of descent.
+
+    Args:
+        ocp: The compiled, unconstrained problem.
+        x0: Initial state, (nx,).
+        t_final: Interval length [s].
+        dt: Input hold interval [s].
+        iterations: Conjugate-gradient iterations (Table 1: 30).
+        substeps: Euler sub-steps per interval (accuracy of the state integration).
+        params: Stage parameters, (np,) (None: the model's defaults).
+    """
+    if ocp.nc:
+        raise SolverError(f"{ocp.name}: the gradient method handles unconstrained problems only")
+    x0 = check_state(x0, ocp.nx)
+    n = round(t_final / dt)
+    cost, gradient, trivial, _ = _kernels(ocp, int(substeps))
+    p = ocp.default_params if params is None else np.asarray(params, dtype=float)
+    P = np.tile(p, (n + 1, 1))
+    U = np.zeros((n, ocp.nu))
+    G = np.empty_like(U)
+    J = gradient(U, x0, dt, P, n, G)
+    history = [J]
+    d = -G
+    g2_old = float(np.sum(G * G))
+
+    def phi(a):
+        return cost(U + a * d, x0, dt, P, n)
+
+    for it in range(int(iterations)):
+        slope = float(np.sum(G * d))
+        if slope >= 0.0:  # not a descent direction: restart
+            d = -G
+            slope = -float(np.sum(G * G))
+        # Bracket a minimum along d, then golden-section search.
+        a0, a1 = 0.0, 1e-3 / max(math.sqrt(-slope), 1e-12)
+        j0, j1 = J, phi(a1)
+        while j1 < j0:
+            a0, j0 = a1, j1
+            a1 *= 2.0
+            j1 = phi(a1)
+        lo, hi = max(a0 / 2.0 if a0 > 0 else 0.0, 0.0), a1
+        golden = (math.sqrt(5.0) - 1.0) / 2.0
+        c1, c2 = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        f1, f2 = phi(c1), phi(c2)
+        while hi - lo > 1e-10 * max(hi, 1e-12):
+            if f1 < f2:
+                hi, c2, f2 = c2, c1, f1
+                c1 = hi - golden * (hi - lo)
+                f1 = phi(c1)
+            else:
+                lo, c1, f1 = c1, c2, f2
+                c2 = lo + golden * (hi - lo)
+                f2 = phi(c2)
+        a = 0.5 * (lo + hi)
+        if phi(a) >= J:
+            break
+        U = U + a * d
+        J = gradient(U, x0, dt, P, n, G)
+        history.append(J)
+        g2 = float(np.sum(G * G))
+        beta = g2 / g2_old if (it + 1) % n else 0.0
+        d = -G + beta * d
+        g2_old = g2
+    return GradientResult(
+        u=U,
+        cost=J,
+        gradient_norm=math.sqrt(float(np.sum(G * G)) / n),
+        iterations=len(history) - 1,
+        history=np.asarray(history),
+        dt=dt,
+    )
