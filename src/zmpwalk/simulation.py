@@ -163,11 +163,11 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
 
 
 def _warnings(data: mujoco.MjData) -> int:
-    return int(sum(w.number for w in data.warning))
+    return int(data.warning.number.sum())
 
 
 def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
-    now = np.array([w.number for w in data.warning])
+    now = np.array(data.warning.number)
     return [mujoco.mjtWarning(i).name for i in np.flatnonzero(now > before)]
 
 
@@ -309,14 +309,16 @@ def run_scenario(
                     else f"base {height:.3f} m above the ground (< half of {base_height0:.3f} m)"
                 )
                 break
-            before = np.array([w.number for w in data.warning])
+            before = np.array(data.warning.number)
             for _ in range(n_sub):
                 mujoco.mj_step(model, data)
-                if _warnings(data) != warnings0 or not np.all(np.isfinite(data.qacc)):
-                    status = RunStatus.DIVERGED
-                    names = _warning_names(data, before) or ["non-finite qacc"]
-                    reason = f"physics diverged after t = {t:.3f} s: {', '.join(names)}"
-                    break
+            # MuJoCo counts warnings (and resets the state on a bad acceleration): checking the
+            # counters once per tick catches every one of the tick's steps
+            if _warnings(data) != warnings0 or not np.all(np.isfinite(data.qacc)):
+                status = RunStatus.DIVERGED
+                names = _warning_names(data, before) or ["non-finite qacc"]
+                reason = f"physics diverged between t = {t:.3f} s and {t + period:.3f} s: "
+                reason += ", ".join(names)
             if status is RunStatus.DIVERGED:
                 break
     except KeyboardInterrupt:

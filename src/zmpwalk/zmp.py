@@ -127,6 +127,13 @@ class ZmpMeasurement:
         return np.array([f.in_contact for f in self.feet], dtype=bool)
 
 
+def _cross(a: NDArray, b: NDArray) -> NDArray:
+    """Cross product of two 3-vectors (np.cross costs ~15 µs per call in the loop)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def ground_plane(model: mujoco.MjModel, data: mujoco.MjData, floor_geom: int) -> GroundPlane:
     """The floor plane's point and upward normal (the z axis of the plane geom)."""
     rot = data.geom_xmat[floor_geom].reshape(3, 3)
@@ -152,7 +159,7 @@ def zmp_on_plane(
     fn = float(n @ f)
     if fn == 0.0 or not np.isfinite(fn):
         return np.full(3, np.nan)
-    return p0 + np.cross(n, m) / fn
+    return p0 + _cross(n, m) / fn
 
 
 def cop_flat(points: ArrayLike, normal_forces: ArrayLike) -> NDArray[np.float64]:
@@ -227,7 +234,7 @@ def measure(
         else:
             continue
         f, tau = contact_wrench_on_robot(model, data, i, first)
-        m = np.cross(c.pos - plane.point, f) + tau
+        m = _cross(c.pos - plane.point, f) + tau
         total_f += f
         total_m += m
         foot = idx.foot_of_body[model.geom_bodyid[robot_geom]]
@@ -312,5 +319,5 @@ def zmp_from_dynamics(
     force = mass * (np.asarray(com_acc, dtype=float) - np.asarray(gravity, dtype=float))
     force = force - np.asarray(external_force, dtype=float)
     m_c = np.asarray(angmom_rate, dtype=float) - np.asarray(external_moment, dtype=float)
-    m_0 = m_c + np.cross(c - plane.point, force)
+    m_0 = m_c + _cross(c - plane.point, force)
     return zmp_on_plane(force, m_0, plane.point, plane.normal)
