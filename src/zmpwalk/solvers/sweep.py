@@ -117,12 +117,15 @@ def _build_kernels(ocp: CompiledOcp):
         rhs[nu:, :nx] = Cx
         rhs[:nu, nx:] = Fu.T
         E = -np.linalg.solve(K, rhs)
-        Eux, Eul = E[:nu, :nx], E[:nu, nx:]
-        Erx, Erl = E[nu:, :nx], E[nu:, nx:]
+        Eux = np.ascontiguousarray(E[:nu, :nx])
+        Eul = np.ascontiguousarray(E[:nu, nx:])
+        Erx = np.ascontiguousarray(E[nu:, :nx])
+        Erl = np.ascontiguousarray(E[nu:, nx:])
+        CxT = np.ascontiguousarray(Cx.T)
         A[:, :] = Fx + Fu @ Eux
         B[:, :] = Fu @ Eul
-        C[:, :] = -(Hxx + Hxu @ Eux + Cx.T @ Erx)
-        D[:, :] = -(Fx.T + Hxu @ Eul + Cx.T @ Erl)
+        C[:, :] = -(Hxx + Hxu @ Eux + CxT @ Erx)
+        D[:, :] = -(np.ascontiguousarray(Fx.T) + Hxu @ Eul + CxT @ Erl)
 
     @numba.njit(cache=False)
     def step(lmd, z0, x, t, dt, zeta, hcode, tmax, hrate, ht0, P, N, u_out):

@@ -1,0 +1,430 @@
+"""Model-only reproductions of the seed's examples (``zmpwalk reproduce CASE``).
+
+Each case runs every receding-horizon method in closed loop on the continuous system, integrated
+by RK4 (sub-steps ≤ 1 ms) under a zero-order hold of each input, and writes the run directory of
+DESIGN.md §5: ``summary.json``, ``timeseries.npz`` (``<method>/{t,x,u,horizon,opt_error,
+solver_time}``, one row per update, states and inputs in the seed's order), ``recording.rrd`` and
+a PNG figure in the manner of the seed's Fig. 3 / Fig. 5.
+
+Row k of a method describes the instant t[k]: the state there, the input the method computed
+from it (applied over [t[k], t[k+1])), its horizon, residual and update time. The last row is
+an update at the final time whose input is not applied.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from zmpwalk.ocp import CompiledOcp, compile_ocp
+from zmpwalk.recording import NullRecorder, Recorder
+from zmpwalk.rundir import write_reproduction_dir
+from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
+from zmpwalk.solvers.rhgm import RHGM, fletcher_reeves
+from zmpwalk.solvers.sweep import BackwardSweep
+
+__all__ = ["CASES", "MethodRun", "closed_loop", "rk4_hold", "run_case"]
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """One method's closed-loop run; arrays have one row per update."""
+
+    method: str
+    t: np.ndarray  # (K,)
+    x: np.ndarray  # (K, nx)
+    u: np.ndarray  # (K, nu)
+    horizon: np.ndarray  # (K,)
+    opt_error: np.ndarray  # (K,)
+    solver_time: np.ndarray  # (K,) [s per update]
+    diverged_at: float | None = None  # time of the first non-finite state or solution
+
+
+def rk4_hold(ocp: CompiledOcp, x, u, dt: float, max_substep: float = 1e-3, p=None) -> np.ndarray:
+    """Integrate ẋ = f(x, u) over dt with u held, by RK4 with sub-steps ≤ ``max_substep``."""
+    n = max(1, math.ceil(dt / max_substep - 1e-9))
+    h = dt / n
+    x = np.asarray(x, dtype=float)
+    for _ in range(n):
+        k1 = ocp.dynamics(x, u, p)
+        k2 = ocp.dynamics(x + 0.5 * h * k1, u, p)
+        k3 = ocp.dynamics(x + 0.5 * h * k2, u, p)
+        k4 = ocp.dynamics(x + h * k3, u, p)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def closed_loop(
+    ocp: CompiledOcp,
+    solver,
+    x0,
+    *,
+    dt: float,
+    t_final: float,
+    plant_params=None,
+    progress: Callable[[float], None] | None = None,
+) -> MethodRun:
+    """Run ``solver.update`` every ``dt`` on the RK4 plant from x0 over [0, t_final]."""
+    n = round(t_final / dt)
+    k_rows = n + 1
+    t = np.arange(k_rows) * dt
+    x = np.full((k_rows, ocp.nx), np.nan)
+    u = np.full((k_rows, ocp.nu), np.nan)
+    horizon = np.full(k_rows, np.nan)
+    err = np.full(k_rows, np.nan)
+    cost_time = np.full(k_rows, np.nan)
+    x[0] = x0
+    diverged_at = None
+    for k in range(k_rows):
+        start = time.perf_counter()
+        uk = solver.update(t[k], x[k])
+        cost_time[k] = time.perf_counter() - start
+        u[k], horizon[k], err[k] = uk, solver.horizon_length, solver.opt_error
+        if solver.status == SolverStatus.DIVERGED or not np.all(np.isfinite(uk)):
+            diverged_at = float(t[k])
+            break
+        if k + 1 < k_rows:
+            x[k + 1] = rk4_hold(ocp, x[k], uk, dt, p=plant_params)
+            if not np.all(np.isfinite(x[k + 1])) or np.abs(x[k + 1]).max() > 1e6:
+                diverged_at = float(t[k + 1])
+                break
+        if progress is not None and k % 50 == 0:
+            progress(t[k])
+    return MethodRun(solver.name, t, x, u, horizon, err, cost_time, diverged_at)
+
+
+def _trapezoid_cost(ocp: CompiledOcp, run: MethodRun, p=None) -> float:
+    """Closed-loop cost: trapezoid of L over the logged samples plus φ at the last state."""
+    if run.diverged_at is not None:
+        return math.inf
+    running = np.array([ocp.stage_cost(xk, uk, p) for xk, uk in zip(run.x, run.u, strict=True)])
+    return float(np.trapezoid(running, run.t) + ocp.terminal_cost(run.x[-1], p))
+
+
+def _method_summary(ocp: CompiledOcp, run: MethodRun, settings: Mapping, after: float, p=None):
+    late = run.t >= after
+    err = run.opt_error[late & np.isfinite(run.opt_error)]
+    times = run.solver_time[np.isfinite(run.solver_time)]
+    return {
+        "closed_loop_cost": _trapezoid_cost(ocp, run, p),
+        "residual_kind": (
+            "transversality error |λ(t,T) − φ_x(x(t,T))| (eq. 2.6)"
+            if run.method == "sweep"
+            else "RMS of [H_u; C] over the horizon stages"
+        ),
+        f"max_residual_after_{after:g}s": float(err.max()) if err.size else None,
+        "final_residual": float(run.opt_error[np.isfinite(run.opt_error)][-1])
+        if np.isfinite(run.opt_error).any()
+        else None,
+        "final_state": [float(v) for v in run.x[-1]],
+        "diverged_at": run.diverged_at,
+        "solver_time_median": float(np.median(times)) if times.size else None,
+        "solver_time_p99": float(np.percentile(times, 99)) if times.size else None,
+        "settings": dict(settings),
+    }
+
+
+def _timeseries(runs: list[MethodRun]) -> dict[str, np.ndarray]:
+    out = {}
+    for run in runs:
+        for key in ("t", "x", "u", "horizon", "opt_error", "solver_time"):
+            out[f"{run.method}/{key}"] = getattr(run, key)
+    return out
+
+
+def _record(recorder: Recorder, ocp: CompiledOcp, runs: list[MethodRun], case: str) -> None:
+    names_x = list(ocp.definition.state_names)
+    names_u = list(ocp.definition.input_names)
+    for run in runs:
+        ok = np.isfinite(run.x).all(axis=1) & np.isfinite(run.u).all(axis=1)
+        t = run.t[ok]
+        if not t.size:
+            continue
+        recorder.series(f"{case}/{run.method}/state", t, run.x[ok], names=names_x)
+        recorder.series(f"{case}/{run.method}/input", t, run.u[ok], names=names_u)
+        recorder.series(f"{case}/{run.method}/opt_error", t, np.nan_to_num(run.opt_error[ok]))
+        recorder.series(f"{case}/{run.method}/horizon", t, np.nan_to_num(run.horizon[ok]))
+
+
+def _figure(path: Path, ocp: CompiledOcp, runs: list[MethodRun], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = ocp.definition
+    panels = [*(("x", i, n) for i, n in enumerate(d.state_names))]
+    panels += [*(("u", i, n) for i, n in enumerate(d.input_names))]
+    panels += [("opt_error", 0, "residual / transversality error")]
+    cols = 3
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.6 * rows), squeeze=False)
+    styles = {"gradient": "--", "rhgm": "-", "cgmres": "-", "sweep": "-."}
+    for ax, (key, i, label) in zip(axes.flat, panels, strict=False):
+        for run in runs:
+            data = getattr(run, key)
+            y = data[:, i] if data.ndim == 2 else data
+            ax.plot(run.t, y, styles.get(run.method, "-"), label=run.method, lw=1.3)
+        if key == "opt_error":
+            ax.set_yscale("log")
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("t [s]", fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- vdp
+
+
+VDP_SETTINGS = {
+    "t_final": 5.0,  # Table 1: simulation time
+    "dt": 0.01,  # Table 1: RHGM dt (also used by C/GMRES and the sweep)
+    "t_max": 0.5,  # Table 1: maximum terminal time, reached by T_{i+1} = T_i + dt
+    "x0": (0.0, 2.0),
+    "rhgm_iterations": 40,  # Table 1
+    "cgmres_divisions": 10,  # issue: 10 divisions, 5 GMRES iterations
+    "cgmres_gmres_iterations": 5,
+    "sweep_divisions": 50,  # same grid as RHGM at T_max
+    "gradient_dt": 0.05,  # Table 1: gradient method dt
+    "gradient_iterations": 30,  # Table 1
+    "gradient_substeps": 10,  # Euler sub-steps per held input (5 ms)
+}
+
+
+def vdp_solvers(ocp: CompiledOcp, s: Mapping = VDP_SETTINGS) -> list:
+    """The three receding-horizon solvers with the vdp settings."""
+    schedule = HorizonSchedule(s["t_max"], "linear")
+    return [
+        RHGM(ocp, t_max=s["t_max"], dt=s["dt"], max_iterations=s["rhgm_iterations"]),
+        CGMRES(
+            ocp,
+            schedule,
+            n_div=s["cgmres_divisions"],
+            dt=s["dt"],
+            gmres_iterations=s["cgmres_gmres_iterations"],
+        ),
+        BackwardSweep(ocp, schedule, n_div=s["sweep_divisions"], dt=s["dt"]),
+    ]
+
+
+def reproduce_vdp(out_dir: Path, recorder: Recorder) -> dict:
+    """Seed §2.1 example (eq. 2.3-2.5, Table 1): RHGM, C/GMRES, sweep and the gradient method."""
+    from zmpwalk.models.seed_examples import vdp
+
+    s = VDP_SETTINGS
+    ocp = compile_ocp(vdp())
+    runs = [
+        closed_loop(ocp, sol, s["x0"], dt=s["dt"], t_final=s["t_final"]) for sol in vdp_solvers(ocp)
+    ]
+    start = time.perf_counter()
+    grad = fletcher_reeves(
+        ocp,
+        s["x0"],
+        t_final=s["t_final"],
+        dt=s["gradient_dt"],
+        iterations=s["gradient_iterations"],
+        substeps=s["gradient_substeps"],
+    )
+    grad_time = time.perf_counter() - start
+    n = len(grad.u)
+    tg = np.arange(n + 1) * s["gradient_dt"]
+    xg = np.empty((n + 1, ocp.nx))
+    xg[0] = s["x0"]
+    for k in range(n):
+        xg[k + 1] = rk4_hold(ocp, xg[k], grad.u[k], s["gradient_dt"])
+    ug = np.vstack([grad.u, grad.u[-1:]])
+    solver_time = np.zeros(n + 1)
+    solver_time[0] = grad_time  # offline: the whole solve happens before t = 0
+    gradient_run = MethodRun(
+        "gradient",
+        tg,
+        xg,
+        ug,
+        s["t_final"] - tg,
+        np.full(n + 1, grad.gradient_norm),
+        solver_time,
+    )
+    runs.append(gradient_run)
+    methods = {
+        run.method: _method_summary(ocp, run, _settings_of(run.method, s), after=0.5)
+        for run in runs
+    }
+    g_cost = methods["gradient"]["closed_loop_cost"]
+    for m in methods.values():
+        m["cost_relative_to_gradient"] = m["closed_loop_cost"] / g_cost - 1.0
+    # The seed's "matched": RHGM's states against the gradient method's at its samples.
+    rhgm = runs[0]
+    match = float(np.abs(rhgm.x[:: round(s["gradient_dt"] / s["dt"])] - xg).max())
+    residual_ok = all(
+        (methods[m]["max_residual_after_0.5s"] or math.inf) < 1e-2
+        for m in ("rhgm", "cgmres", "sweep")
+    )
+    cost_ok = all(
+        abs(methods[m]["cost_relative_to_gradient"]) < 0.04 for m in ("rhgm", "cgmres", "sweep")
+    )
+    summary = {
+        "case": "vdp",
+        "passed": bool(residual_ok and cost_ok and match < 0.2),
+        "headline": (
+            f"closed-loop cost: gradient {g_cost:.4f}, "
+            + ", ".join(
+                f"{m} {methods[m]['closed_loop_cost']:.4f}" for m in ("rhgm", "cgmres", "sweep")
+            )
+            + f"; max |x_rhgm − x_gradient| = {match:.3f}"
+        ),
+        "rhgm_vs_gradient_max_state_difference": match,
+        "gradient_iterations": grad.iterations,
+        "methods": methods,
+    }
+    _write(out_dir, recorder, ocp, runs, "vdp", summary, "Seed Fig. 3: eq. 2.3 system, Table 1")
+    return summary
+
+
+def _settings_of(method: str, s: Mapping) -> dict:
+    return {
+        k: v
+        for k, v in s.items()
+        if not any(k.startswith(o) for o in ("rhgm", "cgmres", "sweep", "gradient"))
+        or k.startswith(method)
+    }
+
+
+def _write(out_dir, recorder, ocp, runs, case, summary, title) -> None:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _record(recorder, ocp, runs, case)
+    recorder.text(f"{case}/summary", summary["headline"])
+    _figure(out_dir / f"{case}.png", ocp, runs, title)
+    summary["figure"] = f"{case}.png"
+    write_reproduction_dir(out_dir, summary, _timeseries(runs))
+
+
+# ----------------------------------------------------------------------------- three-link
+
+
+THREE_LINK_SETTINGS = {
+    "t_final": 2.5,  # Table 2
+    "dt": 0.005,  # Table 2
+    "t_max": 0.5,  # Table 2, reached by T_{i+1} = T_i + dt
+    "x0": (-1.57, 0.0, 0.0, 0.0, 0.0, 0.0),  # Table 2: arm horizontal
+    "rhgm_iterations": 40,  # Table 2
+    "cgmres_divisions": 20,
+    "cgmres_gmres_iterations": 10,
+    "sweep_divisions": 50,
+}
+
+
+def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: float = 1.0) -> dict:
+    """Seed §2.1 A (eq. 2.7-2.8, Table 2); ``terminal_scale`` multiplies S_f (tuned: 50)."""
+    from zmpwalk.models.seed_examples import three_link
+
+    s = THREE_LINK_SETTINGS
+    ocp = compile_ocp(three_link())
+    p = ocp.default_params.copy()
+    p[6:12] *= terminal_scale
+
+    def provider(times, p=p):
+        return np.tile(p, (len(times), 1))
+
+    schedule = HorizonSchedule(s["t_max"], "linear")
+    solvers = [
+        RHGM(
+            ocp, t_max=s["t_max"], dt=s["dt"], max_iterations=s["rhgm_iterations"], params=provider
+        ),
+        CGMRES(
+            ocp,
+            schedule,
+            n_div=s["cgmres_divisions"],
+            dt=s["dt"],
+            gmres_iterations=s["cgmres_gmres_iterations"],
+            params=provider,
+        ),
+        BackwardSweep(ocp, schedule, n_div=s["sweep_divisions"], dt=s["dt"], params=provider),
+    ]
+    runs = [closed_loop(ocp, sol, s["x0"], dt=s["dt"], t_final=s["t_final"]) for sol in solvers]
+    methods = {
+        run.method: _method_summary(ocp, run, _settings_of(run.method, s), after=0.5, p=p)
+        for run in runs
+    }
+    for run in runs:
+        xf = run.x[-1]
+        methods[run.method]["reached_upright"] = bool(
+            run.diverged_at is None
+            and np.abs(xf[:3]).max() <= 0.02
+            and np.abs(xf[3:]).max() <= 0.05
+        )
+    case = "three-link" if terminal_scale == 1.0 else "three-link-tuned"
+    tuned = terminal_scale != 1.0
+    summary = {
+        "case": case,
+        "terminal_weight_scale": terminal_scale,
+        "deviation_from_table_2": f"S_f × {terminal_scale:g}" if tuned else "none",
+        # As printed, the seed's claim (the arm reaches the singular upright) is what is tested;
+        # the case passes when every method ran without diverging.
+        "passed": bool(
+            all(m["reached_upright"] for m in methods.values())
+            if tuned
+            else all(m["diverged_at"] is None for m in methods.values())
+        ),
+        "headline": "; ".join(
+            f"{m}: final θ = {np.round(methods[m]['final_state'][:3], 3).tolist()}, "
+            f"upright {'yes' if methods[m]['reached_upright'] else 'no'}"
+            for m in methods
+        ),
+        "methods": methods,
+    }
+    _write(
+        out_dir,
+        recorder,
+        ocp,
+        runs,
+        case,
+        summary,
+        f"Seed Fig. 5: 3-link arm, Table 2{' (S_f × %g)' % terminal_scale if tuned else ''}",
+    )
+    return summary
+
+
+# ----------------------------------------------------------------------------- registry
+
+
+CASES: Mapping[str, str] = {
+    "vdp": "seed §2.1, eq. 2.3-2.5, Table 1: RHGM, C/GMRES and sweep against the gradient method",
+    "three-link": "seed §2.1 A, Table 2 as printed: vertical 3-link arm from horizontal",
+    "three-link-tuned": "Table 2 with S_f × 50 (stated deviation): swing-up to the upright",
+}
+
+_RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
+    "vdp": reproduce_vdp,
+    "three-link": reproduce_three_link,
+    "three-link-tuned": lambda out, rec: reproduce_three_link(out, rec, terminal_scale=50.0),
+}
+
+
+def run_case(name: str, out_dir: Path, record: bool = True) -> dict:
+    """Run one reproduction and write its run directory. Returns the summary."""
+    from zmpwalk.errors import UsageError
+
+    if name not in _RUNNERS:
+        raise UsageError(f"unknown reproduction case {name!r}; expected one of {sorted(CASES)}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if record:
+        from zmpwalk.recording import RerunRecorder
+
+        recorder: Recorder = RerunRecorder(out_dir / "recording.rrd", recording_name=name)
+    else:
+        recorder = NullRecorder()
+    with recorder:
+        return _RUNNERS[name](out_dir, recorder)
