@@ -17,6 +17,11 @@ ground) or the physics diverges (status ``diverged``: a MuJoCo warning or a non-
 acceleration). Arrays are collected in memory and handed to the recorder in batched calls at
 the end.
 
+The posture controller (:mod:`zmpwalk.tracking`) runs gait kinds ``stand`` and ``sway``; it
+feeds back joint states only, so ``robot_variation.force_noise`` (noise on the *measured*
+contact forces a controller sees) has no effect yet, and the logged ``zmp_measured`` is always
+the noise-free measurement (so that a replay reproduces it).
+
 The whole-body-dynamics ZMP (``zmp_wbd``) uses no contact force: the CoM acceleration and the
 rate of the centroidal angular momentum are central differences, over the neighbouring ticks,
 of the logged CoM velocity and angular momentum about the CoM (``mj_subtreeVel``), then
@@ -349,6 +354,8 @@ def run_scenario(
     }
     if reason:
         extra["reason"] = reason
+        extra["stopped_at_tick"] = n_done - 1
+        extra["stopped_at_time"] = (n_done - 1) * period
     summary = make_summary(status, scenario, values, extra)
     _record(recorder, ts, robot)
     return RunResult(status=status, summary=summary, timeseries=ts, model=model)

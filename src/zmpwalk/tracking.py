@@ -291,10 +291,8 @@ class PostureController:
         self._scratch = (np.zeros((3, model.nv)), np.zeros((3, model.nv)))
         self._inertia, self._inertia_open = self._stance_inertia()
         self._kp, self._kd = self._torque_gains(control_period)
-        nu = model.nu
         self._low = idx.ctrl_low
         self._high = idx.ctrl_high
-        self._nu = nu
 
     def _stance_inertia(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(nu,) held-feet joint inertia I_c and (nu,) free inertia I_o at the stance [kg·m²].
