@@ -3,8 +3,8 @@
 Each control tick k (t_k = k · control_period):
 
 1. the disturbances active at t_k are written to ``xfrc_applied``;
-2. ``mj_forward`` at the state (q_k, v_k); the controller computes ctrl_k from it;
-3. ``mj_forward`` again with ctrl_k, and the row k is recorded from it: state, ctrl, applied
+2. the controller computes ctrl_k from the state (q_k, v_k), with its own model;
+3. ``mj_forward`` with ctrl_k, and the row k is recorded from it: state, ctrl, applied
    forces, the contact forces and measured ZMP of *this* state and ctrl (the same-instant
    convention of DESIGN.md §5: replaying qpos, qvel, ctrl, xfrc_applied of row k through
    ``mj_forward`` on ``model.mjb`` reproduces its ``zmp_measured``);
@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -208,7 +209,12 @@ def run_scenario(
     initial_state(robot, data, scenario.seed, scenario.initial_perturbation)
     # the controller's stance starts from the perturbed state: it keeps the feet where they
     # are (put flat) and the trunk upright, so its reference is consistent with the ground
-    controller = _controller(scenario, robot, data.qpos.copy())
+    # the controller's own model: the robot as designed (sole size and terrain are known to
+    # it), without the plant-only errors mass_scale, com_offset and friction
+    variation = scenario.robot_variation
+    known = SimpleNamespace(sole_length=variation.sole_length, sole_width=variation.sole_width)
+    nominal = load_robot(scenario.robot, known, scenario.terrain)
+    controller = _controller(scenario, nominal, data.qpos.copy())
     # start in that stance (the perturbed posture projected onto flat feet and an upright
     # trunk), so the start is consistent with the ground; the perturbation survives in the
     # foot placement, the heading and the posture's CoM
@@ -262,8 +268,7 @@ def run_scenario(
             for d, b in zip(scenario.disturbances, dist_bodies, strict=True):
                 if d.start <= t < d.start + d.duration:
                     data.xfrc_applied[b, :3] += d.force
-            mujoco.mj_forward(model, data)
-            out = controller.update(data, t)
+            out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             data.ctrl[:] = out.ctrl
             mujoco.mj_forward(model, data)
             meas = measure(robot, data, plane)

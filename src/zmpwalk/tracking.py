@@ -15,8 +15,8 @@ nonlinear layer, before the RHC planner provides references). It has two parts:
    those feet still (J_c q̈ + J̇_c q̇ = 0, least squares), then M q̈ + h − q_passive = Sᵀτ + J_cᵀλ,
    whose 6 base rows fix the foot wrenches λ (weighted minimum norm: foot moments cost more
    than forces, which centres each foot's CoP) and whose joint rows give τ_ff (gravity
-   compensation included). With no foot on the ground the free-floating inverse dynamics is
-   used. The PD gains are per joint (:class:`PostureGains`). Torques are clipped to the
+   compensation included), plus joint accelerations that damp the base's velocity error over
+   the held feet. With no foot on the ground the free-floating inverse dynamics is used. The PD gains are per joint (:class:`PostureGains`). Torques are clipped to the
    motors' ctrlrange and saturations are counted.
 
 Sway: s(t) = A sin(2π (t − t0) / T) for t ≥ t0 (start_delay), 0 before, its amplitude ramped
@@ -65,6 +65,11 @@ class PostureGains:
         omega_max: ω_max [rad/s], bound on the bandwidth of a free (unheld) link. Default 150,
             about a quarter of the 2 ms loop's Nyquist rate (1571 rad/s) with its delay.
         damping_limit: κ, bound on the explicit damping per control period (stable below ~1).
+        base_damping: d [1/s], damping of the floating base's velocity error through the
+            held-feet inverse dynamics (feedforward side, so it acts with the whole body's
+            inertia). The bounded ankle gains leave the trunk's sway over the feet lightly
+            damped (ζ ≈ 0.05); d = 5 damps it within ~0.5 s. d = 10 excites contact chatter
+            for some perturbed starts (biped, seed 1).
         moment_weight: Cost of a foot moment relative to a foot force in the feedforward's
             wrench distribution [1/m²]; default 1/0.02² keeps each foot's CoP near its centre.
     """
@@ -73,6 +78,7 @@ class PostureGains:
     damping_ratio: float = 1.0
     omega_max: float = 150.0
     damping_limit: float = 0.5
+    base_damping: float = 5.0
     moment_weight: float = 1.0 / 0.02**2
 
 
@@ -235,7 +241,8 @@ class PostureController:
     """Computed-torque posture controller: stand, or sway the CoM on all feet.
 
     Args:
-        robot: The robot (its model is the one simulated, or a copy with the same structure).
+        robot: The controller's robot model: the simulated one, or the nominal model the
+            controller believes in (same structure, plant-only errors left out).
         stance_qpos: (nq,) the standing posture the feet and trunk targets are taken from
             (e.g. the ``stand`` keyframe placed on the ground).
         sway: Lateral CoM sway profile (amplitude 0 holds the stance).
@@ -375,15 +382,22 @@ class PostureController:
         zmp = com[:2] - self.com_height / self.gravity * com_acc
         return PostureReference(qpos=qpos, qvel=qvel, qacc=qacc, com=com, zmp=zmp)
 
-    def update(self, data: mujoco.MjData, t: float) -> TrackingOutput:
-        """Motor commands at time t for the state in ``data``.
+    def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
+        """Motor commands at time t for the measured state.
 
-        ``data`` must have position and velocity quantities current for its qpos and qvel
-        (``mj_fwdPosition`` and ``mj_fwdVelocity``, or ``mj_forward``): the controller reads
-        the mass matrix, ``qfrc_bias``, ``qfrc_passive`` and the body poses.
+        Only ``state.qpos`` and ``state.qvel`` are read (the sensed joint and base state). The
+        dynamics (mass matrix, bias forces, Jacobians, which feet touch the ground) are the
+        controller's own, computed on its model: when the plant has errors the controller does
+        not know (``robot_variation.mass_scale``, ``com_offset``, ``friction``), its model is
+        the nominal one.
         """
         model = self.robot.model
         idx = self.robot.index
+        data = self._data
+        data.qpos[:] = state.qpos
+        data.qvel[:] = state.qvel
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
         ref = self.reference(t)
         nv = model.nv
         g = self.gains
@@ -410,6 +424,11 @@ class PostureController:
             tau = gen[dof]
         else:
             jc, jdv = self._contact_jacobian(data, held)  # (nc, nv), (nc,)
+            if g.base_damping > 0.0:
+                # damp the base's motion over the held feet: the joint accelerations that give
+                # the base −d (v_base − v_ref) with the feet still, through the inverse dynamics
+                extra = -g.base_damping * (data.qvel[base] - ref.qvel[base])
+                qacc[dof] += np.linalg.lstsq(jc[:, dof], -jc[:, base] @ extra, rcond=None)[0]
             rhs = -(jdv + jc[:, dof] @ qacc[dof])
             qacc[base] = np.linalg.lstsq(jc[:, base], rhs, rcond=None)[0]
             gen = mass @ qacc + data.qfrc_bias - passive  # (nv,) = Sᵀτ + J_cᵀλ
