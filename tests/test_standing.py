@@ -176,3 +176,19 @@ def test_timeseries_has_the_contract_keys_and_shapes(biped_stand):
     assert ts["support_polygon"].shape[0] == k and ts["support_polygon"].shape[2] == 2
     lows, highs = model.actuator_ctrlrange.T
     assert np.all(ts["ctrl"] >= lows) and np.all(ts["ctrl"] <= highs)  # after saturation
+
+
+@pytest.mark.parametrize(
+    ("name", "override"),
+    [
+        ("quadruped_stand", "robot_variation.mass_scale=1.3"),  # plant-only: controller unaware
+        ("biped_stand", "terrain.slope=3.0"),  # the general (tilted-plane) ZMP form
+    ],
+)
+def test_standing_holds_under_plant_error_and_on_a_slope(name, override):
+    result = run_scenario(load_scenario(name, overrides=["duration=2.0", override]))
+    assert result.status is RunStatus.OK
+    values = result.summary["metrics"]
+    assert values["max_weight_error"] < 0.01  # the plant's weight, not the nominal one
+    assert values["max_zmp_com_distance"] < 0.005  # static: CoP on the plane below the CoM
+    assert values["max_wbd_zmp_error"] < 0.005
