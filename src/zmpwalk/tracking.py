@@ -16,8 +16,12 @@ nonlinear layer, before the RHC planner provides references). It has two parts:
    whose 6 base rows fix the foot wrenches λ (weighted minimum norm: foot moments cost more
    than forces, which centres each foot's CoP) and whose joint rows give τ_ff (gravity
    compensation included), plus joint accelerations that damp the base's velocity error over
-   the held feet. With no foot on the ground the free-floating inverse dynamics is used. The PD gains are per joint (:class:`PostureGains`). Torques are clipped to the
-   motors' ctrlrange and saturations are counted.
+   the held feet. With no foot on the ground the free-floating inverse dynamics is used. The
+   PD gains are per joint (:class:`PostureGains`). Torques are clipped to the motors'
+   ctrlrange and saturations are counted.
+
+The controller reads only qpos and qvel of the plant; its dynamics come from its own model
+(the nominal one when the plant carries errors the controller must not know).
 
 Sway: s(t) = A sin(2π (t − t0) / T) for t ≥ t0 (start_delay), 0 before, its amplitude ramped
 in smoothly over the first period (see :class:`SwayProfile`); the ZMP reference is
