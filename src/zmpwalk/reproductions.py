@@ -391,7 +391,7 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         runs,
         case,
         summary,
-        f"Seed Fig. 5: 3-link arm, Table 2{' (S_f × %g)' % terminal_scale if tuned else ''}",
+        "Seed Fig. 5: 3-link arm, Table 2" + (f" (S_f × {terminal_scale:g})" if tuned else ""),
     )
     return summary
 

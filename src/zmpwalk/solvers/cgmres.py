@@ -4,7 +4,8 @@ The horizon [t, t + T(t)] is split into N stages of length Δτ = T/N. With the 
 and the constraint multipliers stacked as U = [u_0, ρ_0, …, u_{N−1}, ρ_{N−1}], the states follow
 forward Euler and the co-states their discrete adjoint,
 
-    x_{i+1} = x_i + f(x_i, u_i) Δτ,   λ_N = φ_x(x_N),   λ_i = λ_{i+1} + H_x(x_i, u_i, λ_{i+1}, ρ_i) Δτ,
+    x_{i+1} = x_i + f(x_i, u_i) Δτ,   λ_N = φ_x(x_N),
+    λ_i = λ_{i+1} + H_x(x_i, u_i, λ_{i+1}, ρ_i) Δτ,
 
 and the optimality conditions are F(U, x, t) = [H_u(x_i, u_i, λ_{i+1}, ρ_i); C(x_i, u_i)]_i = 0.
 Instead of solving F = 0 at every instant, the continuation method makes F decay,
@@ -62,8 +63,9 @@ def _gmres_givens(hess, g, k, cs, sn):
     g[k] = cs[k] * g[k]
 
 
-def _build_kernels(ocp: CompiledOcp):
-    """numba kernels specialised to one problem (its generated functions are compile-time constants)."""
+def _build_kernels(ocp: CompiledOcp, substeps: int):
+    """numba kernels specialised to one problem (its generated functions are constants)."""
+    M = substeps  # Euler sub-steps per stage, inputs held
     k = ocp.kernels
     f, hx, hu, c, phix, huu, cu = k.f, k.hx, k.hu, k.c, k.phix, k.huu, k.cu
     nx, nu, nc = ocp.nx, ocp.nu, ocp.nc
@@ -71,25 +73,35 @@ def _build_kernels(ocp: CompiledOcp):
 
     @numba.njit(cache=False)
     def residual(U, x0, T, P, N, X, L, dx, out):
-        """F(U, x0, T) into out (N*nb,); X (N+1, nx) and L (N+1, nx) are work arrays."""
-        dtau = T / N
+        """F(U, x0, T) into out (N*nb,); X, L (N*M+1, nx) are work arrays.
+
+        Each stage holds u_i over M Euler sub-steps; F_i = [mean over sub-steps of H_u; C].
+        """
+        h = T / (N * M)
         X[0, :] = x0
         for i in range(N):
-            f(X[i], U[i * nb : i * nb + nu], P[i], dx)
-            for j in range(nx):
-                X[i + 1, j] = X[i, j] + dtau * dx[j]
-        phix(X[N], P[N], L[N])
+            ui = U[i * nb : i * nb + nu]
+            for m in range(M):
+                s = i * M + m
+                f(X[s], ui, P[i], dx)
+                for j in range(nx):
+                    X[s + 1, j] = X[s, j] + h * dx[j]
+        phix(X[N * M], P[N], L[N * M])
+        g = np.empty(nu)
         for i in range(N - 1, -1, -1):
             ui = U[i * nb : i * nb + nu]
             rhoi = U[i * nb + nu : (i + 1) * nb]
-            hx(X[i], ui, L[i + 1], rhoi, P[i], dx)
-            for j in range(nx):
-                L[i, j] = L[i + 1, j] + dtau * dx[j]
-        for i in range(N):
-            ui = U[i * nb : i * nb + nu]
-            rhoi = U[i * nb + nu : (i + 1) * nb]
-            hu(X[i], ui, L[i + 1], rhoi, P[i], out[i * nb : i * nb + nu])
-            c(X[i], ui, P[i], out[i * nb + nu : (i + 1) * nb])
+            Fi = out[i * nb : i * nb + nu]
+            Fi[:] = 0.0
+            for m in range(M - 1, -1, -1):
+                s = i * M + m
+                hu(X[s], ui, L[s + 1], rhoi, P[i], g)
+                for j in range(nu):
+                    Fi[j] += g[j] / M
+                hx(X[s], ui, L[s + 1], rhoi, P[i], dx)
+                for j in range(nx):
+                    L[s, j] = L[s + 1, j] + h * dx[j]
+            c(X[i * M], ui, P[i], out[i * nb + nu : (i + 1) * nb])
 
     @numba.njit(cache=False)
     def dot(a, b):
@@ -106,14 +118,71 @@ def _build_kernels(ocp: CompiledOcp):
         return math.sqrt(s / N)
 
     @numba.njit(cache=False)
+    def fdgmres(U, x, T, P, N, Fbase, b, kmax, h, X, L, dx, work, delta):
+        """delta += v ≈ A⁻¹ (b − A delta) by GMRES(kmax) with A v = (F(U + h v) − Fbase) / h.
+
+        ``delta`` is the initial guess on entry (its product is taken into the right-hand
+        side). Returns the Krylov iterations used.
+        """
+        n = N * nb
+        Fw, r, Uh = work[2, :n], work[3, :n], work[4, :n]
+        V = work[5 : 5 + kmax + 1, :n]
+        for j in range(n):
+            Uh[j] = U[j] + h * delta[j]
+        residual(Uh, x, T, P, N, X, L, dx, Fw)
+        for j in range(n):
+            r[j] = b[j] - (Fw[j] - Fbase[j]) / h
+        beta = math.sqrt(dot(r, r))
+        if beta == 0.0:
+            return 0
+        hess = np.zeros((kmax + 1, kmax))
+        g = np.zeros(kmax + 1)
+        cs = np.zeros(kmax)
+        sn = np.zeros(kmax)
+        g[0] = beta
+        for j in range(n):
+            V[0, j] = r[j] / beta
+        iters = 0
+        for kk in range(kmax):
+            for j in range(n):
+                Uh[j] = U[j] + h * V[kk, j]
+            residual(Uh, x, T, P, N, X, L, dx, Fw)
+            w = V[kk + 1]
+            for j in range(n):
+                w[j] = (Fw[j] - Fbase[j]) / h
+            for i in range(kk + 1):  # modified Gram–Schmidt
+                hij = dot(w, V[i])
+                hess[i, kk] = hij
+                for j in range(n):
+                    w[j] -= hij * V[i, j]
+            hnorm = math.sqrt(dot(w, w))
+            hess[kk + 1, kk] = hnorm
+            if hnorm > 0.0:
+                for j in range(n):
+                    w[j] /= hnorm
+            _gmres_givens(hess, g, kk, cs, sn)
+            iters = kk + 1
+            if hnorm == 0.0 or abs(g[kk + 1]) < 1e-14 * beta:
+                break
+        y = np.zeros(iters)
+        for i in range(iters - 1, -1, -1):
+            acc = g[i]
+            for m in range(i + 1, iters):
+                acc -= hess[i, m] * y[m]
+            y[i] = acc / hess[i, i] if hess[i, i] != 0.0 else 0.0
+        for i in range(iters):
+            for j in range(n):
+                delta[j] += y[i] * V[i, j]
+        return iters
+
+    @numba.njit(cache=False)
     def step(
         U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P0, P1, N, X, L, dx, work, u_out
     ):
         """One continuation step from U(t): u_out ← first input of U(t), U̇ by FD-GMRES,
         U ← U + U̇ dt. Returns (‖F(U(t), x, t)‖ as RMS over stages, GMRES iterations)."""
         n = N * nb
-        F0, F1, Fw, b, Uh = work[0, :n], work[1, :n], work[2, :n], work[3, :n], work[4, :n]
-        V = work[5 : 5 + kmax + 1, :n]
+        F0, F1 = work[0, :n], work[1, :n]
         T0 = horizon_at(hcode, tmax, hrate, ht0, t)
         T1 = horizon_at(hcode, tmax, hrate, ht0, t + h)
         # ẋ from the model at the current first input.
@@ -122,58 +191,54 @@ def _build_kernels(ocp: CompiledOcp):
         x1 = x + h * xdot
         residual(U, x, T0, P0, N, X, L, dx, F0)
         residual(U, x1, T1, P1, N, X, L, dx, F1)
+        rhs = np.empty(n)
         for j in range(n):
-            Uh[j] = U[j] + h * Udot[j]
-        residual(Uh, x1, T1, P1, N, X, L, dx, Fw)
-        # b − A(U̇_prev): GMRES solves for the correction to the previous U̇ (warm start).
-        for j in range(n):
-            b[j] = -zeta * F0[j] - (F1[j] - F0[j]) / h - (Fw[j] - F1[j]) / h
-        beta = math.sqrt(dot(b, b))
-        iters = 0
-        if beta > 0.0:
-            hess = np.zeros((kmax + 1, kmax))
-            g = np.zeros(kmax + 1)
-            cs = np.zeros(kmax)
-            sn = np.zeros(kmax)
-            g[0] = beta
-            for j in range(n):
-                V[0, j] = b[j] / beta
-            for kk in range(kmax):
-                for j in range(n):
-                    Uh[j] = U[j] + h * V[kk, j]
-                residual(Uh, x1, T1, P1, N, X, L, dx, Fw)
-                w = V[kk + 1]
-                for j in range(n):
-                    w[j] = (Fw[j] - F1[j]) / h
-                for i in range(kk + 1):  # modified Gram–Schmidt
-                    hij = dot(w, V[i])
-                    hess[i, kk] = hij
-                    for j in range(n):
-                        w[j] -= hij * V[i, j]
-                hnorm = math.sqrt(dot(w, w))
-                hess[kk + 1, kk] = hnorm
-                if hnorm > 0.0:
-                    for j in range(n):
-                        w[j] /= hnorm
-                _gmres_givens(hess, g, kk, cs, sn)
-                iters = kk + 1
-                if hnorm == 0.0 or abs(g[kk + 1]) < 1e-14 * beta:
-                    break
-            y = np.zeros(iters)
-            for i in range(iters - 1, -1, -1):
-                s = g[i]
-                for m in range(i + 1, iters):
-                    s -= hess[i, m] * y[m]
-                y[i] = s / hess[i, i] if hess[i, i] != 0.0 else 0.0
-            for i in range(iters):
-                for j in range(n):
-                    Udot[j] += y[i] * V[i, j]
+            rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) / h
+        # F_U U̇ = −ζF − F_x ẋ − F_t, warm-started from the previous U̇.
+        iters = fdgmres(U, x1, T1, P1, N, F1, rhs, kmax, h, X, L, dx, work, Udot)
         err = rms(F0, N)
         for j in range(nu):
             u_out[j] = U[j]
         for j in range(n):
             U[j] += dt * Udot[j]
         return err, iters
+
+    @numba.njit(cache=False)
+    def newton(U, x, T, P, N, kmax, h, max_iter, tol, X, L, dx, work):
+        """Damped Newton–GMRES on F(U, x, T) = 0 (fixed x, T): a step is halved until ‖F‖
+        decreases (at most 20 times; then the iteration stops). Returns (‖F‖ RMS, steps)."""
+        n = N * nb
+        F0 = work[0, :n]
+        trial = work[1, :n]
+        delta = np.zeros(n)
+        rhs = np.empty(n)
+        Ut = np.empty(n)
+        residual(U, x, T, P, N, X, L, dx, F0)
+        err = rms(F0, N)
+        for it in range(max_iter):
+            if err < tol or not math.isfinite(err):
+                return err, it
+            for j in range(n):
+                rhs[j] = -F0[j]
+                delta[j] = 0.0
+            fdgmres(U, x, T, P, N, F0, rhs, kmax, h, X, L, dx, work, delta)
+            a = 1.0
+            improved = False
+            for _ in range(20):
+                for j in range(n):
+                    Ut[j] = U[j] + a * delta[j]
+                residual(Ut, x, T, P, N, X, L, dx, trial)
+                e_new = rms(trial, N)
+                if e_new < err:
+                    improved = True
+                    break
+                a *= 0.5
+            if not improved:
+                return err, it
+            U[:] = Ut
+            err = e_new
+            residual(U, x, T, P, N, X, L, dx, F0)
+        return err, max_iter
 
     @numba.njit(cache=False)
     def zero_horizon(x, p, z, tol, max_iter):
@@ -202,7 +267,7 @@ def _build_kernels(ocp: CompiledOcp):
             z -= np.linalg.solve(jac, res)
         return err, max_iter
 
-    return residual, step, zero_horizon
+    return residual, step, zero_horizon, newton
 
 
 class CGMRES:
@@ -218,6 +283,11 @@ class CGMRES:
         h: Forward-difference step (default 1e-8; too small loses digits, too large biases).
         params: Provider of stage parameters at absolute times (None: the model's defaults).
         tol: Residual below which the status is OK (default 1e-2).
+        substeps: Euler sub-steps per stage with the stage's input held (default 1: Ohtsuka's
+            grid). With Δτ = dt and sub-steps, the optimised problem is the sampled-data one the
+            plant sees, which fast closed-loop modes need (the 3-link).
+        init_newton_iterations / init_gmres_iterations: Newton–GMRES steps and Krylov size of
+            the initialisation when T(t0) > 0 (a fixed horizon), after the zero-horizon guess.
     """
 
     name = "cgmres"
@@ -234,6 +304,9 @@ class CGMRES:
         h: float = 1e-8,
         params: ParamsFn | None = None,
         tol: float = 1e-2,
+        substeps: int = 1,
+        init_newton_iterations: int = 50,
+        init_gmres_iterations: int | None = None,
     ):
         if n_div < 1 or gmres_iterations < 1:
             raise SolverError("n_div and gmres_iterations must be ≥ 1")
@@ -247,19 +320,24 @@ class CGMRES:
         self.kmax = int(gmres_iterations)
         self.h = float(h)
         self.tol = float(tol)
-        key = ("cgmres",)
+        self.init_newton_iterations = int(init_newton_iterations)
+        self.init_gmres_iterations = int(init_gmres_iterations or 4 * gmres_iterations)
+        if substeps < 1:
+            raise SolverError(f"substeps must be ≥ 1, got {substeps}")
+        self.substeps = int(substeps)
+        key = ("cgmres", self.substeps)
         if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _build_kernels(ocp)
-        self._residual, self._step, self._zero_horizon = ocp._solver_cache[key]
+            ocp._solver_cache[key] = _build_kernels(ocp, self.substeps)
+        self._residual, self._step, self._zero_horizon, self._newton = ocp._solver_cache[key]
         nb = ocp.nu + ocp.nc
         n = self.n_div * nb
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
         self.U = np.zeros(n)  # (N*(nu+nc),) inputs and multipliers per stage
         self.Udot = np.zeros(n)
-        self._X = np.zeros((self.n_div + 1, ocp.nx))
-        self._L = np.zeros((self.n_div + 1, ocp.nx))
+        self._X = np.zeros((self.n_div * self.substeps + 1, ocp.nx))
+        self._L = np.zeros((self.n_div * self.substeps + 1, ocp.nx))
         self._dx = np.zeros(ocp.nx)
-        self._work = np.zeros((5 + self.kmax + 1, n))
+        self._work = np.zeros((5 + max(self.kmax, self.init_gmres_iterations) + 1, n))
         self._u = np.zeros(ocp.nu)  # first input of U(t) of the last update
         self._initialised = False
         self._t = math.nan
@@ -286,6 +364,16 @@ class CGMRES:
             raise SolverError(f"{self.ocp.name}: zero-horizon initialisation did not converge")
         self.U[:] = np.tile(z, self.n_div)
         self.Udot[:] = 0.0
+        T = self.horizon(t)
+        if T > 0.0:  # a horizon that does not start at zero: converge on it by Newton–GMRES
+            P = self._params.at(t, T, self.n_div)
+            err, _ = self._newton(
+                self.U, x, T, P, self.n_div, self.init_gmres_iterations, self.h,
+                self.init_newton_iterations, self.tol * 1e-3, self._X, self._L, self._dx,
+                self._work,
+            )  # fmt: skip
+            if not math.isfinite(err):
+                raise SolverError(f"{self.ocp.name}: Newton–GMRES initialisation diverged")
         self._initialised = True
 
     def warm_start(self, U) -> None:
@@ -332,7 +420,8 @@ class CGMRES:
         out = np.zeros(self.U.size)
         self._residual(self.U, x, T, P, self.n_div, self._X, self._L, self._dx, out)
         nb = self.ocp.nu + self.ocp.nc
-        return self._X.copy(), self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
+        states = self._X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
+        return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
 
     def result(self) -> SolverResult:
         return SolverResult(

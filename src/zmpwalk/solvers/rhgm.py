@@ -147,6 +147,9 @@ class RHGM:
         max_iterations: Gradient steps per update (Table 1: 40).
         tol: RMS of H_u below which an update stops early and reports OK (default 1e-3).
         params: Provider of stage parameters at absolute times (None: the model's defaults).
+        substeps: Euler sub-steps per held input inside the optimiser (default 1: the seed's
+            grid). More sub-steps make the optimised problem the sampled-data one the plant
+            sees (inputs held for dt), which fast closed-loop modes need (the 3-link: 5).
     """
 
     name = "rhgm"
@@ -160,6 +163,7 @@ class RHGM:
         max_iterations: int = 40,
         tol: float = 1e-3,
         params: ParamsFn | None = None,
+        substeps: int = 1,
     ):
         if ocp.nc:
             raise SolverError(
@@ -172,7 +176,10 @@ class RHGM:
         self.n_max = round(t_max / dt)
         self.max_iterations = int(max_iterations)
         self.tol = float(tol)
-        _, _, self._trivial, self._descend = _kernels(ocp, 1)
+        if substeps < 1:
+            raise SolverError(f"substeps must be ≥ 1, got {substeps}")
+        self.substeps = int(substeps)
+        _, _, self._trivial, self._descend = _kernels(ocp, self.substeps)
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_max + 1)
         self.U = np.zeros((self.n_max, ocp.nu))  # (N_max, nu); the first N are in use
         self.n = 0
@@ -248,7 +255,7 @@ class GradientResult:
 
     def input_at(self, t: float) -> np.ndarray:
         """The held input at time t (zero-order hold; the last one past the end)."""
-        i = min(max(int(math.floor(t / self.dt + 1e-9)), 0), len(self.u) - 1)
+        i = min(max(math.floor(t / self.dt + 1e-9), 0), len(self.u) - 1)
         return self.u[i].copy()
 
 
@@ -282,7 +289,7 @@ def fletcher_reeves(
         raise SolverError(f"{ocp.name}: the gradient method handles unconstrained problems only")
     x0 = check_state(x0, ocp.nx)
     n = round(t_final / dt)
-    cost, gradient, trivial, _ = _kernels(ocp, int(substeps))
+    cost, gradient, _, _ = _kernels(ocp, int(substeps))
     p = ocp.default_params if params is None else np.asarray(params, dtype=float)
     P = np.tile(p, (n + 1, 1))
     U = np.zeros((n, ocp.nu))
