@@ -192,3 +192,40 @@ def test_standing_holds_under_plant_error_and_on_a_slope(name, override):
     assert values["max_weight_error"] < 0.01  # the plant's weight, not the nominal one
     assert values["max_zmp_com_distance"] < 0.005  # static: CoP on the plane below the CoM
     assert values["max_wbd_zmp_error"] < 0.005
+
+
+def test_metrics_on_synthetic_arrays():
+    from zmpwalk.metrics import debounce, run_metrics
+
+    raw = np.array([0, 1, 1, 0, 1, 1, 1, 1, 0, 0, 0], dtype=bool)[:, None]
+    # a change counts once it has held 3 samples: the 2-sample blip is ignored
+    np.testing.assert_array_equal(debounce(raw, 3)[:, 0], [0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 0])
+    k = 11
+    t = np.arange(k) * 0.1
+    mass, g = 10.0, 9.81
+    force = np.tile([0.0, 0.0, mass * g], (k, 1))
+    force[8, 2] *= 1.02  # a 2 % weight error after settling
+    force[1, 2] *= 1.5  # ... and a larger one during the settling, which is ignored
+    cog = np.zeros((k, 3))
+    zmp = np.zeros((k, 2))
+    zmp[9] = [0.003, 0.004]  # 5 mm from the CoM projection
+    ts = {
+        "t": t,
+        "contact_force_total": force,
+        "cog": cog,
+        "zmp_measured": zmp,
+        "zmp_ref": np.zeros((k, 2)),
+        "zmp_wbd": zmp + 0.001,
+        "zmp_margin": np.full(k, 0.05),
+        "trunk_tilt": np.zeros(k),
+        "base_height": np.ones(k),
+        "saturation": np.zeros(k),
+        "foot_contact": raw,
+        "solver_time": np.full(k, np.nan),
+    }
+    values = run_metrics(ts, mass=mass, gravity=g, settle_time=0.5)
+    assert values["max_weight_error"] == pytest.approx(0.02)
+    assert values["max_zmp_com_distance"] == pytest.approx(0.005)
+    assert values["max_wbd_zmp_error"] == pytest.approx(np.sqrt(2) * 0.001)
+    assert values["min_touchdowns"] == 2.0  # 0.1 s ticks exceed the 40 ms debounce: both count
+    assert np.isnan(values["solver_time_median"])  # no solver: not measured, not zero

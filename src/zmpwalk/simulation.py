@@ -193,7 +193,8 @@ def run_scenario(
 
     Returns:
         Status, summary (``results.make_summary``), the per-tick arrays of DESIGN.md §5 plus
-        extras (``zmp_wbd``, ``contact_force_total``, ``foot_contact``, ``foot_force``,
+        extras (``zmp_wbd``, ``contact_force_total``, ``foot_contact`` (raw, 2 % of the
+        weight), ``foot_phase`` (debounced over 40 ms), ``foot_force``,
         ``com_velocity``, ``angular_momentum``, ``base_height``, ``trunk_tilt``,
         ``saturation``), and the compiled model simulated.
 
@@ -340,6 +341,10 @@ def run_scenario(
     ts = {key: value[:n_done] for key, value in ts.items()}
     gravity = model.opt.gravity.copy()
     ts["zmp_wbd"] = _wbd_zmp(ts, robot.total_mass(), gravity, plane, period)
+    # contact phases debounced over 40 ms (DESIGN.md §4); foot_contact stays the raw per-tick
+    # threshold, which is what the support polygon of the same row uses
+    debounce_ticks = max(1, round(metrics_mod.TOUCHDOWN_DEBOUNCE / period))
+    ts["foot_phase"] = metrics_mod.debounce(ts["foot_contact"], debounce_ticks)
     sim_time = n_done * period
     if progress is not None:
         progress(min(sim_time, scenario.duration), scenario.duration)
