@@ -106,6 +106,11 @@ def _trapezoid_cost(ocp: CompiledOcp, run: MethodRun, p=None) -> float:
     return float(np.trapezoid(running, run.t) + ocp.terminal_cost(run.x[-1], p))
 
 
+def _last_finite(x: np.ndarray) -> int:
+    rows = np.flatnonzero(np.isfinite(x).all(axis=1))
+    return int(rows[-1]) if rows.size else 0
+
+
 def _method_summary(ocp: CompiledOcp, run: MethodRun, settings: Mapping, after: float, p=None):
     late = run.t >= after
     err = run.opt_error[late & np.isfinite(run.opt_error)]
@@ -121,7 +126,8 @@ def _method_summary(ocp: CompiledOcp, run: MethodRun, settings: Mapping, after: 
         "final_residual": float(run.opt_error[np.isfinite(run.opt_error)][-1])
         if np.isfinite(run.opt_error).any()
         else None,
-        "final_state": [float(v) for v in run.x[-1]],
+        "final_state": [float(v) for v in run.x[_last_finite(run.x)]],
+        "final_time": float(run.t[_last_finite(run.x)]),
         "diverged_at": run.diverged_at,
         "solver_time_median": float(np.median(times)) if times.size else None,
         "solver_time_p99": float(np.percentile(times, 99)) if times.size else None,

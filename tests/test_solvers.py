@@ -1,0 +1,157 @@
+"""The solvers on the seed's vdp example, checked against independent solutions.
+
+References (tests/reference_solutions.py) are computed without zmpwalk: a Newton-converged
+trapezoidal collocation on a 1 ms grid for the full-horizon optimum, and indirect shooting /
+solve_bvp of the continuous finite-horizon problem for first inputs.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import reference_solutions as ref
+import sympy as sp
+
+from zmpwalk.errors import SolverError
+from zmpwalk.models.seed_examples import vdp
+from zmpwalk.ocp import OcpDefinition, compile_ocp
+from zmpwalk.reproductions import VDP_SETTINGS, closed_loop, rk4_hold, vdp_solvers
+from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
+from zmpwalk.solvers.rhgm import RHGM, fletcher_reeves
+from zmpwalk.solvers.sweep import BackwardSweep
+
+S = VDP_SETTINGS
+
+
+@pytest.fixture(scope="module")
+def ocp():
+    return compile_ocp(vdp())
+
+
+@pytest.fixture(scope="module")
+def runs(ocp):
+    return {
+        sol.name: closed_loop(ocp, sol, S["x0"], dt=S["dt"], t_final=S["t_final"])
+        for sol in vdp_solvers(ocp)
+    }
+
+
+@pytest.fixture(scope="module")
+def optimum():
+    return ref.vdp_full_horizon_optimum(S["x0"], S["t_final"])["cost"]
+
+
+@pytest.mark.parametrize("method", ["rhgm", "cgmres", "sweep"])
+def test_closed_loop_cost_is_near_the_full_horizon_optimum(runs, optimum, method):
+    run = runs[method]
+    assert run.diverged_at is None
+    cost = ref.closed_loop_cost(run.t, run.x, run.u[:, 0])
+    # The issue's bound: a 0.5 s receding horizon gives up a few percent against 5 s.
+    assert cost <= optimum * 1.04
+    assert cost >= optimum * (1 - 1e-3)  # nothing beats the optimum (up to its 1 ms grid)
+
+
+def test_gradient_method_is_within_two_percent_and_matches_rhgm(ocp, runs, optimum):
+    grad = fletcher_reeves(
+        ocp, S["x0"], t_final=S["t_final"], dt=S["gradient_dt"],
+        iterations=S["gradient_iterations"], substeps=S["gradient_substeps"],
+    )  # fmt: skip
+    x = np.empty((len(grad.u) + 1, 2))
+    x[0] = S["x0"]
+    for k, u in enumerate(grad.u):
+        x[k + 1] = rk4_hold(ocp, x[k], u, S["gradient_dt"])
+    t = np.arange(len(x)) * S["gradient_dt"]
+    cost = ref.closed_loop_cost(t, x, grad.u[:, 0])
+    assert abs(cost / optimum - 1) <= 0.02
+    # The seed's "matched": RHGM's states against the gradient method's, at its samples.
+    rhgm = runs["rhgm"]
+    stride = round(S["gradient_dt"] / S["dt"])
+    assert np.abs(rhgm.x[::stride] - x).max() <= 0.2
+
+
+@pytest.mark.parametrize("method", ["rhgm", "cgmres", "sweep"])
+def test_first_input_matches_the_continuous_finite_horizon_optimum(runs, method):
+    run = runs[method]
+    instants = [k for k in range(len(run.t)) if run.t[k] >= 0.5][::37][:12]
+    assert len(instants) >= 10
+    for k in instants:
+        expected = ref.vdp_finite_horizon_first_input(run.x[k], run.horizon[k])
+        # The issue's bound: 0.08 covers the Euler discretisation of 10-50 stages.
+        assert abs(run.u[k, 0] - expected) <= 0.08, (method, run.t[k])
+
+
+@pytest.mark.parametrize("method", ["rhgm", "cgmres", "sweep"])
+def test_residual_stays_small_after_half_a_second(runs, method):
+    run = runs[method]
+    late = run.opt_error[run.t >= 0.5]
+    assert np.all(np.isfinite(late))
+    assert late.max() < 1e-2
+
+
+def test_rhgm_horizon_grows_by_dt_to_t_max(runs):
+    h = runs["rhgm"].horizon
+    np.testing.assert_allclose(h[:5], [0.01, 0.02, 0.03, 0.04, 0.05])
+    assert h.max() == pytest.approx(S["t_max"])
+
+
+def test_runs_are_deterministic(ocp):
+    a = closed_loop(ocp, vdp_solvers(ocp)[1], S["x0"], dt=S["dt"], t_final=0.5)
+    b = closed_loop(ocp, vdp_solvers(ocp)[1], S["x0"], dt=S["dt"], t_final=0.5)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.x, b.x)
+
+
+def test_horizon_schedules():
+    lin = HorizonSchedule(0.5)
+    assert lin(0.0) == 0.0 and lin(0.2) == pytest.approx(0.2) and lin(3.0) == 0.5
+    assert lin.derivative(0.1) == 1.0 and lin.derivative(1.0) == 0.0
+    exp = HorizonSchedule(1.0, "exponential", rate=2.0)
+    assert exp(1.0) == pytest.approx(1 - math.exp(-2.0))
+    assert HorizonSchedule(0.3, "fixed")(0.0) == 0.3
+    with pytest.raises(SolverError, match="growth"):
+        HorizonSchedule(0.5, "quadratic")
+    with pytest.raises(SolverError, match="positive"):
+        HorizonSchedule(-1.0)
+
+
+def _constrained_lq() -> OcpDefinition:
+    """ẋ = v + w with the constraint w = 0.5 v: C/GMRES and the sweep must honour it."""
+    x, v, w = sp.symbols("x v w")
+    return OcpDefinition(
+        name="constrained_lq", x=(x,), u=(v, w), p=(), f=(v + w,),
+        stage_cost=x**2 + v**2 + w**2, terminal_cost=x**2, constraints=(w - 0.5 * v,),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", ["cgmres", "sweep"])
+def test_equality_constraints_hold_along_the_solution(kind):
+    ocp = compile_ocp(_constrained_lq())
+    hz = HorizonSchedule(0.5)
+    solver = (
+        CGMRES(ocp, hz, n_div=10, dt=0.01, gmres_iterations=5)
+        if kind == "cgmres"
+        else BackwardSweep(ocp, hz, n_div=20, dt=0.01)
+    )
+    run = closed_loop(ocp, solver, [1.0], dt=0.01, t_final=2.0)
+    # w = 0.5 v exactly at the first input (C/GMRES: up to its ζ-decaying residual).
+    np.testing.assert_allclose(run.u[20:, 1], 0.5 * run.u[20:, 0], atol=1e-3)
+    assert abs(run.x[-1, 0]) < 0.2  # the regulator drives x towards 0
+    assert solver.status in (SolverStatus.OK, SolverStatus.NOT_CONVERGED)
+
+
+def test_rhgm_refuses_constrained_problems():
+    with pytest.raises(SolverError, match="unconstrained"):
+        RHGM(compile_ocp(_constrained_lq()), t_max=0.5, dt=0.01)
+
+
+def test_bad_state_shape_is_refused(ocp):
+    solver = CGMRES(ocp, HorizonSchedule(0.5), dt=0.01)
+    with pytest.raises(SolverError, match=r"expected \(2,\)"):
+        solver.update(0.0, [1.0, 2.0, 3.0])
+
+
+def test_result_reports_the_last_update(ocp):
+    solver = CGMRES(ocp, HorizonSchedule(0.5), dt=0.01)
+    assert solver.status == SolverStatus.NOT_STARTED
+    u = solver.update(0.0, [0.0, 2.0])
+    r = solver.result()
+    assert r.t == 0.0 and np.array_equal(r.u, u) and r.status == SolverStatus.OK
