@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 import pytest
-import reference_solutions as ref
 import sympy as sp
 
+import reference_solutions as ref
 from zmpwalk.errors import SolverError
 from zmpwalk.models.seed_examples import vdp
 from zmpwalk.ocp import OcpDefinition, compile_ocp
