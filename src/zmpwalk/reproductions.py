@@ -266,6 +266,10 @@ def reproduce_vdp(out_dir: Path, recorder: Recorder) -> dict:
         run.method: _method_summary(ocp, run, _settings_of(run.method, s), after=0.5)
         for run in runs
     }
+    # Offline: one solve before t = 0, so a per-update median means nothing; report the total.
+    methods["gradient"].update(
+        solver_time_median=None, solver_time_p99=None, solver_time_total=grad_time
+    )
     g_cost = methods["gradient"]["closed_loop_cost"]
     for m in methods.values():
         m["cost_relative_to_gradient"] = m["closed_loop_cost"] / g_cost - 1.0

@@ -1,0 +1,77 @@
+"""`zmpwalk reproduce vdp` end to end: exit code, run directory contract, recording."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import reference_solutions as ref
+
+METHODS = ("rhgm", "cgmres", "sweep", "gradient")
+
+
+def _rerun() -> str:
+    exe = Path(sys.executable).parent / "rerun"
+    return str(exe) if exe.exists() else shutil.which("rerun")
+
+
+@pytest.fixture(scope="module")
+def vdp_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("vdp")
+    proc = subprocess.run(
+        [sys.executable, "-m", "zmpwalk", "reproduce", "vdp", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return out, proc
+
+
+def test_exit_code_and_files(vdp_run):
+    out, proc = vdp_run
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for name in ("summary.json", "timeseries.npz", "recording.rrd", "vdp.png"):
+        assert (out / name).is_file(), name
+
+
+def test_timeseries_keys_and_shapes(vdp_run):
+    out, _ = vdp_run
+    data = np.load(out / "timeseries.npz")
+    for m in METHODS:
+        t = data[f"{m}/t"]
+        k = len(t)
+        assert data[f"{m}/x"].shape == (k, 2)
+        assert data[f"{m}/u"].shape == (k, 1)
+        for key in ("horizon", "opt_error", "solver_time"):
+            assert data[f"{m}/{key}"].shape == (k,)
+        assert t[0] == 0.0 and t[-1] == pytest.approx(5.0)
+    assert len(data["rhgm/t"]) == 501  # dt = 10 ms over 5 s, both ends included
+
+
+def test_summary_costs_agree_with_an_independent_recomputation(vdp_run):
+    out, _ = vdp_run
+    summary = json.loads((out / "summary.json").read_text())
+    data = np.load(out / "timeseries.npz")
+    assert summary["passed"] is True
+    for m in METHODS:
+        cost = ref.closed_loop_cost(data[f"{m}/t"], data[f"{m}/x"], data[f"{m}/u"][:, 0])
+        # Same trapezoid over the same samples: only summation order differs.
+        assert summary["methods"][m]["closed_loop_cost"] == pytest.approx(cost, rel=1e-9)
+        timing = "solver_time_total" if m == "gradient" else "solver_time_median"
+        assert summary["methods"][m][timing] > 0
+
+
+def test_recording_verifies(vdp_run):
+    out, _ = vdp_run
+    proc = subprocess.run(
+        [_rerun(), "rrd", "verify", str(out / "recording.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
