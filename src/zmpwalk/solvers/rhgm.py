@@ -15,6 +15,17 @@ RHGM, the seed's algorithm (1)-(11) with dτ = dt fixed, so the grid gets longer
    (Table 1: 40) gradient steps per update.
 10.-11. Apply the first input; the plant moves to the next state.
 
+**Metric (documented extension, ``metric="gauss-newton"``).** Plain steepest descent is
+badly conditioned when the terminal weight dominates (3-link with S_f × 50: Hessian condition
+~1e6, 40-100 steps do not converge). The descent direction is then the gradient measured in
+the Gauss–Newton metric P (the Hessian of the cost's quadratic terms L_xx, L_uu, φ_xx on the
+dynamics linearised along the rollout, the co-state curvature λᵀf_xx left out), d = −P⁻¹ ∇_U J;
+P⁻¹ is applied by a Riccati recursion of the LQ problem whose gradient is ∇_U J (O(N)). This
+makes each step a Gauss–Newton step. It is the same cost, the same adjoint gradient, the same
+Armijo line search (starting from α = 1, the Newton-like scale) and the same per-update
+iteration cap; only the metric of the descent differs. L_xx is evaluated as H_xx at λ = 0
+(so the metric needs the second-order kernels).
+
 Equality constraints are not handled by RHGM (it is unconstrained gradient descent): a problem
 with C(x, u) = 0 is refused.
 """
@@ -36,6 +47,7 @@ __all__ = ["RHGM", "GradientResult", "fletcher_reeves"]
 def _build_kernels(ocp: CompiledOcp, substeps: int):
     k = ocp.kernels
     f, hx, hu, phix, huu = k.f, k.hx, k.hu, k.phix, k.huu
+    fx, fu, phixx, hxx = k.fx, k.fu, k.phixx, k.hxx
     stage_cost, terminal_cost = k.stage_cost, k.terminal_cost
     nx, nu = ocp.nx, ocp.nu
     M = substeps  # Euler sub-steps per input sample (1 for RHGM)
@@ -99,6 +111,100 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             u -= np.linalg.solve(Huu, g)
 
     @numba.njit(cache=False)
+    def gn_direction(U, x0, dtau, P, N, G, D):
+        """D = −P⁻¹ (G dτ): the gradient in the Gauss–Newton metric P of the cost.
+
+        P is the Hessian of the quadratic model Σ_i [½ δx_iᵀ L_xx δx_i dτ + ½ δu_iᵀ L_uu δu_i dτ]
+        + ½ δx_Nᵀ φ_xx δx_N on the stage map δx_{i+1} = A_i δx_i + B_i δu_i linearised over
+        the held sub-steps (running state curvature taken at the stage starts). Adding the
+        exact gradient as the linear term, min ½ dᵀPd + ∇Jᵀd is an LQ problem, solved by a
+        Riccati recursion in O(N): this applies P⁻¹, it does not change the gradient.
+        """
+        h = dtau / M
+        X = np.empty((N * M + 1, nx))
+        X[0] = x0
+        dx = np.empty(nx)
+        A = np.empty((N, nx, nx))
+        B = np.empty((N, nx, nu))
+        Fx = np.empty((nx, nx))
+        Fu = np.empty((nx, nu))
+        eye = np.eye(nx)
+        for i in range(N):
+            Ai = np.eye(nx)
+            Bi = np.zeros((nx, nu))
+            for m in range(M):
+                s = i * M + m
+                fx(X[s], U[i], P[i], Fx)
+                fu(X[s], U[i], P[i], Fu)
+                step = eye + h * Fx
+                Ai = step @ Ai
+                Bi = step @ Bi + h * Fu
+                f(X[s], U[i], P[i], dx)
+                X[s + 1] = X[s] + h * dx
+            A[i] = Ai
+            B[i] = Bi
+        Sv = np.empty((nx, nx))
+        phixx(X[N * M], P[N], Sv)
+        sv = np.zeros(nx)
+        zero_l = np.zeros(nx)
+        rho = np.empty(0)
+        Lxx = np.empty((nx, nx))
+        Luu = np.empty((nu, nu))
+        K = np.empty((N, nu, nx))
+        kff = np.empty((N, nu))
+        for i in range(N - 1, -1, -1):
+            hxx(X[i * M], U[i], zero_l, rho, P[i], Lxx)  # H_xx at λ = 0 is L_xx
+            huu(X[i * M], U[i], zero_l, rho, P[i], Luu)
+            SA = Sv @ A[i]
+            SB = Sv @ B[i]
+            Quu = Luu * dtau + B[i].T @ SB
+            Qux = B[i].T @ SA
+            qu = G[i] * dtau + B[i].T @ sv
+            K[i] = -np.linalg.solve(Quu, Qux)
+            kff[i] = -np.linalg.solve(Quu, qu)
+            Sv = Lxx * dtau + A[i].T @ SA + Qux.T @ K[i]
+            Sv = 0.5 * (Sv + Sv.T)
+            sv = A[i].T @ sv + Qux.T @ kff[i]
+        dxi = np.zeros(nx)
+        for i in range(N):
+            D[i] = K[i] @ dxi + kff[i]
+            dxi = A[i] @ dxi + B[i] @ D[i]
+
+    @numba.njit(cache=False)
+    def descend_gn(U, x0, dtau, P, N, max_iter, tol):
+        """Descent along the Gauss–Newton-metric gradient with Armijo backtracking from α = 1.
+        Returns (RMS H_u, iterations, last α)."""
+        G = np.empty((N, nu))
+        D = np.empty((N, nu))
+        Utrial = np.empty((N, nu))
+        J = gradient(U, x0, dtau, P, N, G)
+        err = math.sqrt(np.sum(G * G) / N)
+        it = 0
+        a = 1.0
+        while it < max_iter and err > tol:
+            gn_direction(U, x0, dtau, P, N, G, D)
+            slope = dtau * np.sum(G * D)
+            if not slope < 0.0:  # not a descent direction (numerically): plain gradient
+                D[:, :] = -G
+                slope = -dtau * np.sum(G * G)
+            a = 1.0
+            accepted = False
+            for _ in range(30):
+                Utrial[:] = U + a * D
+                Jt = cost(Utrial, x0, dtau, P, N)
+                if Jt <= J + 1e-4 * a * slope:
+                    accepted = True
+                    break
+                a *= 0.5
+            if not accepted:
+                break
+            U[:, :] = Utrial
+            it += 1
+            J = gradient(U, x0, dtau, P, N, G)
+            err = math.sqrt(np.sum(G * G) / N)
+        return err, it, a
+
+    @numba.njit(cache=False)
     def descend(U, x0, dtau, P, N, alpha, max_iter, tol):
         """Gradient descent with Armijo backtracking. Returns (RMS H_u, iterations, α)."""
         G = np.empty((N, nu))
@@ -127,7 +233,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             err = math.sqrt(gn2 / N)
         return err, it, alpha
 
-    return cost, gradient, trivial, descend
+    return cost, gradient, trivial, descend, descend_gn, gn_direction
 
 
 def _kernels(ocp: CompiledOcp, substeps: int):
@@ -150,6 +256,9 @@ class RHGM:
         substeps: Euler sub-steps per held input inside the optimiser (default 1: the seed's
             grid). More sub-steps make the optimised problem the sampled-data one the plant
             sees (inputs held for dt), which fast closed-loop modes need (the 3-link: 5).
+        metric: ``"euclidean"`` (default: the seed's steepest descent, Armijo from twice the
+            last step) or ``"gauss-newton"`` (a documented extension, see the module
+            docstring: the gradient measured in the Gauss–Newton metric, Armijo from α = 1).
     """
 
     name = "rhgm"
@@ -164,6 +273,7 @@ class RHGM:
         tol: float = 1e-3,
         params: ParamsFn | None = None,
         substeps: int = 1,
+        metric: str = "euclidean",
     ):
         if ocp.nc:
             raise SolverError(
@@ -179,7 +289,10 @@ class RHGM:
         if substeps < 1:
             raise SolverError(f"substeps must be ≥ 1, got {substeps}")
         self.substeps = int(substeps)
-        _, _, self._trivial, self._descend = _kernels(ocp, self.substeps)
+        if metric not in ("euclidean", "gauss-newton"):
+            raise SolverError(f"metric {metric!r}: expected 'euclidean' or 'gauss-newton'")
+        self.metric = metric
+        _, _, self._trivial, self._descend, self._descend_gn, _ = _kernels(ocp, self.substeps)
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_max + 1)
         self.U = np.zeros((self.n_max, ocp.nu))  # (N_max, nu); the first N are in use
         self.n = 0
@@ -208,9 +321,14 @@ class RHGM:
         self.n = n_new
         T = n_new * self.dt
         P = self._params.at(t, T, n_new)
-        err, iters, self._alpha = self._descend(
-            self.U[:n_new], x, self.dt, P, n_new, self._alpha, self.max_iterations, self.tol
-        )
+        if self.metric == "gauss-newton":
+            err, iters, _ = self._descend_gn(
+                self.U[:n_new], x, self.dt, P, n_new, self.max_iterations, self.tol
+            )
+        else:
+            err, iters, self._alpha = self._descend(
+                self.U[:n_new], x, self.dt, P, n_new, self._alpha, self.max_iterations, self.tol
+            )
         self._t = t
         self.horizon_length = T
         self.opt_error = err
@@ -289,7 +407,7 @@ def fletcher_reeves(
         raise SolverError(f"{ocp.name}: the gradient method handles unconstrained problems only")
     x0 = check_state(x0, ocp.nx)
     n = round(t_final / dt)
-    cost, gradient, _, _ = _kernels(ocp, int(substeps))
+    cost, gradient, _, _, _, _ = _kernels(ocp, int(substeps))
     p = ocp.default_params if params is None else np.asarray(params, dtype=float)
     P = np.tile(p, (n + 1, 1))
     U = np.zeros((n, ocp.nu))
