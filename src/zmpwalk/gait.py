@@ -1,0 +1,240 @@
+"""Gait schedule: footstep plan, contact phases and the ZMP targets they imply (pure numpy).
+
+A biped walk of n steps starts and ends in double support with the feet side by side:
+
+    [start: double support, start_delay + double_support]
+    step 1 (right foot swings, left supports): single support, then double support
+    step 2 (left swings) ...
+    step n, then a closing step that brings the last swing foot beside the other one,
+    [end: double support, the ZMP returns between the feet]
+
+Footstep i is placed in the heading frame of step i (heading ψ_i = i · turn): the swing foot
+lands at the stance foot + R(ψ_i) (step_length, ±step_width + lateral_step). The ZMP target
+sits at the stance sole's centre in single support and moves linearly from sole to sole in
+double support (the seed's Fig. 9: "the ZMP transitions in these planes").
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from zmpwalk.errors import ScenarioError
+
+__all__ = ["BipedGait", "Footstep", "Phase", "Side", "SupportPhase", "plan_biped_walk"]
+
+
+class Side(enum.Enum):
+    LEFT = "left"
+    RIGHT = "right"
+
+    @property
+    def other(self) -> Side:
+        return Side.RIGHT if self is Side.LEFT else Side.LEFT
+
+
+class SupportPhase(enum.Enum):
+    DOUBLE = "double"
+    LEFT = "left"  # single support on the left foot (the right one swings)
+    RIGHT = "right"
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """Where a foot stands: sole centre on the ground [m] and heading [rad]."""
+
+    side: Side
+    position: tuple[float, float]
+    yaw: float
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One contact phase on [start, end) [s].
+
+    In single support, ``swing_from``/``swing_to`` are the swing foot's lift-off and touchdown
+    footsteps; in double support both feet stand on ``left`` and ``right``.
+    """
+
+    kind: SupportPhase
+    start: float
+    end: float
+    left: Footstep
+    right: Footstep
+    swing_from: Footstep | None = None
+    swing_to: Footstep | None = None
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+def _xy(v) -> tuple[float, float]:
+    return (float(v[0]), float(v[1]))
+
+
+def _rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+@dataclass(frozen=True)
+class BipedGait:
+    """A planned biped walk: phases in time order, covering [0, duration] without gaps."""
+
+    phases: tuple[Phase, ...]
+    swing_height: float
+
+    @property
+    def duration(self) -> float:
+        return self.phases[-1].end
+
+    @property
+    def footsteps(self) -> tuple[Footstep, ...]:
+        """Every touchdown, in order (the initial stance excluded)."""
+        return tuple(p.swing_to for p in self.phases if p.swing_to is not None)
+
+    def phase_at(self, t: float) -> Phase:
+        """The phase containing t (the last one after the end, the first one before 0)."""
+        starts = [p.start for p in self.phases]
+        i = int(np.searchsorted(starts, t, side="right")) - 1
+        return self.phases[min(max(i, 0), len(self.phases) - 1)]
+
+    def zmp_target(self, t) -> np.ndarray:
+        """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.empty((ts.size, 2))
+        for k, tk in enumerate(ts):
+            out[k] = self._zmp_one(float(tk))
+        return out[0] if np.ndim(t) == 0 else out
+
+    def _zmp_one(self, t: float) -> np.ndarray:
+        i = self.phases.index(self.phase_at(t))
+        phase = self.phases[i]
+        if phase.kind is not SupportPhase.DOUBLE:
+            stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
+            return np.array(stance.position)
+        # Double support: from where the ZMP was to where it must be next, linearly.
+        before = self._anchor(i - 1, end=True)
+        after = self._anchor(i + 1, end=False)
+        if phase.duration <= 0:
+            return after
+        s = min(max((t - phase.start) / phase.duration, 0.0), 1.0)
+        return (1.0 - s) * before + s * after
+
+    def _anchor(self, i: int, *, end: bool) -> np.ndarray:
+        """ZMP at the boundary with phase i: its stance foot, or between the feet if none."""
+        if 0 <= i < len(self.phases) and self.phases[i].kind is not SupportPhase.DOUBLE:
+            p = self.phases[i]
+            return np.array((p.left if p.kind is SupportPhase.LEFT else p.right).position)
+        edge = self.phases[0] if i < 0 else self.phases[-1]
+        return 0.5 * (np.array(edge.left.position) + np.array(edge.right.position))
+
+    def swing_foot(self, t: float) -> tuple[Side, np.ndarray] | None:
+        """The swing foot and its position (x, y, height) at t, or None in double support.
+
+        Horizontal motion is a smooth (minimum-jerk) blend from lift-off to touchdown; the
+        height is swing_height · sin²(π s), zero velocity at both ends.
+        """
+        phase = self.phase_at(t)
+        if phase.swing_from is None or phase.swing_to is None:
+            return None
+        s = min(max((t - phase.start) / phase.duration, 0.0), 1.0)
+        blend = s**3 * (10 - 15 * s + 6 * s**2)
+        a, b = np.array(phase.swing_from.position), np.array(phase.swing_to.position)
+        xy = a + blend * (b - a)
+        return phase.swing_to.side, np.array(
+            [xy[0], xy[1], self.swing_height * math.sin(math.pi * s) ** 2]
+        )
+
+    def support_polygon(self, t: float, sole_length: float, sole_width: float) -> np.ndarray:
+        """Corners (M, 2) of the planned support at t: the stance sole(s) (hull in double)."""
+        from zmpwalk.geometry import convex_hull
+
+        phase = self.phase_at(t)
+        feet = {
+            SupportPhase.DOUBLE: (phase.left, phase.right),
+            SupportPhase.LEFT: (phase.left,),
+            SupportPhase.RIGHT: (phase.right,),
+        }[phase.kind]
+        half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * [sole_length / 2, sole_width / 2]
+        corners = np.vstack([np.array(f.position) + half @ _rot(f.yaw).T for f in feet])
+        return convex_hull(corners)
+
+
+def plan_biped_walk(
+    *,
+    n_steps: int,
+    step_length: float,
+    step_width: float,
+    lateral_step: float = 0.0,
+    turn_deg: float = 0.0,
+    single_support: float,
+    double_support: float,
+    start_delay: float = 0.5,
+    swing_height: float = 0.05,
+    first_swing: Side = Side.RIGHT,
+    start: tuple[float, float] = (0.0, 0.0),
+    start_yaw: float = 0.0,
+) -> BipedGait:
+    """Plan n steps plus a closing step (see the module docstring).
+
+    Args:
+        n_steps: Number of steps (≥ 0; 0 plans standing in double support).
+        step_length: Forward advance per step in the heading frame [m].
+        step_width: Lateral distance between the feet [m] (> 0).
+        lateral_step: Sideways advance per step [m] (positive to the left).
+        turn_deg: Heading change per step [deg] (positive to the left).
+        single_support / double_support: Phase durations [s].
+        start_delay: Extra double support before the first weight shift [s].
+        swing_height: Peak swing-foot height [m].
+        first_swing: The foot that takes the first step.
+        start / start_yaw: Midpoint between the feet and heading at the start.
+    """
+    if n_steps < 0 or step_width <= 0 or single_support <= 0 or double_support < 0:
+        raise ScenarioError(
+            "gait: need n_steps ≥ 0, step_width > 0, single_support > 0, double_support ≥ 0"
+        )
+    yaw = start_yaw
+    mid = np.array(start, dtype=float)
+    lateral = _rot(yaw) @ np.array([0.0, step_width / 2])
+    feet = {
+        Side.LEFT: Footstep(Side.LEFT, _xy(mid + lateral), yaw),
+        Side.RIGHT: Footstep(Side.RIGHT, _xy(mid - lateral), yaw),
+    }
+    t = 0.0
+    phases: list[Phase] = []
+
+    def double(duration: float) -> None:
+        nonlocal t
+        phases.append(
+            Phase(SupportPhase.DOUBLE, t, t + duration, feet[Side.LEFT], feet[Side.RIGHT])
+        )
+        t += duration
+
+    double(start_delay + double_support)
+    swing = first_swing
+    total = n_steps + (1 if n_steps else 0)  # the closing step brings the feet together
+    for i in range(total):
+        closing = i == n_steps
+        stance = feet[swing.other]
+        if not closing:
+            yaw = yaw + math.radians(turn_deg)
+        offset = np.array([0.0 if closing else step_length, (lateral_step if not closing else 0.0)])
+        side_sign = 1.0 if swing is Side.LEFT else -1.0
+        offset[1] += side_sign * step_width
+        target = Footstep(swing, _xy(np.array(stance.position) + _rot(yaw) @ offset), yaw)
+        kind = SupportPhase.LEFT if swing is Side.RIGHT else SupportPhase.RIGHT
+        phases.append(
+            Phase(
+                kind, t, t + single_support, feet[Side.LEFT], feet[Side.RIGHT], feet[swing], target
+            )
+        )
+        t += single_support
+        feet[swing] = target
+        double(double_support if i < total - 1 else double_support + start_delay)
+        swing = swing.other
+    return BipedGait(phases=tuple(phases), swing_height=swing_height)
