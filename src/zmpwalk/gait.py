@@ -11,7 +11,8 @@ A biped walk of n steps starts and ends in double support with the feet side by 
 Footstep i is placed in the heading frame of step i (heading ψ_i = i · turn): the swing foot
 lands at the stance foot + R(ψ_i) (step_length, ±step_width + lateral_step). The ZMP target
 sits at the stance sole's centre in single support and moves linearly from sole to sole in
-double support (the seed's Fig. 9: "the ZMP transitions in these planes").
+double support (the seed's Fig. 9: "the ZMP transitions in these planes"); it rests between the
+feet for start_delay at the start and at the end.
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ class BipedGait:
 
     phases: tuple[Phase, ...]
     swing_height: float
+    start_delay: float = 0.0  # [s] ZMP held between the feet at the start and the end
 
     @property
     def duration(self) -> float:
@@ -120,9 +122,17 @@ class BipedGait:
         # Double support: from where the ZMP was to where it must be next, linearly.
         before = self._anchor(i - 1, end=True)
         after = self._anchor(i + 1, end=False)
-        if phase.duration <= 0:
+        # The first and last phases hold the ZMP between the feet for start_delay (at the
+        # start, before the shift; at the end, after it): a CoG at rest needs a reference at
+        # rest before it starts to move.
+        start, end = phase.start, phase.end
+        if i == 0:
+            start += self.start_delay
+        if i == len(self.phases) - 1 and i > 0:
+            end -= self.start_delay
+        if end <= start:
             return after
-        s = min(max((t - phase.start) / phase.duration, 0.0), 1.0)
+        s = min(max((t - start) / (end - start), 0.0), 1.0)
         return (1.0 - s) * before + s * after
 
     def _anchor(self, i: int, *, end: bool) -> np.ndarray:
@@ -237,4 +247,4 @@ def plan_biped_walk(
         feet[swing] = target
         double(double_support if i < total - 1 else double_support + start_delay)
         swing = swing.other
-    return BipedGait(phases=tuple(phases), swing_height=swing_height)
+    return BipedGait(phases=tuple(phases), swing_height=swing_height, start_delay=start_delay)
