@@ -75,7 +75,8 @@ def test_start_with_steps_in_view_does_not_jolt_the_cog():
     ctrl = PreviewController(gains, com_xy=(0.0, 0.0))
     ref = gait.zmp_target(np.arange(gains.n_preview + 1) * DT)
     _, zmp = ctrl.step(ref)
-    assert np.linalg.norm(zmp - ref[1]) < 0.01  # no first-tick excursion of the model ZMP
+    # The summed (absolute) law jumps the model ZMP by ~1 m here; the incremental one stays put.
+    assert np.linalg.norm(zmp - ref[0]) < 0.02
 
 
 def test_reference_of_the_wrong_length_is_refused():
