@@ -329,10 +329,35 @@ THREE_LINK_SETTINGS = {
     "t_max": 0.5,  # Table 2, reached by T_{i+1} = T_i + dt
     "x0": (-1.57, 0.0, 0.0, 0.0, 0.0, 0.0),  # Table 2: arm horizontal
     "rhgm_iterations": 40,  # Table 2
+    # The upright's closed loop has a −430 1/s mode (light distal link, cheap R): inputs must be
+    # optimised as held for dt (sampled-data stages, 1 ms Euler sub-steps), and plain steepest
+    # descent is too badly conditioned (~1e6) with S_f × 50 to converge in 40 steps, so RHGM
+    # descends in the Gauss–Newton metric (a documented extension, solvers/rhgm.py).
+    "rhgm_substeps": 5,
+    "rhgm_metric": "gauss-newton",
     "cgmres_divisions": 20,
     "cgmres_gmres_iterations": 10,
     "sweep_divisions": 50,
 }
+
+# Why the backward sweep cannot hold this problem at T = 0.5 s (reported in summary.json).
+SWEEP_LIMITATION = (
+    "The sweep integrates the Euler–Lagrange system forward in τ from (x, λ(t)); the upright's "
+    "−430 1/s closed-loop mode appears in it as a +430 1/s mode, so the transversality error "
+    "and the sensitivities amplify by ~e^215 over T = 0.5 s: no finite-precision λ(t) can be "
+    "continued, and the method diverges within the first updates."
+)
+
+# Why C/GMRES does not reach the upright here (reported in summary.json when it fails).
+CGMRES_LIMITATION = (
+    "With the seed's linearly growing horizon the stages are Δτ = T(t)/N < dt, so the "
+    "optimised inputs are not the held ones the plant sees and the −430 1/s mode makes the "
+    "sampled loop unstable (divergence at ~15-35 ms). The sampled-data alternative (fixed "
+    "T = 0.5 s, N = 100, 5 sub-steps, GMRES right-preconditioned by the Gauss–Newton Hessian, "
+    "solvers/cgmres.py) is implemented, but its damped Newton–GMRES initialisation from the "
+    "horizontal arm did not converge (RMS residual ~6e2 after 10 horizon-continuation steps "
+    "× 30 Newton steps), so it is not used yet."
+)
 
 
 def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: float = 1.0) -> dict:
@@ -350,7 +375,13 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
     schedule = HorizonSchedule(s["t_max"], "linear")
     solvers = [
         RHGM(
-            ocp, t_max=s["t_max"], dt=s["dt"], max_iterations=s["rhgm_iterations"], params=provider
+            ocp,
+            t_max=s["t_max"],
+            dt=s["dt"],
+            max_iterations=s["rhgm_iterations"],
+            params=provider,
+            substeps=s["rhgm_substeps"],
+            metric=s["rhgm_metric"],
         ),
         CGMRES(
             ocp,
@@ -374,6 +405,10 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
             and np.abs(xf[:3]).max() <= 0.02
             and np.abs(xf[3:]).max() <= 0.05
         )
+    if methods["sweep"]["diverged_at"] is not None:
+        methods["sweep"]["why_not"] = SWEEP_LIMITATION
+    if not methods["cgmres"]["reached_upright"]:
+        methods["cgmres"]["why_not"] = CGMRES_LIMITATION
     case = "three-link" if terminal_scale == 1.0 else "three-link-tuned"
     tuned = terminal_scale != 1.0
     summary = {

@@ -17,7 +17,15 @@ F(U, x + h ẋ, t + h)) / h, and U is integrated over one sampling period. GMRES
 the operator" and "the right-hand side". ``update(t, x)`` applies the first input of U(t) and
 reports ‖F(U(t), x(t), t)‖, both about the same instant, then advances U to t + dt. The first
 solution comes from the zero-horizon problem
-(Newton on [H_u; C] at λ = φ_x(x)), exact when T(t0) = 0.
+(Newton on [H_u; C] at λ = φ_x(x)), exact when T(t0) = 0; a horizon that starts at T(t0) > 0
+(fixed) is then converged on by damped Newton–GMRES, optionally by continuation in T.
+
+**Preconditioning (extension, ``preconditioner="gauss-newton"``).** With a dominant terminal
+weight and fast modes (3-link, S_f × 50) F_U is conditioned ~1e6 and a few Krylov iterations
+cannot track the solution. GMRES is then right-preconditioned by M ≈ F_U, the Gauss–Newton
+Hessian of the cost (L_xx, L_uu, φ_xx on the stage maps linearised over the held sub-steps)
+divided by Δτ, applied by a Riccati recursion in O(N) and factored once per update. The
+continuation, the forward-difference products and the residual are unchanged.
 """
 
 from __future__ import annotations
@@ -68,7 +76,10 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     M = substeps  # Euler sub-steps per stage, inputs held
     k = ocp.kernels
     f, hx, hu, c, phix, huu, cu = k.f, k.hx, k.hu, k.c, k.phix, k.huu, k.cu
+    fx, fu = k.fx, k.fu
+    hxx, phixx = getattr(k, "hxx", None), getattr(k, "phixx", None)
     nx, nu, nc = ocp.nx, ocp.nu, ocp.nc
+    preconditionable = nc == 0 and hxx is not None
     nb = nu + nc  # unknowns per stage
 
     @numba.njit(cache=False)
@@ -118,12 +129,113 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         return math.sqrt(s / N)
 
     @numba.njit(cache=False)
-    def fdgmres(U, x, T, P, N, Fbase, b, kmax, h, X, L, dx, work, delta):
-        """delta += v ≈ A⁻¹ (b − A delta) by GMRES(kmax) with A v = (F(U + h v) − Fbase) / h.
+    def gn_factor_stub(U, x0, T, P, N, pc):
+        pass
+
+    @numba.njit(cache=False)
+    def gn_factor(U, x0, T, P, N, pc):
+        """Factor the Gauss–Newton preconditioner M ≈ F_U at (U, x0, T) into ``pc``.
+
+        M = P/Δτ with P the Hessian of the cost's quadratic terms (L_xx, L_uu at the stage
+        starts, φ_xx) on the stage maps δx_{i+1} = A_i δx_i + B_i δu_i linearised over the held
+        sub-steps; M⁻¹ is applied by a Riccati recursion (``gn_apply``). Unconstrained
+        problems only. ``pc`` rows: A (nx²), B (nx nu), Quu⁻¹ (nu²), Qux (nu nx), K (nu nx).
+        """
+        h = T / (N * M)
+        dtau = T / N
+        X = np.empty((N * M + 1, nx))
+        X[0] = x0
+        dxv = np.empty(nx)
+        Fx = np.empty((nx, nx))
+        Fu = np.empty((nx, nu))
+        eye = np.eye(nx)
+        A = np.empty((N, nx, nx))
+        B = np.empty((N, nx, nu))
+        for i in range(N):
+            ui = U[i * nb : i * nb + nu]
+            Ai = np.eye(nx)
+            Bi = np.zeros((nx, nu))
+            for m in range(M):
+                s = i * M + m
+                fx(X[s], ui, P[i], Fx)
+                fu(X[s], ui, P[i], Fu)
+                stp = eye + h * Fx
+                Ai = stp @ Ai
+                Bi = stp @ Bi + h * Fu
+                f(X[s], ui, P[i], dxv)
+                X[s + 1] = X[s] + h * dxv
+            A[i] = Ai
+            B[i] = Bi
+        Sv = np.empty((nx, nx))
+        phixx(X[N * M], P[N], Sv)
+        zl = np.zeros(nx)
+        rho = np.empty(0)
+        Lxx = np.empty((nx, nx))
+        Luu = np.empty((nu, nu))
+        for i in range(N - 1, -1, -1):
+            ui = U[i * nb : i * nb + nu]
+            hxx(X[i * M], ui, zl, rho, P[i], Lxx)  # H_xx at λ = 0 is L_xx
+            huu(X[i * M], ui, zl, rho, P[i], Luu)
+            SA = Sv @ A[i]
+            Quu = Luu * dtau + B[i].T @ (Sv @ B[i])
+            Qux = B[i].T @ SA
+            Qi = np.linalg.inv(Quu)
+            K = -(Qi @ Qux)
+            Sv = Lxx * dtau + A[i].T @ SA + Qux.T @ K
+            Sv = 0.5 * (Sv + Sv.T)
+            row = pc[i]
+            o = 0
+            row[o : o + nx * nx] = A[i].ravel()
+            o += nx * nx
+            row[o : o + nx * nu] = B[i].ravel()
+            o += nx * nu
+            row[o : o + nu * nu] = Qi.ravel()
+            o += nu * nu
+            row[o : o + nu * nx] = Qux.ravel()
+            o += nu * nx
+            row[o : o + nu * nx] = K.ravel()
+
+    if not preconditionable:
+        gn_factor = gn_factor_stub  # refused in CGMRES.__init__
+
+    @numba.njit(cache=False)
+    def gn_apply(v, dtau, N, pc, out):
+        """out = M⁻¹ v = P⁻¹ (v Δτ): the LQ problem with linear term v Δτ, by Riccati."""
+        sv = np.zeros(nx)
+        kff = np.empty((N, nu))
+        o1 = nx * nx
+        o2 = o1 + nx * nu
+        o3 = o2 + nu * nu
+        o4 = o3 + nu * nx
+        for i in range(N - 1, -1, -1):
+            row = pc[i]
+            A = row[:o1].reshape((nx, nx))
+            B = row[o1:o2].reshape((nx, nu))
+            Qi = row[o2:o3].reshape((nu, nu))
+            Qux = row[o3:o4].reshape((nu, nx))
+            qu = v[i * nb : i * nb + nu] * dtau + B.T @ sv
+            kff[i] = -(Qi @ qu)
+            sv = A.T @ sv + Qux.T @ kff[i]
+        dxi = np.zeros(nx)
+        for i in range(N):
+            row = pc[i]
+            A = row[:o1].reshape((nx, nx))
+            B = row[o1:o2].reshape((nx, nu))
+            K = row[o4 : o4 + nu * nx].reshape((nu, nx))
+            d = K @ dxi + kff[i]
+            for j in range(nu):
+                out[i * nb + j] = -d[j]
+            dxi = A @ dxi + B @ d
+
+    @numba.njit(cache=False)
+    def fdgmres(U, x, T, P, N, Fbase, b, kmax, h, X, L, dx, work, delta, pc, use_pc):
+        """delta += v ≈ A⁻¹ (b − A delta) by GMRES(kmax) with A v = (F(U + h v) − Fbase) / h,
+        right-preconditioned by M⁻¹ (``pc``, see ``gn_factor``) when ``use_pc``.
 
         ``delta`` is the initial guess on entry (its product is taken into the right-hand
         side). Returns the Krylov iterations used.
         """
+        zv = np.empty(N * nb)
         n = N * nb
         Fw, r, Uh = work[2, :n], work[3, :n], work[4, :n]
         V = work[5 : 5 + kmax + 1, :n]
@@ -144,8 +256,12 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             V[0, j] = r[j] / beta
         iters = 0
         for kk in range(kmax):
+            if use_pc:
+                gn_apply(V[kk], T / N, N, pc, zv)
+            else:
+                zv[:] = V[kk]
             for j in range(n):
-                Uh[j] = U[j] + h * V[kk, j]
+                Uh[j] = U[j] + h * zv[j]
             residual(Uh, x, T, P, N, X, L, dx, Fw)
             w = V[kk + 1]
             for j in range(n):
@@ -170,15 +286,22 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             for m in range(i + 1, iters):
                 acc -= hess[i, m] * y[m]
             y[i] = acc / hess[i, i] if hess[i, i] != 0.0 else 0.0
+        corr = np.zeros(n)
         for i in range(iters):
             for j in range(n):
-                delta[j] += y[i] * V[i, j]
+                corr[j] += y[i] * V[i, j]
+        if use_pc:
+            gn_apply(corr, T / N, N, pc, zv)
+            corr[:] = zv
+        for j in range(n):
+            delta[j] += corr[j]
         return iters
 
     @numba.njit(cache=False)
     def step(
-        U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P0, P1, N, X, L, dx, work, u_out
-    ):
+        U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P0, P1, N, X, L, dx, work, u_out,
+        pc, use_pc,
+    ):  # fmt: skip
         """One continuation step from U(t): u_out ← first input of U(t), U̇ by FD-GMRES,
         U ← U + U̇ dt. Returns (‖F(U(t), x, t)‖ as RMS over stages, GMRES iterations)."""
         n = N * nb
@@ -195,7 +318,9 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         for j in range(n):
             rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) / h
         # F_U U̇ = −ζF − F_x ẋ − F_t, warm-started from the previous U̇.
-        iters = fdgmres(U, x1, T1, P1, N, F1, rhs, kmax, h, X, L, dx, work, Udot)
+        if use_pc:
+            gn_factor(U, x1, T1, P1, N, pc)
+        iters = fdgmres(U, x1, T1, P1, N, F1, rhs, kmax, h, X, L, dx, work, Udot, pc, use_pc)
         err = rms(F0, N)
         for j in range(nu):
             u_out[j] = U[j]
@@ -204,7 +329,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         return err, iters
 
     @numba.njit(cache=False)
-    def newton(U, x, T, P, N, kmax, h, max_iter, tol, X, L, dx, work):
+    def newton(U, x, T, P, N, kmax, h, max_iter, tol, X, L, dx, work, pc, use_pc):
         """Damped Newton–GMRES on F(U, x, T) = 0 (fixed x, T): a step is halved until ‖F‖
         decreases (at most 20 times; then the iteration stops). Returns (‖F‖ RMS, steps)."""
         n = N * nb
@@ -221,7 +346,9 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             for j in range(n):
                 rhs[j] = -F0[j]
                 delta[j] = 0.0
-            fdgmres(U, x, T, P, N, F0, rhs, kmax, h, X, L, dx, work, delta)
+            if use_pc:
+                gn_factor(U, x, T, P, N, pc)
+            fdgmres(U, x, T, P, N, F0, rhs, kmax, h, X, L, dx, work, delta, pc, use_pc)
             a = 1.0
             improved = False
             for _ in range(20):
@@ -288,6 +415,11 @@ class CGMRES:
             plant sees, which fast closed-loop modes need (the 3-link).
         init_newton_iterations / init_gmres_iterations: Newton–GMRES steps and Krylov size of
             the initialisation when T(t0) > 0 (a fixed horizon), after the zero-horizon guess.
+        preconditioner: ``"none"`` (default: Ohtsuka's plain GMRES) or ``"gauss-newton"``:
+            right preconditioning of GMRES by the Gauss–Newton approximation of F_U (see the
+            module docstring); unconstrained problems with second-order kernels only.
+        init_continuation_steps: Horizon continuation of the initialisation: Newton–GMRES on
+            T(t0)·k/n for k = 1..n (same N), each from the previous solution (default 1).
     """
 
     name = "cgmres"
@@ -307,6 +439,8 @@ class CGMRES:
         substeps: int = 1,
         init_newton_iterations: int = 50,
         init_gmres_iterations: int | None = None,
+        preconditioner: str = "none",
+        init_continuation_steps: int = 1,
     ):
         if n_div < 1 or gmres_iterations < 1:
             raise SolverError("n_div and gmres_iterations must be ≥ 1")
@@ -329,6 +463,24 @@ class CGMRES:
         if key not in ocp._solver_cache:
             ocp._solver_cache[key] = _build_kernels(ocp, self.substeps)
         self._residual, self._step, self._zero_horizon, self._newton = ocp._solver_cache[key]
+        if preconditioner not in ("none", "gauss-newton"):
+            raise SolverError(
+                f"preconditioner {preconditioner!r}: expected 'none' or 'gauss-newton'"
+            )
+        if preconditioner != "none" and (ocp.nc or not hasattr(ocp.kernels, "hxx")):
+            raise SolverError(
+                f"{ocp.name}: the Gauss–Newton preconditioner needs an unconstrained problem "
+                "with second-order kernels"
+            )
+        if init_continuation_steps < 1:
+            raise SolverError("init_continuation_steps must be ≥ 1")
+        self.preconditioner = preconditioner
+        self.init_continuation_steps = int(init_continuation_steps)
+        self._use_pc = preconditioner != "none"
+        nxx, nuu = ocp.nx, ocp.nu
+        self._pc = np.zeros(
+            (self.n_div if self._use_pc else 1, nxx * nxx + 2 * nxx * nuu + nuu * nuu + nuu * nxx)
+        )
         nb = ocp.nu + ocp.nc
         n = self.n_div * nb
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
@@ -366,14 +518,17 @@ class CGMRES:
         self.Udot[:] = 0.0
         T = self.horizon(t)
         if T > 0.0:  # a horizon that does not start at zero: converge on it by Newton–GMRES
-            P = self._params.at(t, T, self.n_div)
-            err, _ = self._newton(
-                self.U, x, T, P, self.n_div, self.init_gmres_iterations, self.h,
-                self.init_newton_iterations, self.tol * 1e-3, self._X, self._L, self._dx,
-                self._work,
-            )  # fmt: skip
-            if not math.isfinite(err):
-                raise SolverError(f"{self.ocp.name}: Newton–GMRES initialisation diverged")
+            n_steps = self.init_continuation_steps
+            for k in range(1, n_steps + 1):  # horizon continuation T·k/n, k = 1..n
+                Tk = T * k / n_steps
+                P = self._params.at(t, Tk, self.n_div)
+                err, _ = self._newton(
+                    self.U, x, Tk, P, self.n_div, self.init_gmres_iterations, self.h,
+                    self.init_newton_iterations, self.tol * 1e-3, self._X, self._L, self._dx,
+                    self._work, self._pc, self._use_pc,
+                )  # fmt: skip
+                if not math.isfinite(err):
+                    raise SolverError(f"{self.ocp.name}: Newton–GMRES initialisation diverged")
         self._initialised = True
 
     def warm_start(self, U) -> None:
@@ -400,7 +555,7 @@ class CGMRES:
         err, iters = self._step(
             self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
             hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, self.n_div,
-            self._X, self._L, self._dx, self._work, self._u,
+            self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
         )  # fmt: skip
         self._t = t
         self.horizon_length = T0

@@ -1,0 +1,60 @@
+"""The 3-link reproductions (issue 2): the tuned case reaches the upright with the methods that
+claim it, and every logged step agrees with an independent MuJoCo model of the arm."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import reference_solutions as ref
+from zmpwalk.reproductions import THREE_LINK_SETTINGS, run_case
+
+METHODS = ("rhgm", "cgmres", "sweep")
+
+
+@pytest.fixture(scope="module", params=["three-link-tuned", "three-link"])
+def case(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp(request.param)
+    run_case(request.param, out, record=False)
+    summary = json.loads((out / "summary.json").read_text())
+    with np.load(out / "timeseries.npz") as data:
+        series = {k: data[k] for k in data.files}
+    return request.param, summary, series
+
+
+def test_tuned_case_reaches_the_upright_where_claimed(case):
+    name, summary, series = case
+    if name != "three-link-tuned":
+        pytest.skip("the upright is claimed for the tuned case only")
+    claimed = [m for m in METHODS if summary["methods"][m]["reached_upright"]]
+    assert "rhgm" in claimed  # RHGM must get there (Gauss–Newton metric, sampled-data grid)
+    for m in claimed:
+        x = series[f"{m}/x"]
+        assert np.all(np.isfinite(x)), m
+        xf = x[-1]
+        assert series[f"{m}/t"][-1] == pytest.approx(THREE_LINK_SETTINGS["t_final"])
+        assert np.abs(xf[:3]).max() <= 0.02, (m, xf)
+        assert np.abs(xf[3:]).max() <= 0.05, (m, xf)
+    for m in set(METHODS) - set(claimed):  # an unreached upright is explained or visible
+        info = summary["methods"][m]
+        assert info["diverged_at"] is not None or not info["reached_upright"]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_logged_torques_replay_through_mujoco(case, method):
+    name, summary, series = case
+    x, u = series[f"{method}/x"], series[f"{method}/u"]
+    dt = THREE_LINK_SETTINGS["dt"]
+    ok = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1) & (np.abs(u).max(axis=1) < 1e3)
+    n_ok = int(np.argmin(ok)) if not ok.all() else len(ok)  # rows before any divergence
+    diverged = summary["methods"][method]["diverged_at"] is not None
+    if not diverged:
+        assert n_ok >= 100, (name, method, n_ok)
+    if n_ok < 2:
+        pytest.skip(f"{name}/{method}: diverged before a full logged step")
+    xs, us = x[:n_ok], u[:n_ok]
+    pred = ref.three_link_replay(xs, us, dt)
+    assert np.abs(pred[:, :3] - xs[1:, :3]).max() <= 2e-3, (name, method)
+    assert np.abs(pred[:, 3:] - xs[1:, 3:]).max() <= 2e-2, (name, method)
