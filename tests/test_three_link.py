@@ -47,7 +47,10 @@ def test_logged_torques_replay_through_mujoco(case, method):
     name, summary, series = case
     x, u = series[f"{method}/x"], series[f"{method}/u"]
     dt = THREE_LINK_SETTINGS["dt"]
+    # Rows before any divergence: finite, |u| < 1e3 and |θ̇| < 50 rad/s (beyond that, a run
+    # blowing up, the plant's 1 ms RK4 is itself no longer accurate to 2e-2 rad/s).
     ok = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1) & (np.abs(u).max(axis=1) < 1e3)
+    ok &= np.abs(x[:, 3:]).max(axis=1) < 50.0
     n_ok = int(np.argmin(ok)) if not ok.all() else len(ok)  # rows before any divergence
     diverged = summary["methods"][method]["diverged_at"] is not None
     if not diverged:
