@@ -47,8 +47,8 @@ from zmpwalk.models.point_mass import GRAVITY, zmp_constraint
 from zmpwalk.ocp import OcpDefinition
 
 __all__ = [
-    "SwingLeg",
     "TABLE_3",
+    "SwingLeg",
     "consistent_slack",
     "foot_heights",
     "params_layout",

@@ -1,0 +1,442 @@
+"""Model-only reproductions of the seed's Sections 3-4: ZMP as an input, swing legs with slack.
+
+Cases (registered in :mod:`zmpwalk.reproductions`):
+
+- ``point-mass`` (Fig. 9): 3D point mass; the CoG moves from rest above an initial point of one
+  0.22 × 0.12 m sole to rest above a terminal point, the ZMP target u_f(u_zmp) ramps between
+  them along the horizon (stage parameters), the support-box penalty keeps it in the sole.
+- ``swing-leg`` (Table 3 as printed, Fig. 14): linear and nonlinear swing leg, 1.0 s, Δt 2 ms,
+  T_f 0.1 s (growing linearly from 0), 5 divisions, ζ = 450, d0 = √h0.
+- ``swing-leg-tuned``: nonlinear case with R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s,
+  10 divisions (DESIGN.md §2: Table 3 contradicts itself).
+
+Methods: ``cgmres`` and ``sweep`` solve the constrained problems with multipliers. ``rhgm``
+refuses constraints, so it solves the equivalent unconstrained problem of
+:mod:`zmpwalk.models.elimination` (u_zmp = x − z u_x / u_z, u_slack from the slack constraint,
+u_z shifted by g so its zero start is regular); its logged inputs are the full inputs recomputed
+from (x, ũ), in the seed's order. Its residual is the RMS of the reduced H_u.
+
+Each run is checked for: the ZMP recomputed from the logged velocities, x − z ẍ / (z̈ + g) with
+ẍ, z̈ forward-differenced over each hold interval, against u_zmp; and for the legs the foot height
+(≥ −1 mm), |h − d²| (≤ 1e-3) and the optimality residual (≤ 1e-2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from zmpwalk.models.elimination import Elimination, eliminate_inputs
+from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
+from zmpwalk.models.swing_leg import (
+    TABLE_3,
+    SwingLeg,
+    consistent_slack,
+    foot_heights,
+    params_layout,
+    swing_leg_model,
+)
+from zmpwalk.ocp import CompiledOcp, compile_ocp
+from zmpwalk.recording import Recorder
+from zmpwalk.reproductions import MethodRun, _record, _timeseries, closed_loop
+from zmpwalk.rundir import write_reproduction_dir
+from zmpwalk.solvers import CGMRES, HorizonSchedule
+from zmpwalk.solvers.rhgm import RHGM
+from zmpwalk.solvers.sweep import BackwardSweep
+
+__all__ = [
+    "reproduce_point_mass",
+    "reproduce_swing_leg",
+    "reproduce_swing_leg_tuned",
+    "zmp_from_velocities",
+]
+
+ZMP_TOL = 1e-3  # [m] issue acceptance
+FOOT_TOL = -1e-3  # [m]
+SLACK_TOL = 1e-3  # [m]
+RESIDUAL_TOL = 1e-2
+
+
+def zmp_from_velocities(run: MethodRun, ix: int, iz: int, ivx: int, ivz: int, dt: float):
+    """x − z ẍ/(z̈ + g) with ẍ, z̈ forward differences of the logged velocities, (K−1,)."""
+    x = run.x
+    ddx = np.diff(x[:, ivx]) / dt
+    ddz = np.diff(x[:, ivz]) / dt
+    return x[:-1, ix] - x[:-1, iz] * ddx / (ddz + GRAVITY)
+
+
+def _run_methods(
+    ocp: CompiledOcp,
+    elim: Elimination,
+    x0,
+    *,
+    dt: float,
+    t_final: float,
+    t_max: float,
+    n_div: int,
+    zeta: float,
+    params: Callable[[np.ndarray], np.ndarray],
+    growth: str = "linear",
+    rhgm_iterations: int = 40,
+) -> list[MethodRun]:
+    """cgmres and sweep on the constrained model, rhgm on the reduced one (inputs expanded)."""
+    schedule = HorizonSchedule(t_max, growth)
+    runs = [
+        closed_loop(
+            ocp,
+            CGMRES(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params),
+            x0,
+            dt=dt,
+            t_final=t_final,
+        ),
+        closed_loop(
+            ocp,
+            BackwardSweep(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params),
+            x0,
+            dt=dt,
+            t_final=t_final,
+        ),
+    ]
+    reduced = compile_ocp(elim.reduced)
+    red = closed_loop(
+        reduced,
+        RHGM(reduced, t_max=t_max, dt=dt, max_iterations=rhgm_iterations, params=params),
+        x0,
+        dt=dt,
+        t_final=t_final,
+    )
+    p_t = params(red.t)
+    u_full = np.full((len(red.t), ocp.nu), np.nan)
+    for k in range(len(red.t)):
+        if np.isfinite(red.u[k]).all():
+            u_full[k] = elim.full_input(red.x[k], red.u[k], p_t[k])
+    runs.append(
+        MethodRun("rhgm", red.t, red.x, u_full, red.horizon, red.opt_error, red.solver_time,
+                  red.diverged_at)
+    )  # fmt: skip
+    return runs
+
+
+def _stats(run: MethodRun, dt: float, *, zmp_cols, legs: Sequence[SwingLeg] | None = None):
+    """Per-run acceptance numbers (see the module docstring)."""
+    ok = np.isfinite(run.x).all(axis=1)
+    out = {"diverged_at": run.diverged_at, "final_state": run.x[ok][-1].tolist()}
+    zmp_errors = []
+    for ix, iz, ivx, ivz, iu in zmp_cols:
+        est = zmp_from_velocities(run, ix, iz, ivx, ivz, dt)
+        zmp_errors.append(np.nanmax(np.abs(est - run.u[:-1, iu])))
+    out["zmp_fd_error_max"] = float(max(zmp_errors))
+    err = run.opt_error[np.isfinite(run.opt_error)]
+    out["residual_max"] = float(err.max()) if err.size else math.nan
+    out["residual_median"] = float(np.median(err)) if err.size else math.nan
+    times = run.solver_time[np.isfinite(run.solver_time)]
+    out["solver_time_median"] = float(np.median(times))
+    out["solver_time_p99"] = float(np.percentile(times, 99))
+    checks = {"zmp_fd_error_max": (out["zmp_fd_error_max"], ZMP_TOL, "<=")}
+    if legs is not None:
+        h = foot_heights(run.x[ok], legs)
+        nl = len(legs)
+        d = run.x[ok][:, 4 + 4 * nl :: 2]
+        out["foot_height_min"] = float(h.min())
+        out["slack_error_max"] = float(np.abs(h - d**2).max())
+        checks["foot_height_min"] = (out["foot_height_min"], FOOT_TOL, ">=")
+        checks["slack_error_max"] = (out["slack_error_max"], SLACK_TOL, "<=")
+        checks["residual_max"] = (out["residual_max"], RESIDUAL_TOL, "<=")
+    out["criteria"] = {
+        k: {"value": v, "threshold": thr, "passed": bool(v <= thr if op == "<=" else v >= thr)}
+        for k, (v, thr, op) in checks.items()
+    }
+    out["passed"] = run.diverged_at is None and all(c["passed"] for c in out["criteria"].values())
+    return out
+
+
+# ----------------------------------------------------------------------------- swing leg
+
+LEG_ZMP_COLS = ((0, 1, 4, 5, 2),)  # x, z, ẋ, ż, u_zmp indices of the one-leg model
+
+
+def _constant(p):
+    return lambda times: np.tile(p, (len(times), 1))
+
+
+def _leg_case(nonlinear: bool, tuned: bool, settings: Mapping) -> tuple[list[MethodRun], dict]:
+    d = swing_leg_model(nonlinear=nonlinear)
+    ocp = compile_ocp(d)
+    elim = eliminate_inputs(d, ["u_zmp", "u_slack"], offsets={"u_z": GRAVITY})
+    x0 = consistent_slack(TABLE_3["x0"])  # d0 = √h0 = 0.3624 (Table 3 prints 0.36)
+    p = ocp.default_params.copy()
+    lay = params_layout((SwingLeg(),))
+    if tuned:
+        xf = np.array(TABLE_3["xf"], dtype=float)
+        xf[4] = 0.0  # ẋ_f = 0
+        xf[8] = math.sqrt(foot_heights(xf)[0, 0])  # d_f = √h_f
+        p[lay["xf"]] = xf
+        p[lay["r"].start + 4] = 1.0  # R(u_θ2) = 1
+    s = settings
+    runs = _run_methods(
+        ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
+        zeta=s["zeta"], params=_constant(p),
+    )  # fmt: skip
+    stats = {r.method: _stats(r, s["dt"], zmp_cols=LEG_ZMP_COLS, legs=(SwingLeg(),)) for r in runs}
+    xf = p[lay["xf"]]
+    for r in runs:
+        final = np.asarray(stats[r.method]["final_state"])
+        stats[r.method]["final_pose_error"] = float(np.abs(final[:4] - xf[:4]).max())
+        if tuned:
+            v = stats[r.method]["final_pose_error"]
+            stats[r.method]["criteria"]["final_pose_error"] = {
+                "value": v, "threshold": 0.1, "passed": bool(v <= 0.1)
+            }  # fmt: skip
+            stats[r.method]["passed"] &= v <= 0.1
+        # Convergence: first time after which |[x, z, θ1, θ2] − x_f| stays ≤ 0.05.
+        err = np.abs(r.x[:, :4] - xf[:4]).max(axis=1)
+        bad = np.flatnonzero(~(err <= 0.05))
+        stats[r.method]["settle_time_0.05"] = (
+            None
+            if bad.size and bad[-1] == len(err) - 1
+            else float(r.t[bad[-1] + 1 if bad.size else 0])
+        )
+        stats[r.method]["pose_error_integral"] = float(
+            np.trapezoid(err[np.isfinite(err)], r.t[np.isfinite(err)])
+        )
+    return runs, {"x_f": xf.tolist(), "x0": x0.tolist(), "methods": stats}
+
+
+SWING_LEG_SETTINGS = {
+    "t_final": TABLE_3["t_final"],
+    "dt": TABLE_3["dt"],
+    "t_max": TABLE_3["t_f"],
+    "n_div": TABLE_3["n_div"],
+    "zeta": TABLE_3["zeta"],
+}
+SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {"t_max": 0.5, "n_div": 10}
+
+
+def _leg_figure(path: Path, cases: Mapping[str, list[MethodRun]], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [
+        ("CoG x [m]", lambda r: r.x[:, 0]),
+        ("CoG z [m]", lambda r: r.x[:, 1]),
+        ("ZMP u_zmp [m]", lambda r: r.u[:, 2]),
+        ("θ1 [rad]", lambda r: r.x[:, 2]),
+        ("θ2 [rad]", lambda r: r.x[:, 3]),
+        ("foot height [m]", lambda r: foot_heights(r.x)[:, 0]),
+        ("slack d [m]", lambda r: r.x[:, 8]),
+        ("u_θ1, u_θ2", lambda r: r.u[:, 3]),
+        ("residual", lambda r: r.opt_error),
+    ]
+    fig, axes = plt.subplots(3, 3, figsize=(13, 8.5))
+    colours = {"cgmres": "C0", "sweep": "C1", "rhgm": "C2"}
+    styles = {"nonlinear": "-", "linear": "--", "tuned": "-"}
+    for ax, (label, get) in zip(axes.flat, panels, strict=True):
+        for case, runs in cases.items():
+            for r in runs:
+                ax.plot(r.t, get(r), styles.get(case, "-"), color=colours[r.method], lw=1.1,
+                        label=f"{r.method} ({case})")  # fmt: skip
+        if label == "residual":
+            ax.set_yscale("log")
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("t [s]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _write_leg(out_dir, recorder, case, cases, summary, title) -> dict:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    series = {}
+    for name, runs in cases.items():
+        prefix = "" if name in ("nonlinear", "tuned") else f"{name}_"
+        renamed = [MethodRun(prefix + r.method, *[getattr(r, k) for k in
+                   ("t", "x", "u", "horizon", "opt_error", "solver_time", "diverged_at")])
+                   for r in runs]  # fmt: skip
+        series |= _timeseries(renamed)
+        ocp = compile_ocp(swing_leg_model(nonlinear=name != "linear"))
+        _record(recorder, ocp, renamed, case)
+    recorder.text(f"{case}/summary", summary["headline"])
+    _leg_figure(out_dir / f"{case}.png", cases, title)
+    summary["figure"] = f"{case}.png"
+    write_reproduction_dir(out_dir, summary, series)
+    return summary
+
+
+def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
+    """Table 3 as printed: linear and nonlinear swing leg, every method (seed Fig. 14)."""
+    s = SWING_LEG_SETTINGS
+    cases, info = {}, {}
+    for name, nonlinear in (("nonlinear", True), ("linear", False)):
+        cases[name], info[name] = _leg_case(nonlinear, False, s)
+    faster = {}
+    for m in ("cgmres", "sweep", "rhgm"):
+        a = info["nonlinear"]["methods"][m]["pose_error_integral"]
+        b = info["linear"]["methods"][m]["pose_error_integral"]
+        faster[m] = "nonlinear" if a < b else "linear"
+    passed = all(v["passed"] for i in info.values() for v in i["methods"].values())
+    summary = {
+        "case": "swing-leg",
+        "passed": bool(passed),
+        "status": "ok",
+        "settings": dict(s),
+        "table_3_x_f": list(TABLE_3["xf"]),
+        "faster_convergence_by_pose_error_integral": faster,
+        "cases": info,
+        "headline": "; ".join(
+            f"{c}/{m}: final [x,z,θ1,θ2] = "
+            f"{np.round(info[c]['methods'][m]['final_state'][:4], 3).tolist()}"
+            for c in info
+            for m in info[c]["methods"]
+        )
+        + f" (Table 3 x_f = {list(TABLE_3['xf'][:4])})",
+    }
+    return _write_leg(out_dir, recorder, "swing-leg", cases, summary,
+                      "Seed Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)")  # fmt: skip
+
+
+def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
+    """Table 3 with R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions (nonlinear)."""
+    s = SWING_LEG_TUNED_SETTINGS
+    runs, info = _leg_case(True, True, s)
+    summary = {
+        "case": "swing-leg-tuned",
+        "passed": bool(all(v["passed"] for v in info["methods"].values())),
+        "status": "ok",
+        "settings": dict(s),
+        "deviations_from_table_3": "R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions",
+        **info,
+        "headline": "; ".join(
+            f"{m}: final pose error {v['final_pose_error']:.3f}" for m, v in info["methods"].items()
+        ),
+    }
+    return _write_leg(out_dir, recorder, "swing-leg-tuned", {"tuned": runs}, summary,
+                      "Swing leg, Table 3 tuned (R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T=0.5 s, N=10)")  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- point mass
+
+SOLE = (0.22, 0.12)  # [m] length × width
+POINT_MASS_SETTINGS = {
+    "t_final": 2.0,
+    "dt": 0.005,
+    "t_max": 0.5,
+    "n_div": 10,
+    "zeta": 100.0,
+    "zmp_start": (-0.07, -0.035),  # inside the sole, 4 and 2.5 cm from its edges
+    "zmp_end": (0.07, 0.035),
+    "ramp": (0.3, 1.5),  # [s] the ZMP target moves between these times
+    "support_weight": 1.0,
+}
+
+
+def _point_mass_params(s: Mapping) -> Callable[[np.ndarray], np.ndarray]:
+    ocp_defaults = np.asarray(point_mass_3d().default_params, dtype=float)
+    idx = {n: i for i, n in enumerate(SPATIAL_PARAMS)}
+    base = ocp_defaults.copy()
+    base[idx["support_w"]] = s["support_weight"]
+    for n in ("q_x", "q_y"):
+        base[idx[n]] = 10.0
+    for n in ("r_u_zmp_x", "r_u_zmp_y"):
+        base[idx[n]] = 100.0  # ZMP tracking of the plan
+    t0, t1 = s["ramp"]
+    a, b = np.asarray(s["zmp_start"]), np.asarray(s["zmp_end"])
+
+    def provider(times):
+        w = np.clip((np.asarray(times) - t0) / (t1 - t0), 0.0, 1.0)[:, None]
+        zmp = a + w * (b - a)  # (N+1, 2) planned ZMP, also the CoG target (rest above it)
+        p = np.tile(base, (len(times), 1))
+        p[:, idx["uf_u_zmp_x"]] = zmp[:, 0]
+        p[:, idx["uf_u_zmp_y"]] = zmp[:, 1]
+        p[:, idx["xf_x"]] = zmp[:, 0]
+        p[:, idx["xf_y"]] = zmp[:, 1]
+        return p
+
+    return provider
+
+
+def reproduce_point_mass(out_dir: Path, recorder: Recorder) -> dict:
+    """Seed Fig. 9: the ZMP moves inside one sole from an initial to a terminal point."""
+    s = POINT_MASS_SETTINGS
+    d = point_mass_3d()
+    ocp = compile_ocp(d)
+    elim = eliminate_inputs(d, ["u_zmp_x", "u_zmp_y"], offsets={"u_z": GRAVITY})
+    x0 = np.array([*s["zmp_start"], 1.0, 0.0, 0.0, 0.0])
+    runs = _run_methods(
+        ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
+        zeta=s["zeta"], params=_point_mass_params(s),
+    )  # fmt: skip
+    cols = ((0, 2, 3, 5, 3), (1, 2, 4, 5, 4))
+    methods = {}
+    half = np.asarray(SOLE) / 2
+    for r in runs:
+        st = _stats(r, s["dt"], zmp_cols=cols)
+        zmp = r.u[:, 3:5]
+        margin = np.min(half - np.abs(zmp), axis=1)
+        st["zmp_margin_min"] = float(np.nanmin(margin))
+        st["criteria"]["zmp_margin_min"] = {
+            "value": st["zmp_margin_min"], "threshold": 0.0, "passed": bool(np.nanmin(margin) > 0)
+        }  # fmt: skip
+        st["zmp_final"] = zmp[-1].tolist()
+        st["zmp_final_error"] = float(np.abs(zmp[-1] - np.asarray(s["zmp_end"])).max())
+        st["passed"] &= st["zmp_margin_min"] > 0
+        methods[r.method] = st
+    summary = {
+        "case": "point-mass",
+        "passed": bool(all(m["passed"] for m in methods.values())),
+        "status": "ok",
+        "settings": dict(s),
+        "sole": list(SOLE),
+        "methods": methods,
+        "headline": "; ".join(
+            f"{m}: ZMP {np.round(v['zmp_final'], 3).tolist()}, margin ≥ {v['zmp_margin_min']:.3f} m"
+            for m, v in methods.items()
+        ),
+    }
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _record(recorder, ocp, runs, "point-mass")
+    recorder.text("point-mass/summary", summary["headline"])
+    _point_mass_figure(out_dir / "point-mass.png", runs, s)
+    summary["figure"] = "point-mass.png"
+    write_reproduction_dir(out_dir, summary, _timeseries(runs))
+    return summary
+
+
+def _point_mass_figure(path: Path, runs: list[MethodRun], s: Mapping) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    ax = axes[0]
+    lx, ly = SOLE
+    ax.add_patch(plt.Rectangle((-lx / 2, -ly / 2), lx, ly, fill=False, color="k", lw=1.5))
+    for r in runs:
+        ax.plot(r.u[:, 3], r.u[:, 4], label=f"ZMP {r.method}")
+        ax.plot(r.x[:, 0], r.x[:, 1], ":", label=f"CoG {r.method}")
+    ax.plot(*s["zmp_start"], "go", label="initial point")
+    ax.plot(*s["zmp_end"], "rs", label="terminal point")
+    ax.set_aspect("equal")
+    ax.set_title("sole 0.22 × 0.12 m: ZMP and CoG ground track (seed Fig. 9)", fontsize=9)
+    ax.legend(fontsize=6)
+    for r in runs:
+        axes[1].plot(r.t, r.u[:, 3], label=f"zmp x {r.method}")
+        axes[1].plot(r.t, r.x[:, 0], ":", label=f"CoG x {r.method}")
+        axes[2].semilogy(r.t, r.opt_error, label=r.method)
+    axes[1].set_title("x over time [m]", fontsize=9)
+    axes[1].legend(fontsize=6)
+    axes[2].set_title("residual", fontsize=9)
+    axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
