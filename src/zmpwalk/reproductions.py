@@ -448,12 +448,25 @@ CASES: Mapping[str, str] = {
     "vdp": "seed §2.1, eq. 2.3-2.5, Table 1: RHGM, C/GMRES and sweep against the gradient method",
     "three-link": "seed §2.1 A, Table 2 as printed: vertical 3-link arm from horizontal",
     "three-link-tuned": "Table 2 with S_f × 50 (stated deviation): swing-up to the upright",
+    "point-mass": "seed §3.3-3.4.1, Fig. 9: 3D point mass, the ZMP crosses one 0.22 × 0.12 m sole",
+    "swing-leg": "seed §4, Table 3 as printed: linear and nonlinear swing leg with slack (Fig. 14)",
+    "swing-leg-tuned": "Table 3 with R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T_f=0.5 s, 10 divisions",
 }
 
 _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
     "vdp": reproduce_vdp,
     "three-link": reproduce_three_link,
     "three-link-tuned": lambda out, rec: reproduce_three_link(out, rec, terminal_scale=50.0),
+    # Legged cases live in zmpwalk.legged_reproductions, imported only when run.
+    "point-mass": lambda out, rec: __import__(
+        "zmpwalk.legged_reproductions", fromlist=["_"]
+    ).reproduce_point_mass(out, rec),
+    "swing-leg": lambda out, rec: __import__(
+        "zmpwalk.legged_reproductions", fromlist=["_"]
+    ).reproduce_swing_leg(out, rec),
+    "swing-leg-tuned": lambda out, rec: __import__(
+        "zmpwalk.legged_reproductions", fromlist=["_"]
+    ).reproduce_swing_leg_tuned(out, rec),
 }
 
 
