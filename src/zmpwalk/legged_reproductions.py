@@ -299,8 +299,8 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         )
         + f" (Table 3 x_f = {list(TABLE_3['xf'][:4])})",
     }
-    return _write_leg(out_dir, recorder, "swing-leg", cases, summary,
-                      "Seed Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)")  # fmt: skip
+    title = "Seed Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)"
+    return _write_leg(out_dir, recorder, "swing-leg", cases, summary, title)
 
 
 def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
@@ -318,8 +318,8 @@ def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
             f"{m}: final pose error {v['final_pose_error']:.3f}" for m, v in info["methods"].items()
         ),
     }
-    return _write_leg(out_dir, recorder, "swing-leg-tuned", {"tuned": runs}, summary,
-                      "Swing leg, Table 3 tuned (R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T=0.5 s, N=10)")  # fmt: skip
+    title = "Swing leg, Table 3 tuned (R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T=0.5 s, N=10)"
+    return _write_leg(out_dir, recorder, "swing-leg-tuned", {"tuned": runs}, summary, title)
 
 
 # ----------------------------------------------------------------------------- point mass
@@ -330,11 +330,13 @@ POINT_MASS_SETTINGS = {
     "dt": 0.005,
     "t_max": 0.5,
     "n_div": 10,
-    "zeta": 100.0,
+    "zeta": 200.0,  # 1/dt
     "zmp_start": (-0.07, -0.035),  # inside the sole, 4 and 2.5 cm from its edges
     "zmp_end": (0.07, 0.035),
     "ramp": (0.3, 1.5),  # [s] the ZMP target moves between these times
-    "support_weight": 1.0,
+    # The 8th-power support penalty (weight 1) made C/GMRES diverge here (residual 1.8, ZMP
+    # 5 mm outside the sole); the planned ZMP stays inside without it, so it is off.
+    "support_weight": 0.0,
 }
 
 

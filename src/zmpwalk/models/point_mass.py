@@ -105,7 +105,7 @@ def point_mass_sagittal(*, height: float = 1.0, support: bool = True) -> OcpDefi
     c, a, w = p[18:21]
     penalty = w * ((u[2] - c) / a) ** SUPPORT_POWER if support else 0
     default = (
-        (0.0, height, 0.0, 0.0)  # x_f
+        (0.0, height, 0.0, 0.0)  # noqa: RUF005 (one row per block reads best)  x_f
         + (0.0, GRAVITY, 0.0)  # u_f: (u_z − g)² (DESIGN.md §2)
         + (1.0, 1.0, 1.0, 1.0)  # Q
         + (1.0, 1.0, 1.0)  # R
