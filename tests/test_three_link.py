@@ -26,8 +26,10 @@ def case(request, tmp_path_factory):
 
 def test_tuned_case_reaches_the_upright_where_claimed(case):
     name, summary, series = case
-    if name != "three-link-tuned":
-        pytest.skip("the upright is claimed for the tuned case only")
+    if name == "three-link":  # as printed, the arm falls: check that no method claims otherwise
+        assert not any(summary["methods"][m]["reached_upright"] for m in METHODS)
+        assert summary["methods"]["rhgm"]["final_state"][0] < -2.0  # fell past horizontal
+        return
     claimed = [m for m in METHODS if summary["methods"][m]["reached_upright"]]
     assert "rhgm" in claimed  # RHGM must get there (Gauss–Newton metric, sampled-data grid)
     for m in claimed:
