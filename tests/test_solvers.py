@@ -155,3 +155,17 @@ def test_result_reports_the_last_update(ocp):
     u = solver.update(0.0, [0.0, 2.0])
     r = solver.result()
     assert r.t == 0.0 and np.array_equal(r.u, u) and r.status == SolverStatus.OK
+
+
+def test_non_finite_state_is_reported_as_diverged_not_raised(ocp):
+    solver = CGMRES(ocp, HorizonSchedule(0.5), dt=0.01)
+    solver.update(0.0, [0.0, 2.0])
+    solver.update(0.01, [np.nan, 2.0])
+    assert solver.status == SolverStatus.DIVERGED
+
+
+def test_non_finite_state_with_the_preconditioner_is_reported_as_diverged(ocp):
+    solver = CGMRES(ocp, HorizonSchedule(0.5), dt=0.01, preconditioner="gauss-newton")
+    solver.update(0.0, [0.0, 2.0])
+    solver.update(0.01, [np.nan, 2.0])
+    assert solver.status == SolverStatus.DIVERGED

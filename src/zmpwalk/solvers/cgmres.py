@@ -552,11 +552,14 @@ class CGMRES:
             if self._params.provider is None
             else self._params.at(t + self.h, hz(t + self.h), self.n_div)
         )
-        err, iters = self._step(
-            self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
-            hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, self.n_div,
-            self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
-        )  # fmt: skip
+        try:
+            err, iters = self._step(
+                self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
+                hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, self.n_div,
+                self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
+            )  # fmt: skip
+        except np.linalg.LinAlgError:  # a non-finite or singular preconditioner factorisation
+            err, iters = math.inf, 0
         self._t = t
         self.horizon_length = T0
         self.opt_error = err
