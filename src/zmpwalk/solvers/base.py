@@ -14,6 +14,7 @@ with the number of divisions.
 
 from __future__ import annotations
 
+import abc
 import enum
 import math
 from collections.abc import Callable
@@ -24,7 +25,14 @@ import numpy as np
 
 from zmpwalk.errors import SolverError
 
-__all__ = ["HorizonSchedule", "ParamsFn", "SolverResult", "SolverStatus", "horizon_at"]
+__all__ = [
+    "HorizonSchedule",
+    "ParamsFn",
+    "RecedingHorizonSolver",
+    "SolverResult",
+    "SolverStatus",
+    "horizon_at",
+]
 
 
 class SolverStatus(enum.IntEnum):
@@ -149,3 +157,46 @@ def check_state(x, nx: int) -> np.ndarray:
     if x.shape != (nx,):
         raise SolverError(f"state has shape {x.shape}, expected ({nx},)")
     return x
+
+
+class RecedingHorizonSolver(abc.ABC):
+    """Bookkeeping every receding-horizon solver shares: the report of its last update.
+
+    Subclasses call :meth:`_start_report` in ``__init__``/``reset`` and :meth:`_report` at the
+    end of ``update``, and define :meth:`_first_input`.
+    """
+
+    name = "solver"
+
+    def _start_report(self, horizon: float = math.nan) -> None:
+        self._t = math.nan
+        self.status = SolverStatus.NOT_STARTED
+        self.opt_error = math.nan
+        self.horizon_length = horizon
+        self.iterations = 0
+
+    def _report(self, t: float, horizon: float, err: float, iterations: int, tol: float) -> None:
+        """Record one update: OK below ``tol``, NOT_CONVERGED above, DIVERGED if non-finite."""
+        self._t = t
+        self.horizon_length = horizon
+        self.opt_error = err
+        self.iterations = iterations
+        if not math.isfinite(err):
+            self.status = SolverStatus.DIVERGED
+        else:
+            self.status = SolverStatus.OK if err <= tol else SolverStatus.NOT_CONVERGED
+
+    @abc.abstractmethod
+    def _first_input(self) -> np.ndarray:
+        """The first input of the current solution, (nu,)."""
+
+    def result(self) -> SolverResult:
+        """The last update as a frozen :class:`SolverResult`."""
+        return SolverResult(
+            t=self._t,
+            u=self._first_input().copy(),
+            status=self.status,
+            opt_error=self.opt_error,
+            horizon=self.horizon_length,
+            iterations=self.iterations,
+        )

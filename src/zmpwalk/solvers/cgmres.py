@@ -41,7 +41,7 @@ from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
     ParamsFn,
-    SolverResult,
+    RecedingHorizonSolver,
     SolverStatus,
     check_state,
     horizon_at,
@@ -397,7 +397,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     return residual, step, zero_horizon, newton
 
 
-class CGMRES:
+class CGMRES(RecedingHorizonSolver):
     """C/GMRES receding-horizon solver (see the module docstring).
 
     Args:
@@ -492,11 +492,7 @@ class CGMRES:
         self._work = np.zeros((5 + max(self.kmax, self.init_gmres_iterations) + 1, n))
         self._u = np.zeros(ocp.nu)  # first input of U(t) of the last update
         self._initialised = False
-        self._t = math.nan
-        self.status = SolverStatus.NOT_STARTED
-        self.opt_error = math.nan
-        self.horizon_length = math.nan
-        self.iterations = 0
+        self._start_report(math.nan)
 
     def reset(self) -> None:
         """Forget the solution: the next update re-initialises from the zero horizon."""
@@ -560,14 +556,7 @@ class CGMRES:
             )  # fmt: skip
         except np.linalg.LinAlgError:  # a non-finite or singular preconditioner factorisation
             err, iters = math.inf, 0
-        self._t = t
-        self.horizon_length = T0
-        self.opt_error = err
-        self.iterations = iters
-        if not math.isfinite(err):
-            self.status = SolverStatus.DIVERGED
-        else:
-            self.status = SolverStatus.OK if err <= self.tol else SolverStatus.NOT_CONVERGED
+        self._report(t, T0, err, iters, self.tol)
         return self._u.copy()
 
     def predicted(self, t: float, x) -> tuple[np.ndarray, np.ndarray]:
@@ -581,12 +570,5 @@ class CGMRES:
         states = self._X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
         return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
 
-    def result(self) -> SolverResult:
-        return SolverResult(
-            t=self._t,
-            u=self._u.copy(),
-            status=self.status,
-            opt_error=self.opt_error,
-            horizon=self.horizon_length,
-            iterations=self.iterations,
-        )
+    def _first_input(self) -> np.ndarray:
+        return self._u

@@ -39,7 +39,13 @@ import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
-from zmpwalk.solvers.base import ParameterTrack, ParamsFn, SolverResult, SolverStatus, check_state
+from zmpwalk.solvers.base import (
+    ParameterTrack,
+    ParamsFn,
+    RecedingHorizonSolver,
+    SolverStatus,
+    check_state,
+)
 
 __all__ = ["RHGM", "GradientResult", "fletcher_reeves"]
 
@@ -243,7 +249,7 @@ def _kernels(ocp: CompiledOcp, substeps: int):
     return ocp._solver_cache[key]
 
 
-class RHGM:
+class RHGM(RecedingHorizonSolver):
     """Receding Horizon Gradient Method (see the module docstring).
 
     Args:
@@ -297,11 +303,7 @@ class RHGM:
         self.U = np.zeros((self.n_max, ocp.nu))  # (N_max, nu); the first N are in use
         self.n = 0
         self._alpha = 0.5
-        self._t = math.nan
-        self.status = SolverStatus.NOT_STARTED
-        self.opt_error = math.nan
-        self.horizon_length = 0.0
-        self.iterations = 0
+        self._start_report(0.0)
 
     def reset(self) -> None:
         self.n = 0
@@ -329,27 +331,12 @@ class RHGM:
             err, iters, self._alpha = self._descend(
                 self.U[:n_new], x, self.dt, P, n_new, self._alpha, self.max_iterations, self.tol
             )
-        self._t = t
-        self.horizon_length = T
-        self.opt_error = err
-        self.iterations = iters
-        if not math.isfinite(err):
-            self.status = SolverStatus.DIVERGED
-        else:
-            self.status = (
-                SolverStatus.OK if err <= max(self.tol, 1e-2) else SolverStatus.NOT_CONVERGED
-            )
+        # OK up to the same 1e-2 residual as the other solvers; ``tol`` only stops iterating.
+        self._report(t, T, err, iters, max(self.tol, 1e-2))
         return self.U[0].copy()
 
-    def result(self) -> SolverResult:
-        return SolverResult(
-            t=self._t,
-            u=self.U[0].copy(),
-            status=self.status,
-            opt_error=self.opt_error,
-            horizon=self.horizon_length,
-            iterations=self.iterations,
-        )
+    def _first_input(self) -> np.ndarray:
+        return self.U[0]
 
 
 class GradientResult:

@@ -48,7 +48,7 @@ from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
     ParamsFn,
-    SolverResult,
+    RecedingHorizonSolver,
     SolverStatus,
     check_state,
     horizon_at,
@@ -185,7 +185,7 @@ def _build_kernels(ocp: CompiledOcp):
     return step
 
 
-class BackwardSweep:
+class BackwardSweep(RecedingHorizonSolver):
     """Continuation with the backward sweep (see the module docstring).
 
     Args:
@@ -231,11 +231,7 @@ class BackwardSweep:
         self._z = np.zeros(ocp.nu + ocp.nc)  # [u, ρ] at τ = 0 (Newton warm start)
         self._u = np.zeros(ocp.nu)
         self._initialised = False
-        self._t = math.nan
-        self.status = SolverStatus.NOT_STARTED
-        self.opt_error = math.nan
-        self.horizon_length = math.nan
-        self.iterations = 0
+        self._start_report(math.nan)
 
     def reset(self) -> None:
         self._initialised = False
@@ -266,22 +262,8 @@ class BackwardSweep:
             self.lmd, self._z, x, t, self.dt, self.zeta,
             hz.code, hz.t_max, hz.rate, hz.t0, P, self.n_div, self._u,
         )  # fmt: skip
-        self._t = t
-        self.horizon_length = T
-        self.opt_error = err
-        self.iterations = 1
-        if code == 2 or not math.isfinite(err):
-            self.status = SolverStatus.DIVERGED
-        else:
-            self.status = SolverStatus.OK if err <= self.tol else SolverStatus.NOT_CONVERGED
+        self._report(t, T, math.inf if code == 2 else err, 1, self.tol)
         return self._u.copy()
 
-    def result(self) -> SolverResult:
-        return SolverResult(
-            t=self._t,
-            u=self._u.copy(),
-            status=self.status,
-            opt_error=self.opt_error,
-            horizon=self.horizon_length,
-            iterations=self.iterations,
-        )
+    def _first_input(self) -> np.ndarray:
+        return self._u
