@@ -171,13 +171,30 @@ def _figure(path: Path, ocp: CompiledOcp, runs: list[MethodRun], title: str) -> 
     rows = math.ceil(len(panels) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.6 * rows), squeeze=False)
     styles = {"gradient": "--", "rhgm": "-", "cgmres": "-", "sweep": "-."}
+    # Axes are scaled to the runs that did not diverge, so a blow-up does not hide the rest.
+    steady = [r for r in runs if r.diverged_at is None] or runs
     for ax, (key, i, label) in zip(axes.flat, panels, strict=False):
         for run in runs:
             data = getattr(run, key)
             y = data[:, i] if data.ndim == 2 else data
-            ax.plot(run.t, y, styles.get(run.method, "-"), label=run.method, lw=1.3)
+            name = run.method
+            if run.diverged_at is not None:
+                name += f" (diverged at {run.diverged_at:.3f} s)"
+            ax.plot(run.t, y, styles.get(run.method, "-"), label=name, lw=1.3)
         if key == "opt_error":
             ax.set_yscale("log")
+        else:
+            values = np.concatenate(
+                [
+                    (getattr(r, key)[:, i] if getattr(r, key).ndim == 2 else getattr(r, key))
+                    for r in steady
+                ]
+            )
+            values = values[np.isfinite(values)]
+            if values.size:
+                lo, hi = values.min(), values.max()
+                pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+                ax.set_ylim(lo - pad, hi + pad)
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("t [s]", fontsize=8)
         ax.grid(alpha=0.3)
