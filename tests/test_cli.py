@@ -131,8 +131,7 @@ def test_list_runs():
 
 def test_every_repo_scenario_passes_check():
     files = sorted((REPO / "scenarios").glob("*.toml"))
-    if not files:
-        pytest.skip("scenarios/ has no files yet")
+    assert files, "the bundled scenarios are missing"
     proc = zmpwalk("check", *map(str, files))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines() == [f"ok {f}" for f in files]

@@ -57,8 +57,9 @@ def test_logged_torques_replay_through_mujoco(case, method):
     diverged = summary["methods"][method]["diverged_at"] is not None
     if not diverged:
         assert n_ok >= 100, (name, method, n_ok)
-    if n_ok < 2:
-        pytest.skip(f"{name}/{method}: diverged before a full logged step")
+    if n_ok < 2:  # nothing to replay: the run must then say it diverged at once
+        assert diverged and summary["methods"][method]["diverged_at"] <= 2 * dt, (name, method)
+        return
     xs, us = x[:n_ok], u[:n_ok]
     pred = ref.three_link_replay(xs, us, dt)
     assert np.abs(pred[:, :3] - xs[1:, :3]).max() <= 2e-3, (name, method)
