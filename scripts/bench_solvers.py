@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from zmpwalk.models.seed_examples import three_link, vdp
+from zmpwalk.models.swing_leg import TABLE_3, consistent_slack, swing_leg_model
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.reproductions import rk4_hold
 from zmpwalk.solvers import CGMRES, HorizonSchedule
@@ -137,6 +138,18 @@ def main(argv=None) -> int:
     arm_x0 = [0.1, -0.05, 0.05, 0.0, 0.0, 0.0]
     grow = HorizonSchedule(0.5)
     arm_dt = 0.005
+    # The seed's swing leg (Table 3): 2 ms, T_f = 0.1 s, 5 divisions, ζ = 450.
+    legs = {
+        kind: compile_ocp(swing_leg_model(nonlinear=kind == "nonlinear"))
+        for kind in ("linear", "nonlinear")
+    }
+    leg_x0 = consistent_slack(TABLE_3["x0"])
+    leg_dt = TABLE_3["dt"]
+
+    def leg_solver(kind):
+        return CGMRES(legs[kind], HorizonSchedule(TABLE_3["t_f"]), n_div=TABLE_3["n_div"],
+                      dt=leg_dt, zeta=TABLE_3["zeta"], gmres_iterations=5)  # fmt: skip
+
     cases = [
         ("vdp", "cgmres", 10, lambda: CGMRES(vdp_ocp, grow, n_div=10, dt=dt, gmres_iterations=5)),
         ("vdp", "cgmres", 50, lambda: CGMRES(vdp_ocp, grow, n_div=50, dt=dt, gmres_iterations=5)),
@@ -150,12 +163,21 @@ def main(argv=None) -> int:
         ("three-link", "sweep", 20,
          lambda: BackwardSweep(arm, HorizonSchedule(0.1), n_div=20, dt=arm_dt)),
         ("three-link", "rhgm", 100, lambda: RHGM(arm, t_max=0.5, dt=arm_dt, max_iterations=40)),
+        ("swing-leg linear", "cgmres", 5, lambda: leg_solver("linear")),
+        ("swing-leg nonlinear", "cgmres", 5, lambda: leg_solver("nonlinear")),
     ]  # fmt: skip
     for problem, method, n_div, make in cases:
-        ocp, start, step = (vdp_ocp, x0, dt) if problem == "vdp" else (arm, arm_x0, arm_dt)
+        if problem == "vdp":
+            ocp, start, step = vdp_ocp, x0, dt
+        elif problem == "three-link":
+            ocp, start, step = arm, arm_x0, arm_dt
+        else:
+            ocp, start, step = legs[problem.split()[1]], leg_x0, leg_dt
         n = args.updates if method != "numpy-cgmres" else max(args.updates // 10, 100)
         if problem == "three-link":
             n = min(n, 400)  # 2 s of the arm: the horizon has grown to its maximum
+        if problem.startswith("swing-leg"):
+            n = 480  # the seed's 1.0 s case: 500 updates at 2 ms (20 of them warm-up)
         times, status = time_updates(ocp, make(), start, step, n)
         rows.append(
             {"problem": problem, "method": method, "n_div": n_div, "updates": len(times),
@@ -171,15 +193,21 @@ def main(argv=None) -> int:
         fast["speedup_vs_numpy"] = slow["median_us"] / fast["median_us"]
 
     print(
-        f"{'problem':<11} {'method':<13} {'N':>4} {'median µs':>10} {'p99 µs':>10} "
+        f"{'problem':<19} {'method':<13} {'N':>4} {'median µs':>10} {'p99 µs':>10} "
         f"{'× numpy':>8}  final status"
     )
     for r in rows:
         ratio = f"{r['speedup_vs_numpy']:.0f}×" if "speedup_vs_numpy" in r else ""
         print(
-            f"{r['problem']:<11} {r['method']:<13} {r['n_div']:>4} {r['median_us']:>10.1f} "
+            f"{r['problem']:<19} {r['method']:<13} {r['n_div']:>4} {r['median_us']:>10.1f} "
             f"{r['p99_us']:>10.1f} {ratio:>8}  {r['final_status']}"
         )
+    for r in rows:
+        if r["problem"].startswith("swing-leg"):
+            print(
+                f"{r['problem']}: the seed's 1.0 s case (500 updates) in "
+                f"{500 * r['median_us'] / 1000:.1f} ms at the median (the seed: 900 ms)"
+            )
     result = {"machine": platform.platform(), "python": sys.version.split()[0], "rows": rows}
     if args.json:
         with open(args.json, "w") as fh:
