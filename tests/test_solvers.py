@@ -169,3 +169,36 @@ def test_non_finite_state_with_the_preconditioner_is_reported_as_diverged(ocp):
     solver.update(0.0, [0.0, 2.0])
     solver.update(0.01, [np.nan, 2.0])
     assert solver.status == SolverStatus.DIVERGED
+
+
+def test_sweep_update_cancels_the_transversality_drift(ocp):
+    """With ζ = 0 and a fixed horizon, λ̇ = S(0) ẋ + c(0) must keep F = λ(T) − φ_x(x(T))
+    constant to first order: checked with an independent forward Euler–Lagrange pass."""
+    n_div, horizon, dt = 200, 0.5, 1e-3
+
+    def transversality(x, lmd):  # vdp: u = −λ1/2, H_x by hand, φ_x = 4x
+        dtau = horizon / n_div
+        for _ in range(n_div):
+            u = -lmd[0] / 2
+            f = np.array([(1 - x[0] ** 2 - x[1] ** 2) * x[0] - x[1] + u, x[0]])
+            hx = np.array(
+                [
+                    2 * x[0] + lmd[0] * (1 - 3 * x[0] ** 2 - x[1] ** 2) + lmd[1],
+                    2 * x[1] + lmd[0] * (-2 * x[0] * x[1] - 1),
+                ]
+            )
+            x, lmd = x + dtau * f, lmd - dtau * hx
+        return lmd - 4 * x
+
+    x0, lmd0 = np.array([0.3, 1.5]), np.array([0.4, -0.2])
+    solver = BackwardSweep(ocp, HorizonSchedule(horizon, "fixed"), n_div=n_div, dt=dt, zeta=0.0)
+    solver.warm_start(lmd0)
+    u0 = solver.update(0.0, x0)
+    assert u0[0] == pytest.approx(-lmd0[0] / 2)  # H_u = 2u + λ1 = 0 at τ = 0
+    x1 = x0 + dt * np.array([(1 - x0 @ x0) * x0[0] - x0[1] + u0[0], x0[0]])
+    f0 = transversality(x0, lmd0)
+    drift_without = np.linalg.norm(transversality(x1, lmd0) - f0)
+    drift_with = np.linalg.norm(transversality(x1, solver.lmd) - f0)
+    # First order cancelled: what is left is O(dt²) plus the O(Δτ) gap between the discrete
+    # and the continuous sensitivities (≈ 0.5 % of S here).
+    assert drift_with < 0.02 * drift_without
