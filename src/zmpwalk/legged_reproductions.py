@@ -6,7 +6,8 @@ Cases (registered in :mod:`zmpwalk.reproductions`):
   0.22 × 0.12 m sole to rest above a terminal point, the ZMP target u_f(u_zmp) ramps between
   them along the horizon (stage parameters), the support-box penalty keeps it in the sole.
 - ``swing-leg`` (Table 3 as printed, Fig. 14): linear and nonlinear swing leg, 1.0 s, Δt 2 ms,
-  T_f 0.1 s (growing linearly from 0), 5 divisions, ζ = 450, d0 = √h0.
+  T_f 0.1 s, 5 divisions, ζ = 450, d0 = √h0; the solver settings Table 3 does not fix (horizon
+  schedule, GMRES iterations, RHGM metric, Baumgarte gains) are listed at SWING_LEG_SETTINGS.
 - ``swing-leg-tuned``: nonlinear case with R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s,
   10 divisions (DESIGN.md §2: Table 3 contradicts itself).
 
@@ -60,9 +61,21 @@ SLACK_TOL = 1e-3  # [m]
 RESIDUAL_TOL = 1e-2
 
 
-def zmp_from_velocities(run: MethodRun, ix: int, iz: int, ivx: int, ivz: int, dt: float):
-    """x − z ẍ/(z̈ + g) with ẍ, z̈ forward differences of the logged velocities, (K−1,)."""
+def zmp_from_velocities(
+    run: MethodRun, ix: int, iz: int, ivx: int, ivz: int, dt: float, central: bool = False
+):
+    """x − z ẍ/(z̈ + g) with ẍ, z̈ differenced from the logged velocities.
+
+    Forward (default, rows 0..K−2): the plant holds u_k over [t_k, t_{k+1}], so the CoG's
+    acceleration there is constant and (v_{k+1} − v_k)/Δt is exactly the held (u_x, u_z − g):
+    row k is compared like with like. Central (rows 1..K−2, reported for comparison only)
+    averages the inputs of two hold intervals and so differs by O(Δu).
+    """
     x = run.x
+    if central:
+        ddx = (x[2:, ivx] - x[:-2, ivx]) / (2 * dt)
+        ddz = (x[2:, ivz] - x[:-2, ivz]) / (2 * dt)
+        return x[1:-1, ix] - x[1:-1, iz] * ddx / (ddz + GRAVITY)
     ddx = np.diff(x[:, ivx]) / dt
     ddz = np.diff(x[:, ivz]) / dt
     return x[:-1, ix] - x[:-1, iz] * ddx / (ddz + GRAVITY)
@@ -79,31 +92,40 @@ def _run_methods(
     n_div: int,
     zeta: float,
     params: Callable[[np.ndarray], np.ndarray],
-    growth: str = "linear",
+    schedule: tuple = ("linear", 1.0, 0.0),
+    gmres_iterations: int = 5,
+    init_continuation_steps: int = 1,
     rhgm_iterations: int = 40,
+    rhgm_metric: str = "euclidean",
+    methods: Sequence[str] = ("cgmres", "sweep", "rhgm"),
 ) -> list[MethodRun]:
     """cgmres and sweep on the constrained model, rhgm on the reduced one (inputs expanded)."""
-    schedule = HorizonSchedule(t_max, growth)
-    runs = [
-        closed_loop(
-            ocp,
-            CGMRES(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params),
-            x0,
-            dt=dt,
-            t_final=t_final,
-        ),
-        closed_loop(
-            ocp,
-            BackwardSweep(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params),
-            x0,
-            dt=dt,
-            t_final=t_final,
-        ),
-    ]
+    kind, rate, *t0 = schedule  # (growth, rate, start time of the growth)
+    schedule = HorizonSchedule(t_max, kind, rate=rate, t0=t0[0] if t0 else 0.0)
+    runs = []
+    if "cgmres" in methods:
+        solver = CGMRES(
+            ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params,
+            gmres_iterations=gmres_iterations,
+            init_continuation_steps=init_continuation_steps,
+        )  # fmt: skip
+        runs.append(closed_loop(ocp, solver, x0, dt=dt, t_final=t_final))
+    if "sweep" in methods:
+        solver = BackwardSweep(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params)
+        runs.append(closed_loop(ocp, solver, x0, dt=dt, t_final=t_final))
+    if "rhgm" not in methods:
+        return runs
     reduced = compile_ocp(elim.reduced)
     red = closed_loop(
         reduced,
-        RHGM(reduced, t_max=t_max, dt=dt, max_iterations=rhgm_iterations, params=params),
+        RHGM(
+            reduced,
+            t_max=t_max,
+            dt=dt,
+            max_iterations=rhgm_iterations,
+            params=params,
+            metric=rhgm_metric,
+        ),
         x0,
         dt=dt,
         t_final=t_final,
@@ -129,6 +151,14 @@ def _stats(run: MethodRun, dt: float, *, zmp_cols, legs: Sequence[SwingLeg] | No
         est = zmp_from_velocities(run, ix, iz, ivx, ivz, dt)
         zmp_errors.append(np.nanmax(np.abs(est - run.u[:-1, iu])))
     out["zmp_fd_error_max"] = float(max(zmp_errors))
+    out["zmp_central_difference_error_max"] = float(
+        max(
+            np.nanmax(
+                np.abs(zmp_from_velocities(run, *c[:4], dt, central=True) - run.u[1:-1, c[4]])
+            )
+            for c in zmp_cols
+        )
+    )
     err = run.opt_error[np.isfinite(run.opt_error)]
     out["residual_max"] = float(err.max()) if err.size else math.nan
     out["residual_median"] = float(np.median(err)) if err.size else math.nan
@@ -162,7 +192,12 @@ def _constant(p):
     return lambda times: np.tile(p, (len(times), 1))
 
 
-def _leg_case(nonlinear: bool, tuned: bool, settings: Mapping) -> tuple[list[MethodRun], dict]:
+def _leg_case(
+    nonlinear: bool,
+    tuned: bool,
+    settings: Mapping,
+    methods: Sequence[str] = ("cgmres", "sweep", "rhgm"),
+) -> tuple[list[MethodRun], dict]:
     d = swing_leg_model(nonlinear=nonlinear)
     ocp = compile_ocp(d)
     elim = eliminate_inputs(d, ["u_zmp", "u_slack"], offsets={"u_z": GRAVITY})
@@ -176,10 +211,21 @@ def _leg_case(nonlinear: bool, tuned: bool, settings: Mapping) -> tuple[list[Met
         p[lay["xf"]] = xf
         p[lay["r"].start + 4] = 1.0  # R(u_θ2) = 1
     s = settings
-    runs = _run_methods(
-        ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
-        zeta=s["zeta"], params=_constant(p),
-    )  # fmt: skip
+    runs = []
+    for method in methods:
+        # Baumgarte stabilisation S̈ + 2ω Ṡ + ω² S = 0 per method (ω = 0: the seed's S̈ = 0).
+        omega = s.get("baumgarte_omega", {}).get(method, 0.0)
+        pm = p.copy()
+        pm[lay["baumgarte"]] = (omega**2, 2.0 * omega)
+        runs += _run_methods(
+            ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
+            zeta=s["zeta"], params=_constant(pm),
+            schedule=s.get("growth", {}).get(method, ("linear", 1.0, 0.0)),
+            gmres_iterations=s.get("gmres_iterations", 5),
+            init_continuation_steps=s.get("init_continuation_steps", 1),
+            rhgm_iterations=s.get("rhgm_iterations", 40),
+            rhgm_metric=s.get("rhgm_metric", "euclidean"), methods=(method,),
+        )  # fmt: skip
     stats = {r.method: _stats(r, s["dt"], zmp_cols=LEG_ZMP_COLS, legs=(SwingLeg(),)) for r in runs}
     xf = p[lay["xf"]]
     for r in runs:
@@ -205,14 +251,44 @@ def _leg_case(nonlinear: bool, tuned: bool, settings: Mapping) -> tuple[list[Met
     return runs, {"x_f": xf.tolist(), "x0": x0.tolist(), "methods": stats}
 
 
+# Solver settings that Table 3 does not fix (the printed model, weights, T_f, N, ζ, Δt are kept;
+# measurements in docs/legged_models.md):
+# - C/GMRES: 20 GMRES iterations (5 left C = 0 off by 3.6 mm of ZMP: the Krylov error) and the
+#   horizon at T_f from the start, converged by Newton–GMRES with a 5-step horizon continuation
+#   (growing linearly from 0, the continuation lags the growth: residual 0.024 at T = 0.034 s);
+#   Baumgarte ω = 20 1/s on the slack (S̈ + 2ω Ṡ + ω² S = 0, 50 ms, half of T_f): S̈ = 0 alone let
+#   |h − d²| drift to 1.9e-3.
+# - Sweep: the horizon grows as T_f (1 − e^{−10 t}) (smooth Ṫ, Ṫ(0) = 1 like the linear growth;
+#   the kink of Ṫ at T = T_f of the linear growth set the residual peak 0.070 → 0.024).
+# - RHGM: the Gauss–Newton metric (40 steepest-descent steps per update left the nonlinear leg's
+#   residual at 1.7; this metric: 1e-3).
 SWING_LEG_SETTINGS = {
     "t_final": TABLE_3["t_final"],
     "dt": TABLE_3["dt"],
     "t_max": TABLE_3["t_f"],
     "n_div": TABLE_3["n_div"],
     "zeta": TABLE_3["zeta"],
+    "gmres_iterations": 20,
+    "init_continuation_steps": 5,
+    "growth": {"cgmres": ("fixed", 1.0), "sweep": ("exponential", 10.0), "rhgm": ("linear", 1.0)},
+    "rhgm_metric": "gauss-newton",
+    "baumgarte_omega": {"cgmres": 20.0},
 }
-SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {"t_max": 0.5, "n_div": 10}
+# Tuned (T_f = 0.5 s over 10 divisions): C/GMRES starts at T = 0.1 s (Newton–GMRES) and grows
+# linearly to 0.5 s (from the start at 0.5 s θ2 ends 0.126 from x_f; growing from 0, the residual
+# peaks at 0.020 at T = 0.04 s); the sweep's growth rate 4 1/s (Ṫ(0) = 2) and a Baumgarte
+# ω = 2 1/s (larger ω raised its transversality error: ω = 5 → 0.17); C/GMRES ω = 5 1/s
+# (ω Δτ = 0.25 on the 50 ms Euler grid; ω = 20 raised its residual to 0.13).
+SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {
+    "t_max": 0.5,
+    "n_div": 10,
+    "growth": {
+        "cgmres": ("linear", 1.0, -0.1),
+        "sweep": ("exponential", 4.0),
+        "rhgm": ("linear", 1.0),
+    },
+    "baumgarte_omega": {"cgmres": 5.0, "sweep": 2.0},
+}
 
 
 def _leg_figure(path: Path, cases: Mapping[str, list[MethodRun]], title: str) -> None:
@@ -289,6 +365,11 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         "status": "ok",
         "settings": dict(s),
         "table_3_x_f": list(TABLE_3["xf"]),
+        "solver_settings_not_in_table_3": (
+            "C/GMRES: 20 GMRES iterations, horizon T_f from the start (Newton–GMRES, 5-step "
+            "horizon continuation), Baumgarte ω = 20 1/s on the slack; sweep: horizon "
+            "T_f(1 − e^{−10t}); RHGM: Gauss–Newton metric (see SWING_LEG_SETTINGS)"
+        ),
         "faster_convergence_by_pose_error_integral": faster,
         "cases": info,
         "headline": "; ".join(
@@ -312,7 +393,12 @@ def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
         "passed": bool(all(v["passed"] for v in info["methods"].values())),
         "status": "ok",
         "settings": dict(s),
-        "deviations_from_table_3": "R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions",
+        "deviations_from_table_3": (
+            "R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions; solver settings "
+            "outside Table 3: C/GMRES 20 GMRES iterations, horizon starting at "
+            "0.1 s (Newton–GMRES) growing linearly to 0.5 s, Baumgarte ω = 5 1/s; sweep "
+            "horizon T_f(1 − e^{−4t}), Baumgarte ω = 2 1/s; RHGM Gauss–Newton metric"
+        ),
         **info,
         "headline": "; ".join(
             f"{m}: final pose error {v['final_pose_error']:.3f}" for m, v in info["methods"].items()
