@@ -38,8 +38,8 @@ KNOWN_FAILURES: dict[tuple[str, str, str], str] = {
         "correction"
     ),
     ("swing-leg-tuned", "sweep", "residual"): (
-        "5.6e-2 vs 1e-2 (t = 0.06 s, > 1e-2 on most ticks): the forward Euler–Lagrange march "
-        "over T = 0.5 s amplifies the linearisation error (docs/solvers.md, limitation)"
+        "1.26e-2 vs 1e-2 (14 ticks at t ≈ 0.03 s, start-up; later ≤ 1e-2): the continuation "
+        "lags the horizon growth; a slower growth passes it but x ends 0.111 from x_f"
     ),
     ("swing-leg-tuned", "rhgm", "pose"): (
         "0.103 vs 0.1 (θ2; residual 1e-3, so the receding-horizon optimum itself): RHGM's horizon "

@@ -218,8 +218,10 @@ def _leg_case(
         pm = p.copy()
         pm[lay["baumgarte"]] = (omega**2, 2.0 * omega)
         runs += _run_methods(
-            ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
-            zeta=s["zeta"], params=_constant(pm),
+            ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"],
+            n_div=s.get("n_div_by_method", {}).get(method, s["n_div"]),
+            zeta=s.get("zeta_by_method", {}).get(method, s["zeta"]),
+            params=_constant(pm),
             schedule=s.get("growth", {}).get(method, ("linear", 1.0, 0.0)),
             gmres_iterations=s.get("gmres_iterations", 5),
             init_continuation_steps=s.get("init_continuation_steps", 1),
@@ -276,17 +278,19 @@ SWING_LEG_SETTINGS = {
 }
 # Tuned (T_f = 0.5 s over 10 divisions): C/GMRES starts at T = 0.1 s (Newton–GMRES) and grows
 # linearly to 0.5 s (from the start at 0.5 s θ2 ends 0.126 from x_f; growing from 0, the residual
-# peaks at 0.020 at T = 0.04 s); the sweep's growth rate 4 1/s (Ṫ(0) = 2) and a Baumgarte
-# ω = 2 1/s (larger ω raised its transversality error: ω = 5 → 0.17); C/GMRES ω = 5 1/s
-# (ω Δτ = 0.25 on the 50 ms Euler grid; ω = 20 raised its residual to 0.13).
+# peaks at 0.020 at T = 0.04 s). The sweep: 50 divisions (Δτ = 10 ms; with 10 its transversality
+# error exceeds 1e-2 on ~400 ticks: the forward Euler march over 50 ms steps), the horizon
+# T_f (1 − e^{−2t}) (Ṫ(0) = 1; rate 4: residual 0.037 at start-up, rate 1.5: residual 8e-3 but
+# x ends 0.111 from x_f) and Baumgarte ω = 2 1/s (ω = 5 raised its residual to 0.17).
 SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {
     "t_max": 0.5,
     "n_div": 10,
     "growth": {
         "cgmres": ("linear", 1.0, -0.1),
-        "sweep": ("exponential", 4.0),
+        "sweep": ("exponential", 2.0),
         "rhgm": ("linear", 1.0),
     },
+    "n_div_by_method": {"sweep": 50},
     "baumgarte_omega": {"cgmres": 5.0, "sweep": 2.0},
 }
 
@@ -397,7 +401,7 @@ def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
             "R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions; solver settings "
             "outside Table 3: C/GMRES 20 GMRES iterations, horizon starting at "
             "0.1 s (Newton–GMRES) growing linearly to 0.5 s, Baumgarte ω = 5 1/s; sweep "
-            "horizon T_f(1 − e^{−4t}), Baumgarte ω = 2 1/s; RHGM Gauss–Newton metric"
+            "50 divisions, horizon T_f(1 − e^{−2t}), Baumgarte ω = 2 1/s; RHGM Gauss–Newton metric"
         ),
         **info,
         "headline": "; ".join(
