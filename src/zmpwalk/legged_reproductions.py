@@ -97,6 +97,7 @@ def _run_methods(
     init_continuation_steps: int = 1,
     rhgm_iterations: int = 40,
     rhgm_metric: str = "euclidean",
+    rhgm_substeps: int = 1,
     methods: Sequence[str] = ("cgmres", "sweep", "rhgm"),
 ) -> list[MethodRun]:
     """cgmres and sweep on the constrained model, rhgm on the reduced one (inputs expanded)."""
@@ -125,6 +126,7 @@ def _run_methods(
             max_iterations=rhgm_iterations,
             params=params,
             metric=rhgm_metric,
+            substeps=rhgm_substeps,
         ),
         x0,
         dt=dt,
@@ -226,7 +228,8 @@ def _leg_case(
             gmres_iterations=s.get("gmres_iterations", 5),
             init_continuation_steps=s.get("init_continuation_steps", 1),
             rhgm_iterations=s.get("rhgm_iterations", 40),
-            rhgm_metric=s.get("rhgm_metric", "euclidean"), methods=(method,),
+            rhgm_metric=s.get("rhgm_metric", "euclidean"),
+            rhgm_substeps=s.get("rhgm_substeps", 1), methods=(method,),
         )  # fmt: skip
     stats = {r.method: _stats(r, s["dt"], zmp_cols=LEG_ZMP_COLS, legs=(SwingLeg(),)) for r in runs}
     xf = p[lay["xf"]]
