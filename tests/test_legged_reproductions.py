@@ -16,13 +16,25 @@ from zmpwalk.reproductions import run_case
 METHODS = ("cgmres", "sweep", "rhgm")
 
 
-@pytest.fixture(scope="module", params=["point-mass", "swing-leg", "swing-leg-tuned"])
-def case(request, tmp_path_factory):
-    out = tmp_path_factory.mktemp(request.param)
-    run_case(request.param, out, record=False)
-    data = dict(np.load(out / "timeseries.npz"))
-    summary = json.loads((out / "summary.json").read_text())
-    return request.param, out, data, summary
+CASES = ("point-mass", "swing-leg", "swing-leg-tuned")
+LEG_CASES = ("swing-leg", "swing-leg-tuned")
+
+
+@pytest.fixture(scope="module")
+def cases(tmp_path_factory):
+    """Run each case at most once per module, on first use; returns (name, out, data, summary)."""
+    done = {}
+
+    def get(name):
+        if name not in done:
+            out = tmp_path_factory.mktemp(name)
+            run_case(name, out, record=False)
+            data = dict(np.load(out / "timeseries.npz"))
+            summary = json.loads((out / "summary.json").read_text())
+            done[name] = (name, out, data, summary)
+        return done[name]
+
+    return get
 
 
 def _runs(name, method):
@@ -54,8 +66,9 @@ def _expect(request, name, method, check):
         request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
 
 
-def test_run_directory_has_every_method_and_a_figure(case):
-    name, out, data, _ = case
+@pytest.mark.parametrize("name", CASES)
+def test_run_directory_has_every_method_and_a_figure(cases, name):
+    name, out, data, _ = cases(name)
     assert (out / f"{name}.png").stat().st_size > 10_000
     for method in METHODS:
         for run in _runs(name, method):
@@ -86,8 +99,9 @@ def zmp_hold_error(t, x, u, axis, difference="forward"):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_zmp_from_logged_velocities_matches_u_zmp(case, method, request):
-    name, _, data, _ = case
+@pytest.mark.parametrize("name", CASES)
+def test_zmp_from_logged_velocities_matches_u_zmp(cases, name, method, request):
+    name, _, data, _ = cases(name)
     _expect(request, name, method, "zmp")
     axes = [(0, 2, 3, 5, 3), (1, 2, 4, 5, 4)] if name == "point-mass" else [(0, 1, 4, 5, 2)]
     for run in _runs(name, method):
@@ -99,10 +113,9 @@ def test_zmp_from_logged_velocities_matches_u_zmp(case, method, request):
 
 @pytest.mark.parametrize("check", ["clearance", "slack", "residual"])
 @pytest.mark.parametrize("method", METHODS)
-def test_swing_foot_clearance_slack_and_residual(case, method, check, request):
-    name, _, data, _ = case
-    if name == "point-mass":
-        pytest.skip("no swing leg")
+@pytest.mark.parametrize("name", LEG_CASES)
+def test_swing_foot_clearance_slack_and_residual(cases, name, method, check, request):
+    name, _, data, _ = cases(name)
     _expect(request, name, method, check)
     failures = []
     for run in _runs(name, method):
@@ -119,10 +132,8 @@ def test_swing_foot_clearance_slack_and_residual(case, method, check, request):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_tuned_swing_leg_reaches_the_target_pose(case, method, request):
-    name, _, data, _ = case
-    if name != "swing-leg-tuned":
-        pytest.skip("tuned case only")
+def test_tuned_swing_leg_reaches_the_target_pose(cases, method, request):
+    name, _, data, _ = cases("swing-leg-tuned")
     _expect(request, name, method, "pose")
     xf = np.array(TABLE_3["xf"][:4])
     for run in _runs(name, method):
@@ -130,10 +141,8 @@ def test_tuned_swing_leg_reaches_the_target_pose(case, method, request):
         assert err <= 0.1, f"{run}: final [x, z, θ1, θ2] is {err:.3f} from x_f"
 
 
-def test_point_mass_zmp_stays_in_the_sole(case):
-    name, _, data, _ = case
-    if name != "point-mass":
-        pytest.skip("point-mass only")
+def test_point_mass_zmp_stays_in_the_sole(cases):
+    _, _, data, _ = cases("point-mass")
     for run in METHODS:
         zmp = data[f"{run}/u"][:, 3:5]
         margin = np.min(np.array([0.11, 0.06]) - np.abs(zmp), axis=1)
