@@ -475,16 +475,16 @@ _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
     "three-link": reproduce_three_link,
     "three-link-tuned": lambda out, rec: reproduce_three_link(out, rec, terminal_scale=50.0),
     # Legged cases live in zmpwalk.legged_reproductions, imported only when run.
-    "point-mass": lambda out, rec: __import__(
-        "zmpwalk.legged_reproductions", fromlist=["_"]
-    ).reproduce_point_mass(out, rec),
-    "swing-leg": lambda out, rec: __import__(
-        "zmpwalk.legged_reproductions", fromlist=["_"]
-    ).reproduce_swing_leg(out, rec),
-    "swing-leg-tuned": lambda out, rec: __import__(
-        "zmpwalk.legged_reproductions", fromlist=["_"]
-    ).reproduce_swing_leg_tuned(out, rec),
+    "point-mass": lambda out, rec: _legged("reproduce_point_mass")(out, rec),
+    "swing-leg": lambda out, rec: _legged("reproduce_swing_leg")(out, rec),
+    "swing-leg-tuned": lambda out, rec: _legged("reproduce_swing_leg_tuned")(out, rec),
 }
+
+
+def _legged(runner: str) -> Callable[[Path, Recorder], dict]:
+    import importlib
+
+    return getattr(importlib.import_module("zmpwalk.legged_reproductions"), runner)
 
 
 def run_case(name: str, out_dir: Path, record: bool = True) -> dict:
