@@ -523,7 +523,7 @@ def _point_mass_figure(path: Path, runs: list[MethodRun], s: Mapping) -> None:
     ax.plot(*s["zmp_end"], "rs", label="terminal point")
     ax.set_aspect("equal")
     ax.set_title("sole 0.22 × 0.12 m: ZMP and CoG ground track (seed Fig. 9)", fontsize=9)
-    ax.legend(fontsize=6)
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
     for r in runs:
         axes[1].plot(r.t, r.u[:, 3], label=f"zmp x {r.method}")
         axes[1].plot(r.t, r.x[:, 0], ":", label=f"CoG x {r.method}")
