@@ -147,3 +147,29 @@ def test_point_mass_zmp_stays_in_the_sole(cases):
         zmp = data[f"{run}/u"][:, 3:5]
         margin = np.min(np.array([0.11, 0.06]) - np.abs(zmp), axis=1)
         assert margin.min() > 0.0, f"{run}: ZMP leaves the sole by {-margin.min():.4f} m"
+
+
+def test_pseudo_zmp_compares_the_conventional_method_on_the_same_motion(cases):
+    from zmpwalk.legged_reproductions import POINT_MASS_SETTINGS, PSEUDO_ZMP_SETTINGS
+
+    _, out, data, summary = cases("pseudo-zmp")
+    assert (out / "pseudo-zmp.png").stat().st_size > 10_000
+    mass = PSEUDO_ZMP_SETTINGS["mass"]
+    for method in (*METHODS, "preview"):
+        u, x = data[f"{method}/u"], data[f"{method}/x"]
+        # Ankle at the sole centre: the reaction m (z̈ + g) at the ZMP p gives τ = p × F.
+        force = mass * u[:, 2]
+        tau = np.column_stack([force * u[:, 4], -force * u[:, 3]])
+        reported = summary["methods"][method]["ankle_torque_peak"]
+        np.testing.assert_allclose(np.abs(tau).max(axis=0), reported, rtol=1e-12)
+        assert np.all(np.abs(u[:, 3:5]) < [0.11, 0.06]), method  # ZMP inside the sole
+    x, u, t = data["preview/x"], data["preview/u"], data["preview/t"]
+    assert np.ptp(x[:, 2]) == 0.0 and np.all(u[:, 2] == GRAVITY)  # eq. 3.3: constant height
+    # The cart-table ZMP p = c − (h/g) c̈ (eq. 3.4's model) holds row by row.
+    np.testing.assert_allclose(u[:, 3], x[:, 0] - x[:, 2] / GRAVITY * u[:, 0], atol=1e-12)
+    s = POINT_MASS_SETTINGS
+    a, b = np.asarray(s["zmp_start"]), np.asarray(s["zmp_end"])
+    ramp = np.clip((t - s["ramp"][0]) / (s["ramp"][1] - s["ramp"][0]), 0.0, 1.0)[:, None]
+    error = np.linalg.norm(u[:, 3:5] - (a + ramp * (b - a)), axis=1)
+    # Measured 9.3 mm RMS: the preview anticipates the ramp (the ZMP steps back first).
+    assert np.sqrt(np.mean(error**2)) < 0.015

@@ -25,6 +25,7 @@ Each run is checked for: the ZMP recomputed from the logged velocities, x − z 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -532,6 +533,142 @@ def _point_mass_figure(path: Path, runs: list[MethodRun], s: Mapping) -> None:
     axes[1].legend(fontsize=6)
     axes[2].set_title("residual", fontsize=9)
     axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- pseudo-ZMP
+
+PSEUDO_ZMP_SETTINGS = {
+    "mass": 45.0,  # [kg] the bundled biped's mass, to express the ankle torque in N·m
+    "preview_time": 1.6,  # [s] Kajita's preview of the ZMP reference
+}
+
+
+def _ankle_torque(u: np.ndarray, mass: float) -> np.ndarray:
+    """Ankle torque [N·m] (roll, pitch) of a point mass with the ankle at the sole centre.
+
+    The ground reaction m u_z (u_z = z̈ + g) acts at the ZMP p on the ground, so its moment
+    about the ankle (the origin, height 0) is p × F: τ_roll = m u_z p_y, τ_pitch = −m u_z p_x.
+    Columns of u: [u_x, u_y, u_z, u_zmp_x, u_zmp_y].
+    """
+    return mass * u[:, 2:3] * np.column_stack([u[:, 4], -u[:, 3]])
+
+
+def reproduce_pseudo_zmp(out_dir: Path, recorder: Recorder) -> dict:
+    """The conventional method (seed eq. 3.3-3.4) beside the RHC point mass, on one motion.
+
+    The conventional method fixes the CoG height (z = h_ref, eq. 3.3 with k = 0), so the ZMP
+    is p = c − (h/g) c̈ and the whole balancing moment is the ankle torque (eq. 3.4); its CoG
+    path follows from the ZMP path by the preview servo of Kajita et al. (2003)
+    (:mod:`zmpwalk.preview`). The RHC point mass moves the same ZMP from the same initial to
+    the same terminal point (the ``point-mass`` case) with its height free. Both report the
+    ankle torque their solution implies, the CoG paths and the CoG height range.
+    """
+    from zmpwalk.preview import PreviewController, preview_gains
+
+    s = POINT_MASS_SETTINGS
+    ps = PSEUDO_ZMP_SETTINGS
+    d = point_mass_3d()
+    ocp = compile_ocp(d)
+    elim = eliminate_inputs(d, ["u_zmp_x", "u_zmp_y"], offsets={"u_z": GRAVITY})
+    x0 = np.array([*s["zmp_start"], 1.0, 0.0, 0.0, 0.0])
+    params = _point_mass_params(s)
+    runs = _run_methods(
+        ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
+        zeta=s["zeta"], params=params,
+    )  # fmt: skip
+    # The conventional method on the same ZMP reference (the plan's u_f(u_zmp)), at h = 1 m.
+    height = float(x0[2])
+    gains = preview_gains(s["dt"], height, preview_time=ps["preview_time"])
+    t = runs[0].t
+    n_prev = gains.n_preview
+    ahead = t[0] + np.arange(len(t) + n_prev + 1) * s["dt"]
+    idx = {n: i for i, n in enumerate(SPATIAL_PARAMS)}
+    p_ref = params(ahead)
+    ref = p_ref[:, [idx["uf_u_zmp_x"], idx["uf_u_zmp_y"]]]  # (K + N_L + 1, 2)
+    ctrl = PreviewController(gains, com_xy=x0[:2])
+    xs = np.empty((len(t), 6))
+    us = np.empty((len(t), 5))
+    times = np.empty(len(t))
+    for k in range(len(t)):
+        st = ctrl.state.copy()
+        xs[k] = [st[0, 0], st[1, 0], height, st[0, 1], st[1, 1], 0.0]
+        us[k] = [st[0, 2], st[1, 2], GRAVITY, *ctrl.zmp()]
+        start = time.perf_counter()
+        ctrl.step(ref[k : k + n_prev + 1])
+        times[k] = time.perf_counter() - start
+    preview = MethodRun(
+        "preview", t, xs, us, np.full(len(t), ps["preview_time"]), np.full(len(t), np.nan), times
+    )
+    runs.append(preview)
+    half = np.asarray(SOLE) / 2
+    methods = {}
+    for r in runs:
+        tau = _ankle_torque(r.u, ps["mass"])
+        margin = np.min(half - np.abs(r.u[:, 3:5]), axis=1)
+        methods[r.method] = {
+            "diverged_at": r.diverged_at,
+            "ankle_torque_peak": np.nanmax(np.abs(tau), axis=0).tolist(),  # [roll, pitch] N·m
+            "ankle_torque_rms": np.sqrt(np.nanmean(tau**2, axis=0)).tolist(),
+            "cog_height_range": float(np.nanmax(r.x[:, 2]) - np.nanmin(r.x[:, 2])),
+            "zmp_margin_min": float(np.nanmin(margin)),
+            "cog_final": r.x[-1, :3].tolist(),
+            "solver_time_median": float(np.median(r.solver_time[np.isfinite(r.solver_time)])),
+        }
+    for r in runs[:-1]:
+        methods[r.method]["cog_path_max_difference_to_preview"] = float(
+            np.nanmax(np.linalg.norm(r.x[:, :2] - xs[:, :2], axis=1))
+        )
+    ok = all(m["diverged_at"] is None and m["zmp_margin_min"] > 0 for m in methods.values())
+    summary = {
+        "case": "pseudo-zmp",
+        "passed": bool(ok),
+        "status": "ok",
+        "settings": {**dict(s), **ps},
+        "sole": list(SOLE),
+        "ankle": "at the sole centre (the origin), height 0",
+        "methods": methods,
+        "headline": "; ".join(
+            f"{m}: peak ankle torque (roll, pitch) = {np.round(v['ankle_torque_peak'], 1).tolist()}"
+            f" N·m, CoG height range {v['cog_height_range'] * 1000:.1f} mm"
+            for m, v in methods.items()
+        ),
+    }
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _record(recorder, ocp, runs, "pseudo-zmp")
+    recorder.text("pseudo-zmp/summary", summary["headline"])
+    _pseudo_zmp_figure(out_dir / "pseudo-zmp.png", runs, ps["mass"])
+    summary["figure"] = "pseudo-zmp.png"
+    write_reproduction_dir(out_dir, summary, _timeseries(runs))
+    return summary
+
+
+def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.0))
+    for r in runs:
+        style = "--" if r.method == "preview" else "-"
+        label = "conventional (LIPM preview)" if r.method == "preview" else f"RHC {r.method}"
+        tau = _ankle_torque(r.u, mass)
+        axes[0].plot(r.x[:, 0], r.x[:, 1], style, label=label)
+        axes[1].plot(r.t, r.x[:, 2], style, label=label)
+        axes[2].plot(r.t, tau[:, 1], style, label=label)
+        axes[3].plot(r.t, tau[:, 0], style, label=label)
+    titles = ("CoG ground path [m]", "CoG height z [m]", "ankle pitch torque [N·m]",
+              "ankle roll torque [N·m]")  # fmt: skip
+    for ax, title in zip(axes, titles, strict=True):
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0].set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Seed eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

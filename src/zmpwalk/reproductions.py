@@ -468,6 +468,7 @@ CASES: Mapping[str, str] = {
     "point-mass": "seed §3.3-3.4.1, Fig. 9: 3D point mass, the ZMP crosses one 0.22 × 0.12 m sole",
     "swing-leg": "seed §4, Table 3 as printed: linear and nonlinear swing leg with slack (Fig. 14)",
     "swing-leg-tuned": "Table 3 with R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T_f=0.5 s, 10 divisions",
+    "pseudo-zmp": "seed eq. 3.3-3.4: constant-height method vs RHC (ankle torque, CoG)",
 }
 
 _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
@@ -478,6 +479,7 @@ _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
     "point-mass": lambda out, rec: _legged("reproduce_point_mass")(out, rec),
     "swing-leg": lambda out, rec: _legged("reproduce_swing_leg")(out, rec),
     "swing-leg-tuned": lambda out, rec: _legged("reproduce_swing_leg_tuned")(out, rec),
+    "pseudo-zmp": lambda out, rec: _legged("reproduce_pseudo_zmp")(out, rec),
 }
 
 
