@@ -459,17 +459,24 @@ def _point_mass_params(s: Mapping) -> Callable[[np.ndarray], np.ndarray]:
     return provider
 
 
-def reproduce_point_mass(out_dir: Path, recorder: Recorder) -> dict:
-    """Seed Fig. 9: the ZMP moves inside one sole from an initial to a terminal point."""
-    s = POINT_MASS_SETTINGS
+def _point_mass_runs(s: Mapping):
+    """The three methods on the point-mass motion: (ocp, x0, params provider, runs)."""
     d = point_mass_3d()
     ocp = compile_ocp(d)
     elim = eliminate_inputs(d, ["u_zmp_x", "u_zmp_y"], offsets={"u_z": GRAVITY})
     x0 = np.array([*s["zmp_start"], 1.0, 0.0, 0.0, 0.0])
+    params = _point_mass_params(s)
     runs = _run_methods(
         ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
-        zeta=s["zeta"], params=_point_mass_params(s),
+        zeta=s["zeta"], params=params,
     )  # fmt: skip
+    return ocp, x0, params, runs
+
+
+def reproduce_point_mass(out_dir: Path, recorder: Recorder) -> dict:
+    """Seed Fig. 9: the ZMP moves inside one sole from an initial to a terminal point."""
+    s = POINT_MASS_SETTINGS
+    ocp, _, _, runs = _point_mass_runs(s)
     cols = ((0, 2, 3, 5, 3), (1, 2, 4, 5, 4))
     methods = {}
     half = np.asarray(SOLE) / 2
@@ -570,15 +577,7 @@ def reproduce_pseudo_zmp(out_dir: Path, recorder: Recorder) -> dict:
 
     s = POINT_MASS_SETTINGS
     ps = PSEUDO_ZMP_SETTINGS
-    d = point_mass_3d()
-    ocp = compile_ocp(d)
-    elim = eliminate_inputs(d, ["u_zmp_x", "u_zmp_y"], offsets={"u_z": GRAVITY})
-    x0 = np.array([*s["zmp_start"], 1.0, 0.0, 0.0, 0.0])
-    params = _point_mass_params(s)
-    runs = _run_methods(
-        ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
-        zeta=s["zeta"], params=params,
-    )  # fmt: skip
+    ocp, x0, params, runs = _point_mass_runs(s)
     # The conventional method on the same ZMP reference (the plan's u_f(u_zmp)), at h = 1 m.
     height = float(x0[2])
     gains = preview_gains(s["dt"], height, preview_time=ps["preview_time"])
