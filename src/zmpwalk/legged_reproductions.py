@@ -43,7 +43,7 @@ from zmpwalk.models.swing_leg import (
 )
 from zmpwalk.ocp import CompiledOcp, compile_ocp
 from zmpwalk.recording import Recorder
-from zmpwalk.reproductions import MethodRun, _record, _timeseries, closed_loop
+from zmpwalk.reproductions import MethodRun, _record, _timeseries, _write, closed_loop
 from zmpwalk.rundir import write_reproduction_dir
 from zmpwalk.solvers import CGMRES, HorizonSchedule
 from zmpwalk.solvers.rhgm import RHGM
@@ -504,13 +504,8 @@ def reproduce_point_mass(out_dir: Path, recorder: Recorder) -> dict:
             for m, v in methods.items()
         ),
     }
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _record(recorder, ocp, runs, "point-mass")
-    recorder.text("point-mass/summary", summary["headline"])
-    _point_mass_figure(out_dir / "point-mass.png", runs, s)
-    summary["figure"] = "point-mass.png"
-    write_reproduction_dir(out_dir, summary, _timeseries(runs))
+    _write(out_dir, recorder, ocp, runs, "point-mass", summary, "",
+           figure=lambda path: _point_mass_figure(path, runs, s))  # fmt: skip
     return summary
 
 
@@ -635,13 +630,8 @@ def reproduce_pseudo_zmp(out_dir: Path, recorder: Recorder) -> dict:
             for m, v in methods.items()
         ),
     }
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _record(recorder, ocp, runs, "pseudo-zmp")
-    recorder.text("pseudo-zmp/summary", summary["headline"])
-    _pseudo_zmp_figure(out_dir / "pseudo-zmp.png", runs, ps["mass"])
-    summary["figure"] = "pseudo-zmp.png"
-    write_reproduction_dir(out_dir, summary, _timeseries(runs))
+    _write(out_dir, recorder, ocp, runs, "pseudo-zmp", summary, "",
+           figure=lambda path: _pseudo_zmp_figure(path, runs, ps["mass"]))  # fmt: skip
     return summary
 
 

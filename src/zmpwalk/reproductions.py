@@ -327,13 +327,19 @@ def _settings_of(method: str, s: Mapping) -> dict:
     }
 
 
-def _write(out_dir, recorder, ocp, runs, case, summary, title) -> None:
+def _write(out_dir, recorder, ocp, runs, case, summary, title, figure=None) -> None:
+    """Recording, PNG and run directory of one case; ``figure(path)`` replaces the generic
+    state/input/residual figure when a case draws its own."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _record(recorder, ocp, runs, case)
     recorder.text(f"{case}/summary", summary["headline"])
-    _figure(out_dir / f"{case}.png", ocp, runs, title)
-    summary["figure"] = f"{case}.png"
+    path = out_dir / f"{case}.png"
+    if figure is None:
+        _figure(path, ocp, runs, title)
+    else:
+        figure(path)
+    summary["figure"] = path.name
     write_reproduction_dir(out_dir, summary, _timeseries(runs))
 
 
