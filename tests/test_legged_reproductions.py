@@ -16,7 +16,8 @@ from zmpwalk.reproductions import run_case
 METHODS = ("cgmres", "sweep", "rhgm")
 
 
-CASES = ("point-mass", "swing-leg", "swing-leg-tuned")
+CASES = ("point-mass", "swing-leg", "swing-leg-tuned", "biped-zmp", "trot-zmp")
+POINT_MASS_CASES = ("point-mass", "biped-zmp", "trot-zmp")  # point_mass_3d: u_zmp in u[:, 3:5]
 LEG_CASES = ("swing-leg", "swing-leg-tuned")
 
 
@@ -103,7 +104,7 @@ def zmp_hold_error(t, x, u, axis, difference="forward"):
 def test_zmp_from_logged_velocities_matches_u_zmp(cases, name, method, request):
     name, _, data, _ = cases(name)
     _expect(request, name, method, "zmp")
-    axes = [(0, 2, 3, 5, 3), (1, 2, 4, 5, 4)] if name == "point-mass" else [(0, 1, 4, 5, 2)]
+    axes = [(0, 2, 3, 5, 3), (1, 2, 4, 5, 4)] if name in POINT_MASS_CASES else [(0, 1, 4, 5, 2)]
     for run in _runs(name, method):
         t, x, u = data[f"{run}/t"], data[f"{run}/x"], data[f"{run}/u"]
         for axis in axes:
@@ -173,3 +174,91 @@ def test_pseudo_zmp_compares_the_conventional_method_on_the_same_motion(cases):
     error = np.linalg.norm(u[:, 3:5] - (a + ramp * (b - a)), axis=1)
     # Measured 9.3 mm RMS: the preview anticipates the ramp (the ZMP steps back first).
     assert np.sqrt(np.mean(error**2)) < 0.015
+
+
+def _halfplane_margin(point, polygon):
+    """min over the edges of a counter-clockwise convex polygon of the signed distance to the
+    edge's line, positive inside: the exact distance to the boundary for an inside point."""
+    p = np.asarray(polygon, dtype=float)
+    a, b = p, np.roll(p, -1, axis=0)
+    edge = b - a
+    normal = np.column_stack([-edge[:, 1], edge[:, 0]]) / np.linalg.norm(edge, axis=1)[:, None]
+    return float(np.min(np.sum((np.asarray(point) - a) * normal, axis=1)))
+
+
+def _segment_distance(point, a, b):
+    a, b, q = (np.asarray(v, dtype=float) for v in (a, b, point))
+    s = np.clip(np.dot(q - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(q - (a + s * (b - a))))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_biped_zmp_stays_a_centimetre_inside_the_planned_support(cases, method, request):
+    from zmpwalk.legged_reproductions import BIPED_ZMP_SETTINGS, biped_zmp_gait
+
+    _, _, data, _ = cases("biped-zmp")
+    _expect(request, "biped-zmp", method, "margin")
+    gait = biped_zmp_gait(BIPED_ZMP_SETTINGS)
+    t, u = data[f"{method}/t"], data[f"{method}/u"]
+    assert np.isfinite(u).all(), f"{method} diverged"
+    assert t[-1] >= gait.duration - 1e-9 and len(gait.footsteps) >= 6
+    margin = np.array(
+        [
+            _halfplane_margin(z, gait.support_polygon(tk, 0.22, 0.12))
+            for tk, z in zip(t, u[:, 3:5], strict=True)
+        ]
+    )
+    # 1 cm: the issue's acceptance margin of the planned ZMP inside the planned sole(s).
+    assert margin.min() >= 0.01, (
+        f"{method}: margin {margin.min():.4f} m at t = {t[margin.argmin()]}"
+    )
+    # The ZMP really transfers: it visits every stance sole (the closing step's foot never
+    # stands alone: the ZMP ends between the feet).
+    for step in gait.footsteps[:-1]:
+        inside = np.abs(u[:, 3:5] - step.position) <= np.array([0.11, 0.06]) - 0.01
+        assert inside.all(axis=1).any(), f"{method}: ZMP never on the sole at {step.position}"
+
+
+def test_biped_zmp_reports_the_sway_per_step(cases):
+    from zmpwalk.gait import SupportPhase
+    from zmpwalk.legged_reproductions import BIPED_ZMP_SETTINGS, biped_zmp_gait
+
+    _, _, data, summary = cases("biped-zmp")
+    gait = biped_zmp_gait(BIPED_ZMP_SETTINGS)
+    single = [p for p in gait.phases if p.kind is not SupportPhase.DOUBLE]
+    for method in METHODS:
+        t, u = data[f"{method}/t"], data[f"{method}/u"]
+        sway = summary["methods"][method]["sway"]
+        assert len(sway) == len(single) >= 6
+        for entry, phase in zip(sway, single, strict=True):
+            stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
+            rel = u[(t >= phase.start) & (t < phase.end), 3:5] - stance.position  # yaw 0
+            # Same samples, same arithmetic up to round-off.
+            np.testing.assert_allclose(entry["x_range"], [rel[:, 0].min(), rel[:, 0].max()],
+                                       atol=1e-12)  # fmt: skip
+            np.testing.assert_allclose(entry["y_range"], [rel[:, 1].min(), rel[:, 1].max()],
+                                       atol=1e-12)  # fmt: skip
+            np.testing.assert_allclose(entry["smallest_sole"], 2 * np.abs(rel).max(axis=0),
+                                       atol=1e-12)  # fmt: skip
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_trot_zmp_runs_along_the_diagonal_support_segments(cases, method, request):
+    from zmpwalk.legged_reproductions import TROT_ZMP_SETTINGS, trot_zmp_gait
+
+    _, _, data, _ = cases("trot-zmp")
+    _expect(request, "trot-zmp", method, "segment")
+    gait = trot_zmp_gait(TROT_ZMP_SETTINGS)
+    assert sum(len(p.stance) == 2 for p in gait.phases) >= 6
+    t, u = data[f"{method}/t"], data[f"{method}/u"]
+    assert np.isfinite(u).all(), f"{method} diverged"
+    worst = 0.0
+    for tk, z in zip(t, u[:, 3:5], strict=True):
+        feet = gait.support_points(tk)
+        if len(feet) == 2:
+            worst = max(worst, _segment_distance(z, *feet))
+        else:  # four-foot stance: the rectangle of the feet (FL, FR, RR, RL counter-clockwise)
+            rect = feet[[0, 2, 3, 1]]
+            assert _halfplane_margin(z, rect) >= 0.0, f"{method}: outside the 4 feet at {tk}"
+    # 1.5 cm: the issue's acceptance distance of the planned ZMP to the diagonal segment.
+    assert worst <= 0.015, f"{method}: ZMP {worst:.4f} m from the support segment"

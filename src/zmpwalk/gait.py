@@ -248,3 +248,142 @@ def plan_biped_walk(
         double(double_support if i < total - 1 else double_support + start_delay)
         swing = swing.other
     return BipedGait(phases=tuple(phases), swing_height=swing_height, start_delay=start_delay)
+
+
+# ----------------------------------------------------------------------------- trot (point feet)
+
+QUADRUPED_FEET = ("FL", "FR", "RL", "RR")
+# Nominal feet of assets/quadruped.xml under the trunk centre: hips at (±0.25, ±0.1) m plus the
+# 0.05 m lateral thigh offset, so the feet stand at (±0.25, ±0.15) m.
+QUADRUPED_HALF_LENGTH = 0.25  # [m]
+QUADRUPED_HALF_WIDTH = 0.15  # [m]
+_DIAGONALS = (("FL", "RR"), ("FR", "RL"))
+
+
+def _crossing(a: tuple, b: tuple, c: tuple, d: tuple) -> np.ndarray:
+    """Intersection of the lines ab and cd (the two diagonals of a trot are never parallel)."""
+    a, b, c, d = (np.asarray(v, dtype=float) for v in (a, b, c, d))
+    r, s = b - a, d - c
+    det = r[0] * (-s[1]) - r[1] * (-s[0])
+    k = ((c - a)[0] * (-s[1]) - (c - a)[1] * (-s[0])) / det
+    return a + k * r
+
+
+@dataclass(frozen=True)
+class TrotPhase:
+    """One support phase of a point-foot trot on [start, end) [s].
+
+    ``feet`` maps every foot name (``QUADRUPED_FEET``) to its ground position [m] during the
+    phase, ``stance`` names the feet in support (a diagonal pair, or all four), and the ZMP
+    target moves linearly from ``zmp_from`` to ``zmp_to`` over the phase.
+    """
+
+    start: float
+    end: float
+    feet: tuple[tuple[str, tuple[float, float]], ...]
+    stance: tuple[str, ...]
+    zmp_from: tuple[float, float]
+    zmp_to: tuple[float, float]
+
+    def foot(self, name: str) -> np.ndarray:
+        return np.array(dict(self.feet)[name])
+
+
+@dataclass(frozen=True)
+class TrotGait:
+    """A planned trot with point feet: phases in time order, covering [0, duration]."""
+
+    phases: tuple[TrotPhase, ...]
+
+    @property
+    def duration(self) -> float:
+        return self.phases[-1].end
+
+    def phase_at(self, t: float) -> TrotPhase:
+        """The phase containing t (the last one after the end, the first one before 0)."""
+        starts = [p.start for p in self.phases]
+        i = int(np.searchsorted(starts, t, side="right")) - 1
+        return self.phases[min(max(i, 0), len(self.phases) - 1)]
+
+    def zmp_target(self, t) -> np.ndarray:
+        """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.empty((ts.size, 2))
+        for k, tk in enumerate(ts):
+            p = self.phase_at(float(tk))
+            s = min(max((tk - p.start) / (p.end - p.start), 0.0), 1.0)
+            out[k] = (1.0 - s) * np.array(p.zmp_from) + s * np.array(p.zmp_to)
+        return out[0] if np.ndim(t) == 0 else out
+
+    def support_points(self, t: float) -> np.ndarray:
+        """Ground positions (M, 2) of the stance feet at t: 2 (a diagonal segment) or 4."""
+        p = self.phase_at(t)
+        return np.array([p.foot(n) for n in p.stance])
+
+
+def plan_trot(
+    *,
+    n_steps: int,
+    step_length: float,
+    step_duration: float,
+    start_delay: float = 0.5,
+    half_length: float = QUADRUPED_HALF_LENGTH,
+    half_width: float = QUADRUPED_HALF_WIDTH,
+) -> TrotGait:
+    """A straight trot with point feet along +x (seed §3.4.2, Fig. 11).
+
+    The robot stands square (four-foot support, ZMP at the centre) for ``start_delay``, then
+    the diagonal pairs (FL, RR) and (FR, RL) support in turn, ``n_steps`` phases of
+    ``step_duration`` with no four-foot phase between them, and it stands square again for
+    ``start_delay``. Each swing moves its pair 2 · step_length forward (the first and the last
+    swing: step_length, to stagger and to square the feet), so the body advances step_length per
+    step. In a diagonal phase the ZMP target runs along the stance diagonal from its crossing
+    with the previous diagonal to its crossing with the next one: at each switch it sits on both
+    segments, so the ZMP passes from support segment to support segment continuously.
+
+    Args:
+        n_steps: Diagonal support phases (≥ 2: the first swing staggers, the last squares).
+        step_length: Body advance per step [m].
+        step_duration: Duration of one diagonal support phase [s].
+        start_delay: Four-foot stance at the start and at the end [s].
+        half_length / half_width: Nominal foot placement about the trunk centre [m].
+    """
+    if n_steps < 2 or step_duration <= 0 or start_delay < 0:
+        raise ScenarioError("trot: need n_steps ≥ 2, step_duration > 0, start_delay ≥ 0")
+    nominal = {
+        "FL": (half_length, half_width),
+        "FR": (half_length, -half_width),
+        "RL": (-half_length, half_width),
+        "RR": (-half_length, -half_width),
+    }
+    offset = [0.0, 0.0]  # forward offset of pair 0 (FL, RR) and pair 1 (FR, RL)
+
+    def feet() -> tuple:
+        return tuple(
+            (n, (nominal[n][0] + offset[0 if n in _DIAGONALS[0] else 1], nominal[n][1]))
+            for n in QUADRUPED_FEET
+        )
+
+    def crossing(fs: tuple) -> np.ndarray:
+        f = dict(fs)
+        return _crossing(f["RR"], f["FL"], f["RL"], f["FR"])
+
+    phases = []
+    t = 0.0
+    stand = feet()
+    phases.append(TrotPhase(t, t + start_delay, stand, QUADRUPED_FEET, _xy(crossing(stand)),
+                            _xy(crossing(stand))))  # fmt: skip
+    for i in range(n_steps):
+        pair = i % 2  # the stance pair; the other one swings
+        before = feet()
+        advance = step_length if i in (0, n_steps - 1) else 2.0 * step_length
+        offset[1 - pair] += advance
+        after = feet()
+        t = start_delay + i * step_duration
+        phases.append(TrotPhase(t, t + step_duration, before, _DIAGONALS[pair],
+                                _xy(crossing(before)), _xy(crossing(after))))  # fmt: skip
+    t = start_delay + n_steps * step_duration
+    end = feet()
+    phases.append(TrotPhase(t, t + start_delay, end, QUADRUPED_FEET, _xy(crossing(end)),
+                            _xy(crossing(end))))  # fmt: skip
+    return TrotGait(phases=tuple(phases))

@@ -99,6 +99,7 @@ def _run_methods(
     rhgm_iterations: int = 40,
     rhgm_metric: str = "euclidean",
     rhgm_substeps: int = 1,
+    rhgm_tol: float = 1e-3,
     methods: Sequence[str] = ("cgmres", "sweep", "rhgm"),
 ) -> list[MethodRun]:
     """cgmres and sweep on the constrained model, rhgm on the reduced one (inputs expanded)."""
@@ -128,6 +129,7 @@ def _run_methods(
             params=params,
             metric=rhgm_metric,
             substeps=rhgm_substeps,
+            tol=rhgm_tol,
         ),
         x0,
         dt=dt,
@@ -658,6 +660,393 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=7)
     fig.suptitle("Seed eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- walking ZMP plans
+
+# Shared by biped-zmp and trot-zmp (measurements in docs/legged_models.md):
+# - Δt = 10 ms for every method (plant, C/GMRES and sweep updates, RHGM's stage length): RHGM's
+#   grid is Δτ = Δt, so a 1 s horizon is 100 stages at 10 ms (≈ 5 ms per update) but 500 at
+#   2 ms (40 ms per update, too slow for the test budget); C/GMRES at 2 ms gave the same margin.
+# - Horizon T = 1.0 s (about one step, DESIGN.md §2) fixed from the start, 20 divisions; a
+#   linearly growing horizon let the C/GMRES ZMP leave the sole by 1.8 cm at the first transfer.
+# - RHGM solves the point mass with u_x, u_y eliminated (u_x = (x − u_zmp) u_z / z), so the ZMP
+#   stays an input: with u_zmp eliminated instead, the tracking term r (x − z u_x/u_z − target)²
+#   couples x and u, which the Gauss–Newton metric (no L_xu) does not see, and RHGM's ZMP lagged
+#   the first transfer (7 cm short of the stance sole, margin −1.0 cm; r ≥ 3000 diverged).
+WALK_SETTINGS = {
+    "dt": 0.01,
+    "t_max": 1.0,
+    "n_div": 20,
+    "zeta": 100.0,  # 1/dt
+    "gmres_iterations": 30,  # 10 left C = 0 off by 1.7 cm of ZMP (biped): the Krylov error
+    "rhgm_iterations": 40,
+    "rhgm_metric": "gauss-newton",
+    "rhgm_eliminate": ("u_x", "u_y"),
+    "r_zmp": 3000.0,  # R(u_zmp): tracking of the planned ZMP
+    "q_xy": 1.0,  # Q(x, y): the CoG target is the ZMP target
+    "q_dxy": 0.1,
+    "sf_xy": 1.0,
+    "sf_dxy": 1.0,
+}
+
+BIPED_ZMP_SETTINGS = WALK_SETTINGS | {
+    "n_steps": 6,
+    "step_length": 0.3,
+    "step_width": 0.2,
+    "single_support": 0.6,
+    "double_support": 0.1,  # 0.7 s per step
+    "start_delay": 0.5,
+    "cog_height": 0.8,
+    # The support-box penalty w((u_zmp − c)/a)⁸ with c the ZMP target and a the sole's half
+    # size less 1.5 cm: the sole translated along the target path stays inside the planned
+    # support (in double support the hull of both soles contains every translate between
+    # them). RHGM only: it keeps RHGM's ZMP on the sole at the transfers (margin 0.2 → 2.2 cm);
+    # C/GMRES with it diverged (residual 1e9 at the end, as in point-mass), the sweep is inside
+    # without it.
+    "support_weight": {"rhgm": 10.0},
+    "support_shrink": 0.015,
+}
+
+TROT_ZMP_SETTINGS = WALK_SETTINGS | {
+    "n_steps": 8,
+    "step_length": 0.1,  # body advance per step; each swing moves its pair 0.2 m
+    "step_duration": 0.3,
+    "start_delay": 0.5,
+    "cog_height": 0.35,  # the trunk of assets/quadruped.xml stands at 0.373 m
+    # The sweep's forward Euler–Lagrange march over T = 1 s amplifies by about e^{ω T}
+    # (ω = √(g/z) = 5.3 1/s): it diverged at 0.02 s; T = 0.5 s over 50 divisions holds.
+    "t_max_by_method": {"sweep": 0.5},
+    "n_div_by_method": {"sweep": 50},
+}
+
+BIPED_MARGIN_TOL = 0.01  # [m] issue acceptance: planned ZMP ≥ 1 cm inside the planned support
+TROT_SEGMENT_TOL = 0.015  # [m] issue acceptance: within 1.5 cm of the diagonal support segment
+WALK_ZMP_COLS = ((0, 2, 3, 5, 3), (1, 2, 4, 5, 4))  # point_mass_3d: x, z, ẋ, ż, u_zmp per axis
+
+
+def biped_zmp_gait(s: Mapping = BIPED_ZMP_SETTINGS):
+    """The footstep plan of ``biped-zmp``."""
+    from zmpwalk.gait import plan_biped_walk
+
+    return plan_biped_walk(
+        n_steps=s["n_steps"], step_length=s["step_length"], step_width=s["step_width"],
+        single_support=s["single_support"], double_support=s["double_support"],
+        start_delay=s["start_delay"],
+    )  # fmt: skip
+
+
+def trot_zmp_gait(s: Mapping = TROT_ZMP_SETTINGS):
+    """The point-foot trot plan of ``trot-zmp``."""
+    from zmpwalk.gait import plan_trot
+
+    return plan_trot(
+        n_steps=s["n_steps"], step_length=s["step_length"], step_duration=s["step_duration"],
+        start_delay=s["start_delay"],
+    )  # fmt: skip
+
+
+def _walk_params(s: Mapping, zmp_target, support_weight: float, support_half) -> Callable:
+    """Stage parameters of the 3D point mass following a planned ZMP (and CoG above it)."""
+    idx = {n: i for i, n in enumerate(SPATIAL_PARAMS)}
+    base = np.asarray(point_mass_3d(height=s["cog_height"]).default_params, dtype=float)
+    for names, key in ((("q_x", "q_y"), "q_xy"), (("q_dx", "q_dy"), "q_dxy"),
+                       (("sf_x", "sf_y"), "sf_xy"), (("sf_dx", "sf_dy"), "sf_dxy"),
+                       (("r_u_zmp_x", "r_u_zmp_y"), "r_zmp")):  # fmt: skip
+        base[[idx[n] for n in names]] = s[key]
+    base[idx["support_w"]] = support_weight
+    base[idx["support_ax"]], base[idx["support_ay"]] = support_half
+
+    def provider(times):
+        zmp = zmp_target(np.asarray(times))  # (N+1, 2)
+        p = np.tile(base, (len(times), 1))
+        for axis, col in enumerate("xy"):
+            for name in (f"uf_u_zmp_{col}", f"xf_{col}", f"support_c{col}"):
+                p[:, idx[name]] = zmp[:, axis]
+        return p
+
+    return provider
+
+
+def _walk_runs(s: Mapping, zmp_target, support_half=(0.11, 0.06)):
+    """Every method on one ZMP plan, each with its own support weight: (ocp, runs)."""
+    d = point_mass_3d(height=s["cog_height"])
+    ocp = compile_ocp(d)
+    elim = eliminate_inputs(d, list(s["rhgm_eliminate"]), offsets={"u_z": GRAVITY})
+    x0 = np.array([*zmp_target(0.0), s["cog_height"], 0.0, 0.0, 0.0])
+    runs = []
+    for method in ("cgmres", "sweep"):
+        w = s.get("support_weight", {}).get(method, 0.0)
+        runs += _run_methods(
+            ocp, elim, x0, dt=s["dt"], t_final=s["t_final"],
+            t_max=s.get("t_max_by_method", {}).get(method, s["t_max"]),
+            n_div=s.get("n_div_by_method", {}).get(method, s["n_div"]),
+            zeta=s["zeta"], params=_walk_params(s, zmp_target, w, support_half),
+            schedule=("fixed", 1.0), gmres_iterations=s["gmres_iterations"], methods=(method,),
+        )  # fmt: skip
+    params = _walk_params(s, zmp_target, s.get("support_weight", {}).get("rhgm", 0.0),
+                          support_half)  # fmt: skip
+    reduced = compile_ocp(elim.reduced)
+    rhgm = RHGM(reduced, t_max=s["t_max"], dt=s["dt"], max_iterations=s["rhgm_iterations"],
+                params=params, metric=s["rhgm_metric"])  # fmt: skip
+    runs.append(closed_loop(ocp, _Expanded(rhgm, elim, params), x0, dt=s["dt"],
+                            t_final=s["t_final"]))  # fmt: skip
+    return ocp, runs
+
+
+class _Expanded:
+    """A solver of the reduced problem seen as one of the full problem: each update returns the
+    full input (seed order) of the reduced solution's first input at the current state, so the
+    plant is the full point mass with every input held, as for C/GMRES and the sweep (with u_x
+    eliminated, the reduced plant would hold u_zmp instead, and ẍ would vary over the hold)."""
+
+    def __init__(self, solver, elim: Elimination, params: Callable):
+        self.solver, self.elim, self.params = solver, elim, params
+        self.name = solver.name
+
+    def update(self, t: float, x) -> np.ndarray:
+        u = self.solver.update(t, x)
+        return self.elim.full_input(x, u, self.params(np.array([t]))[0])
+
+    def __getattr__(self, name):  # status, opt_error, horizon_length
+        return getattr(self.solver, name)
+
+
+def _criterion(st: dict, key: str, value: float, threshold: float, op: str) -> None:
+    passed = bool(value <= threshold if op == "<=" else value >= threshold)
+    st[key] = float(value)
+    st["criteria"][key] = {"value": float(value), "threshold": threshold, "passed": passed}
+    st["passed"] = bool(st["passed"] and passed)
+
+
+def zmp_sway(gait, run: MethodRun) -> list[dict]:
+    """The seed's sole-design index (§3.4.1): the planned ZMP's sway in each single support.
+
+    Per step: the extent in x and y (the stance sole's frame) of the planned ZMP relative to
+    the stance sole centre over the ticks of the single-support phase, and the smallest sole
+    centred on that point that contains it, 2 max|Δx| × 2 max|Δy| [m].
+    """
+    from zmpwalk.gait import SupportPhase
+
+    out = []
+    for i, ph in enumerate(p for p in gait.phases if p.kind is not SupportPhase.DOUBLE):
+        rows = (run.t >= ph.start) & (run.t < ph.end) & np.isfinite(run.u).all(axis=1)
+        stance = ph.left if ph.kind is SupportPhase.LEFT else ph.right
+        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
+        rel = (run.u[rows, 3:5] - np.array(stance.position)) @ np.array([[c, -s], [s, c]])
+        lo, hi = rel.min(axis=0), rel.max(axis=0)
+        out.append({
+            "step": i + 1,
+            "stance": stance.side.value,
+            "x_range": [float(lo[0]), float(hi[0])],
+            "y_range": [float(lo[1]), float(hi[1])],
+            "smallest_sole": (2 * np.abs(rel).max(axis=0)).tolist(),
+        })  # fmt: skip
+    return out
+
+
+def reproduce_biped_zmp(out_dir: Path, recorder: Recorder) -> dict:
+    """Seed §3.4.1: the 3D point mass walks 6 steps; the ZMP moves sole to sole, inside.
+
+    Acceptance per method: the planned ZMP u_zmp ≥ 1 cm inside the planned support
+    (``BipedGait.support_polygon``: the stance sole, the hull of both in double support) at
+    every tick, and the ZMP from the logged velocities within 1 mm of u_zmp. Reported: the ZMP
+    sway per step (:func:`zmp_sway`).
+    """
+    from zmpwalk.geometry import signed_margin
+
+    s = BIPED_ZMP_SETTINGS
+    gait = biped_zmp_gait(s)
+    s = s | {"t_final": gait.duration}
+    half = (SOLE[0] / 2 - s["support_shrink"], SOLE[1] / 2 - s["support_shrink"])
+    start = time.perf_counter()
+    ocp, runs = _walk_runs(s, gait.zmp_target, half)
+    elapsed = time.perf_counter() - start
+    methods = {}
+    for r in runs:
+        st = _stats(r, s["dt"], zmp_cols=WALK_ZMP_COLS)
+        ok = np.isfinite(r.u).all(axis=1)
+        margin = np.array([signed_margin(z, gait.support_polygon(t, *SOLE))
+                           for t, z in zip(r.t[ok], r.u[ok, 3:5], strict=True)])  # fmt: skip
+        _criterion(st, "zmp_margin_min", margin.min(), BIPED_MARGIN_TOL, ">=")
+        st["zmp_margin_min_at"] = float(r.t[ok][margin.argmin()])
+        st["zmp_tracking_max"] = float(
+            np.linalg.norm(r.u[ok, 3:5] - gait.zmp_target(r.t[ok]), axis=1).max()
+        )
+        st["sway"] = zmp_sway(gait, r)
+        st["smallest_sole"] = np.max([w["smallest_sole"] for w in st["sway"]], axis=0).tolist()
+        methods[r.method] = st
+    summary = {
+        "case": "biped-zmp",
+        "passed": bool(all(m["passed"] for m in methods.values())),
+        "status": "ok",
+        "settings": dict(s),
+        "sole": list(SOLE),
+        "run_time": elapsed,
+        "methods": methods,
+        "headline": "; ".join(
+            f"{m}: margin ≥ {v['zmp_margin_min'] * 100:.1f} cm, ZMP sway needs a sole of "
+            f"{v['smallest_sole'][0]:.3f} × {v['smallest_sole'][1]:.3f} m"
+            for m, v in methods.items()
+        ),
+    }
+    _write(out_dir, recorder, ocp, runs, "biped-zmp", summary, "",
+           figure=lambda path: _biped_zmp_figure(path, runs, gait, methods))  # fmt: skip
+    return summary
+
+
+def _biped_zmp_figure(path: Path, runs: list[MethodRun], gait, methods: Mapping) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from zmpwalk.gait import SupportPhase
+
+    fig, axes = plt.subplots(2, 2, figsize=(14, 8), gridspec_kw={"height_ratios": [1.2, 1]})
+    ax = axes[0, 0]
+    lx, ly = SOLE
+    soles = {(f.side, f.position) for p in gait.phases for f in (p.left, p.right)}
+    for side, (x, y) in soles:
+        colour = "tab:blue" if side.value == "left" else "tab:red"
+        ax.add_patch(plt.Rectangle((x - lx / 2, y - ly / 2), lx, ly, fill=False, color=colour))
+    t_plan = np.linspace(0, gait.duration, 800)
+    ax.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8, label="planned ZMP target")
+    for r in runs:
+        ax.plot(r.u[:, 3], r.u[:, 4], lw=1.1, label=f"ZMP {r.method}")
+        ax.plot(r.x[:, 0], r.x[:, 1], ":", lw=1.0, label=f"CoG {r.method}")
+    ax.set_aspect("equal")
+    ax.set_title("soles 0.22 × 0.12 m (blue left, red right): ZMP and CoG ground track", fontsize=9)
+    ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    for r in runs:
+        axes[0, 1].plot(r.t, r.u[:, 4], label=f"ZMP y {r.method}")
+        axes[1, 0].plot(r.t, [_margin_at(gait, t, z) for t, z in zip(r.t, r.u[:, 3:5],
+                                                                     strict=True)],
+                        label=r.method)  # fmt: skip
+        axes[1, 1].semilogy(r.t, r.opt_error, label=r.method)
+    axes[0, 1].plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8, label="target")
+    for p in gait.phases:
+        if p.kind is not SupportPhase.DOUBLE:
+            axes[0, 1].axvspan(p.start, p.end, color="0.9", lw=0)
+    axes[0, 1].set_title("ZMP y [m] (grey: single support)", fontsize=9)
+    axes[0, 1].legend(fontsize=7)
+    axes[1, 0].axhline(BIPED_MARGIN_TOL, color="k", ls="--", lw=0.8, label="1 cm")
+    axes[1, 0].set_title("ZMP margin in the planned support [m]", fontsize=9)
+    axes[1, 0].legend(fontsize=7)
+    axes[1, 1].set_title("residual", fontsize=9)
+    axes[1, 1].legend(fontsize=7)
+    sway = "; ".join(f"{m}: {v['smallest_sole'][0]:.3f} × {v['smallest_sole'][1]:.3f} m"
+                     for m, v in methods.items())  # fmt: skip
+    fig.suptitle(f"Seed §3.4.1: biped ZMP over 6 steps; smallest sole for the sway: {sway}",
+                 fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _margin_at(gait, t: float, zmp) -> float:
+    from zmpwalk.geometry import signed_margin
+
+    if not np.isfinite(zmp).all():
+        return math.nan
+    return signed_margin(zmp, gait.support_polygon(t, *SOLE))
+
+
+def trot_support_distance(gait, t: float, zmp) -> float:
+    """Distance [m] of a ZMP to the trot's support at t: to the diagonal segment in diagonal
+    support, outside distance (0 inside) to the four feet's polygon in four-foot support."""
+    from zmpwalk.geometry import convex_hull, point_segment_distance, signed_margin
+
+    feet = gait.support_points(t)
+    if len(feet) == 2:
+        return point_segment_distance(zmp, feet[0], feet[1])
+    return max(0.0, -signed_margin(zmp, convex_hull(feet)))
+
+
+def reproduce_trot_zmp(out_dir: Path, recorder: Recorder) -> dict:
+    """Seed §3.4.2, Fig. 11: a point-foot trot, the ZMP along the crossing diagonal segments.
+
+    Acceptance per method: the planned ZMP within 1.5 cm of the diagonal support segment at
+    every tick (of the support polygon in the four-foot stances at the start and the end), and
+    the ZMP from the logged velocities within 1 mm of u_zmp.
+    """
+    s = TROT_ZMP_SETTINGS
+    gait = trot_zmp_gait(s)
+    s = s | {"t_final": gait.duration}
+    start = time.perf_counter()
+    ocp, runs = _walk_runs(s, gait.zmp_target)
+    elapsed = time.perf_counter() - start
+    methods = {}
+    for r in runs:
+        st = _stats(r, s["dt"], zmp_cols=WALK_ZMP_COLS)
+        ok = np.isfinite(r.u).all(axis=1)
+        dist = np.array([trot_support_distance(gait, t, z)
+                         for t, z in zip(r.t[ok], r.u[ok, 3:5], strict=True)])  # fmt: skip
+        _criterion(st, "support_distance_max", dist.max(), TROT_SEGMENT_TOL, "<=")
+        st["support_distance_max_at"] = float(r.t[ok][dist.argmax()])
+        st["zmp_tracking_max"] = float(
+            np.linalg.norm(r.u[ok, 3:5] - gait.zmp_target(r.t[ok]), axis=1).max()
+        )
+        methods[r.method] = st
+    summary = {
+        "case": "trot-zmp",
+        "passed": bool(all(m["passed"] for m in methods.values())),
+        "status": "ok",
+        "settings": dict(s),
+        "feet": "point feet at (±0.25, ±0.15) m about the trunk (assets/quadruped.xml hips)",
+        "run_time": elapsed,
+        "methods": methods,
+        "headline": "; ".join(
+            f"{m}: ZMP ≤ {v['support_distance_max'] * 100:.2f} cm from the support segment"
+            for m, v in methods.items()
+        ),
+    }
+    _write(out_dir, recorder, ocp, runs, "trot-zmp", summary, "",
+           figure=lambda path: _trot_zmp_figure(path, runs, gait))  # fmt: skip
+    return summary
+
+
+def _trot_zmp_figure(path: Path, runs: list[MethodRun], gait) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(14, 8), gridspec_kw={"height_ratios": [1.2, 1]})
+    ax = axes[0, 0]
+    for i, p in enumerate(gait.phases):
+        if len(p.stance) != 2:
+            continue
+        a, b = (p.foot(n) for n in p.stance)
+        colour = "tab:blue" if i % 2 else "tab:orange"
+        ax.plot([a[0], b[0]], [a[1], b[1]], "-o", color=colour, lw=0.8, ms=3, alpha=0.7)
+    t_plan = np.linspace(0, gait.duration, 800)
+    ax.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8, label="planned ZMP target")
+    for r in runs:
+        ax.plot(r.u[:, 3], r.u[:, 4], lw=1.1, label=f"ZMP {r.method}")
+        ax.plot(r.x[:, 0], r.x[:, 1], ":", lw=1.0, label=f"CoG {r.method}")
+    ax.set_aspect("equal")
+    ax.set_title("diagonal support segments (orange FL–RR, blue FR–RL), ZMP and CoG", fontsize=9)
+    ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    for r in runs:
+        axes[0, 1].plot(r.t, r.u[:, 4], label=f"ZMP y {r.method}")
+        dist = [trot_support_distance(gait, t, z) if np.isfinite(z).all() else math.nan
+                for t, z in zip(r.t, r.u[:, 3:5], strict=True)]  # fmt: skip
+        axes[1, 0].plot(r.t, dist, label=r.method)
+        axes[1, 1].semilogy(r.t, r.opt_error, label=r.method)
+    axes[0, 1].plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8, label="target")
+    axes[0, 1].set_title("ZMP y [m]", fontsize=9)
+    axes[0, 1].legend(fontsize=7)
+    axes[1, 0].axhline(TROT_SEGMENT_TOL, color="k", ls="--", lw=0.8, label="1.5 cm")
+    axes[1, 0].set_title("ZMP distance to the support segment [m]", fontsize=9)
+    axes[1, 0].legend(fontsize=7)
+    axes[1, 1].set_title("residual", fontsize=9)
+    axes[1, 1].legend(fontsize=7)
+    fig.suptitle("Seed §3.4.2, Fig. 11: trot with point feet, the ZMP along the crossing "
+                 "diagonal support segments", fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -475,6 +475,8 @@ CASES: Mapping[str, str] = {
     "swing-leg": "seed §4, Table 3 as printed: linear and nonlinear swing leg with slack (Fig. 14)",
     "swing-leg-tuned": "Table 3 with R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T_f=0.5 s, 10 divisions",
     "pseudo-zmp": "seed eq. 3.3-3.4: constant-height method vs RHC (ankle torque, CoG)",
+    "biped-zmp": "seed §3.4.1: 3D point mass, 6 steps, the ZMP sole to sole; ZMP sway per step",
+    "trot-zmp": "seed §3.4.2, Fig. 11: point-foot trot, the ZMP along the diagonal segments",
 }
 
 _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
@@ -486,6 +488,8 @@ _RUNNERS: Mapping[str, Callable[[Path, Recorder], dict]] = {
     "swing-leg": lambda out, rec: _legged("reproduce_swing_leg")(out, rec),
     "swing-leg-tuned": lambda out, rec: _legged("reproduce_swing_leg_tuned")(out, rec),
     "pseudo-zmp": lambda out, rec: _legged("reproduce_pseudo_zmp")(out, rec),
+    "biped-zmp": lambda out, rec: _legged("reproduce_biped_zmp")(out, rec),
+    "trot-zmp": lambda out, rec: _legged("reproduce_trot_zmp")(out, rec),
 }
 
 
