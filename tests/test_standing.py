@@ -130,7 +130,7 @@ def test_unknown_disturbance_body_names_the_key():
 
 def test_unavailable_gait_and_infeasible_sway_are_scenario_errors():
     with pytest.raises(ScenarioError, match=r"gait\.kind"):
-        run_scenario(load_scenario("biped_stand", overrides=['gait.kind="walk"']))
+        run_scenario(load_scenario("biped_stand", overrides=['gait.kind="trot"']))
     too_wide = ['gait.kind="sway"', "gait.sway_amplitude=0.1"]
     with pytest.raises(ScenarioError, match=r"gait\.sway_amplitude"):
         run_scenario(load_scenario("biped_stand", overrides=too_wide))

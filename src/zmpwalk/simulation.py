@@ -43,11 +43,14 @@ import numpy as np
 
 from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
+from zmpwalk.gait import plan_biped_walk
+from zmpwalk.planner import PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
 from zmpwalk.robot import Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.tracking import PostureController, SwayProfile
+from zmpwalk.walking import WalkingController
 from zmpwalk.zmp import GroundPlane, ground_plane, measure, zmp_from_dynamics
 
 __all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
@@ -110,8 +113,10 @@ def _place_on_ground(robot: Robot, data: mujoco.MjData) -> None:
     mujoco.mj_kinematics(model, data)
 
 
-def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray) -> PostureController:
+def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     gait = scenario.gait
+    if gait.kind == "walk" and robot.family == "biped":
+        return _walking_controller(scenario, robot, stance)
     if gait.kind not in ("stand", "sway"):
         raise ScenarioError(
             f"gait kind {gait.kind!r} is not available yet: the posture controller runs "
@@ -126,6 +131,71 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray) -> Posture
     if gait.kind == "sway":
         _check_sway(scenario, robot, controller)
     return controller
+
+
+def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
+    """Gait plan from the feet where they stand, planner, and the walking controller."""
+    posture = PostureController(robot, stance, control_period=scenario.sim.control_period)
+    q0 = posture.stance_qpos
+    data = mujoco.MjData(robot.model)
+    data.qpos[:] = q0
+    mujoco.mj_forward(robot.model, data)
+    left = robot.foot_pose(data, "left_foot")
+    right = robot.foot_pose(data, "right_foot")
+    mid = 0.5 * (left.position + right.position)
+    d = left.position - right.position
+    yaw = math.atan2(-d[0], d[1])  # heading: the left foot is to the left of it
+    g = scenario.gait
+    gait = plan_biped_walk(
+        n_steps=g.n_steps, step_length=g.step_length, step_width=float(np.hypot(d[0], d[1])),
+        lateral_step=g.lateral_step, turn_deg=g.turn, single_support=g.single_support,
+        double_support=g.double_support, start_delay=g.start_delay, swing_height=g.swing_height,
+        start=(float(mid[0]), float(mid[1])), start_yaw=yaw,
+    )  # fmt: skip
+    com = robot.com_position(data)
+    track = ZmpTrack(gait, swing_gain=_swing_zmp_gain(robot, data, com))
+    ground = float(mid[2])
+    period = scenario.sim.control_period
+    p = scenario.planner
+    if p.kind == "rhc":
+        planner = RhcPlanner(
+            track, height=float(com[2] - ground), dt=period, horizon=p.horizon, n_div=p.n_div,
+            zeta=p.zeta, gmres_iterations=p.gmres_iterations, ground=ground,
+        )  # fmt: skip
+    else:
+        planner = PreviewPlanner(
+            track, com[:2], height=float(com[2] - ground), com_z=float(com[2]), dt=period
+        )
+    return WalkingController(robot, q0, gait, planner, control_period=period, ground=ground)
+
+
+def _swing_zmp_gain(robot: Robot, data: mujoco.MjData, com: np.ndarray) -> float:
+    """ZMP shift per unit swing-foot acceleration [s²] from a lumped swing leg.
+
+    The swing leg (mass m_l, its CoM a fraction κ of the way from hip to foot, r_z below the
+    robot's CoM) accelerating with κ a_foot changes the centroidal angular momentum by
+    r_z m_l κ a_foot, which moves the ZMP by −r_z m_l κ a_foot / (m g) in the direction of
+    a_foot (the planner's point mass does not see it).
+    """
+    model = robot.model
+    thigh = model.body("left_thigh").id
+    bodies = [b for b in range(model.nbody) if _is_in_subtree(model, b, thigh)]
+    m_leg = float(sum(model.body_mass[b] for b in bodies))
+    leg_com = sum(model.body_mass[b] * data.xipos[b] for b in bodies) / m_leg
+    hip = data.xpos[thigh]
+    foot = robot.foot_pose(data, "left_foot").position
+    kappa = float((hip[2] - leg_com[2]) / (hip[2] - foot[2]))
+    r_z = float(leg_com[2] - com[2])
+    g = float(np.linalg.norm(model.opt.gravity))
+    return -r_z * m_leg * kappa / (robot.total_mass() * g)
+
+
+def _is_in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return False
 
 
 def _check_sway(scenario: Scenario, robot: Robot, controller: PostureController) -> None:
@@ -281,6 +351,10 @@ def run_scenario(
             ts["ctrl"][k] = data.ctrl
             ts["xfrc_applied"][k] = data.xfrc_applied
             ts["zmp_ref"][k] = out.reference.zmp
+            plan = getattr(controller, "last_plan", None)
+            if plan is not None:
+                ts["solver_time"][k] = plan.solve_time
+                ts["opt_error"][k] = plan.opt_error
             ts["zmp_measured"][k] = meas.zmp[:2]
             ts["zmp_margin"][k] = meas.margin
             ts["support_polygon"][k] = meas.support.padded(POLYGON_SIZE)
@@ -359,7 +433,11 @@ def run_scenario(
         "simulated_time": sim_time,
         "wall_time": wall,
         "ticks": n_done,
-        "controller": "posture (computed torque)",
+        "controller": (
+            "walking (planner + floating-base computed torque)"
+            if isinstance(controller, WalkingController)
+            else "posture (computed torque)"
+        ),
         "gait": scenario.gait.kind,
     }
     if reason:
