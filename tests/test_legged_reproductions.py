@@ -58,6 +58,11 @@ KNOWN_FAILURES: dict[tuple[str, str, str], str] = {
         "0.103 vs 0.1 (θ2; residual 1e-3, so the receding-horizon optimum itself): RHGM's horizon "
         "grows by one 2 ms sample per update from 0, the only schedule it has"
     ),
+    ("biped-zmp", "rhgm", "cog"): (
+        "CoG height reaches -6.5 m and the CoG 8.7 m from the ZMP plan at t = 2-2.7 s while the "
+        "ZMP input stays on the sole (residual 296 there): the reduced problem (u_x, u_y "
+        "eliminated) lets u_z, u_y run away; with u_zmp eliminated RHGM's ZMP left the sole"
+    ),
 }
 
 
@@ -262,3 +267,18 @@ def test_trot_zmp_runs_along_the_diagonal_support_segments(cases, method, reques
             assert _halfplane_margin(z, rect) >= 0.0, f"{method}: outside the 4 feet at {tk}"
     # 1.5 cm: the acceptance distance of the planned ZMP to the diagonal segment.
     assert worst <= 0.015, f"{method}: ZMP {worst:.4f} m from the support segment"
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["biped-zmp", "trot-zmp"])
+def test_walk_cog_keeps_its_height_and_stays_over_the_plan(cases, name, method, request):
+    from zmpwalk import legged_reproductions as lr
+
+    _, _, data, _ = cases(name)
+    _expect(request, name, method, "cog")
+    s = lr.BIPED_ZMP_SETTINGS if name == "biped-zmp" else lr.TROT_ZMP_SETTINGS
+    gait = lr.biped_zmp_gait(s) if name == "biped-zmp" else lr.trot_zmp_gait(s)
+    t, x = data[f"{method}/t"], data[f"{method}/x"]
+    # 10 cm / 30 cm: sanity bounds of a walk (measured ≤ 6 cm / 18 cm for C/GMRES and sweep).
+    assert np.abs(x[:, 2] - s["cog_height"]).max() <= 0.1, f"{method}: CoG height"
+    assert np.linalg.norm(x[:, :2] - gait.zmp_target(t), axis=1).max() <= 0.3, f"{method}: CoG"

@@ -822,6 +822,20 @@ def _criterion(st: dict, key: str, value: float, threshold: float, op: str) -> N
     st["passed"] = bool(st["passed"] and passed)
 
 
+COG_HEIGHT_TOL = 0.1  # [m] the CoG keeps its planned height within 10 cm (a sanity bound)
+COG_OFFSET_TOL = 0.3  # [m] and stays within 30 cm of the ZMP target horizontally
+
+
+def _cog_checks(st: dict, run: MethodRun, s: Mapping, gait) -> None:
+    """The walk itself is sane: a ZMP on the plan with the CoG far away or fallen is not."""
+    ok = np.isfinite(run.x).all(axis=1)
+    x, t = run.x[ok], run.t[ok]
+    height = np.abs(x[:, 2] - s["cog_height"]).max()
+    offset = np.linalg.norm(x[:, :2] - gait.zmp_target(t), axis=1).max()
+    _criterion(st, "cog_height_error_max", height, COG_HEIGHT_TOL, "<=")
+    _criterion(st, "cog_zmp_target_distance_max", offset, COG_OFFSET_TOL, "<=")
+
+
 def zmp_sway(gait, run: MethodRun) -> list[dict]:
     """The seed's sole-design index (§3.4.1): the planned ZMP's sway in each single support.
 
@@ -876,6 +890,7 @@ def reproduce_biped_zmp(out_dir: Path, recorder: Recorder) -> dict:
         st["zmp_tracking_max"] = float(
             np.linalg.norm(r.u[ok, 3:5] - gait.zmp_target(r.t[ok]), axis=1).max()
         )
+        _cog_checks(st, r, s, gait)
         st["sway"] = zmp_sway(gait, r)
         st["smallest_sole"] = np.max([w["smallest_sole"] for w in st["sway"]], axis=0).tolist()
         methods[r.method] = st
@@ -918,6 +933,9 @@ def _biped_zmp_figure(path: Path, runs: list[MethodRun], gait, methods: Mapping)
     for r in runs:
         ax.plot(r.u[:, 3], r.u[:, 4], lw=1.1, label=f"ZMP {r.method}")
         ax.plot(r.x[:, 0], r.x[:, 1], ":", lw=1.0, label=f"CoG {r.method}")
+    xs = [x for _, (x, _) in soles]
+    ax.set_xlim(min(xs) - 0.2, max(xs) + 0.2)  # a run-away CoG would hide the soles
+    ax.set_ylim(-0.25, 0.25)
     ax.set_aspect("equal")
     ax.set_title("soles 0.22 × 0.12 m (blue left, red right): ZMP and CoG ground track", fontsize=9)
     ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
@@ -987,6 +1005,7 @@ def reproduce_trot_zmp(out_dir: Path, recorder: Recorder) -> dict:
                          for t, z in zip(r.t[ok], r.u[ok, 3:5], strict=True)])  # fmt: skip
         _criterion(st, "support_distance_max", dist.max(), TROT_SEGMENT_TOL, "<=")
         st["support_distance_max_at"] = float(r.t[ok][dist.argmax()])
+        _cog_checks(st, r, s, gait)
         st["zmp_tracking_max"] = float(
             np.linalg.norm(r.u[ok, 3:5] - gait.zmp_target(r.t[ok]), axis=1).max()
         )
