@@ -96,6 +96,33 @@ _ALL = (
         "RMS of measured ZMP minus reference ZMP over ticks with contact",
     ),
     Criterion("min_touchdowns", "min", "count", "number of measured foot touchdowns"),
+    Criterion(
+        "min_ss_zmp_margin_p1",
+        "min",
+        "m",
+        "1st percentile of the measured-ZMP margin over single-support ticks (ticks within "
+        "20 ms of a touchdown or lift-off excluded): ≥ x on 99 % of them",
+    ),
+    Criterion(
+        "min_ss_ref_inside_fraction",
+        "min",
+        "fraction of ticks",
+        "single-support ticks (20 ms around contact changes excluded) whose reference ZMP lies "
+        "inside the measured support polygon",
+    ),
+    Criterion(
+        "max_ss_zmp_tracking_rms",
+        "max",
+        "m",
+        "RMS of measured minus reference ZMP over single-support ticks (20 ms around contact "
+        "changes excluded)",
+    ),
+    Criterion(
+        "max_stance_slip",
+        "max",
+        "m",
+        "largest horizontal travel of a foot during one of its stance phases",
+    ),
 )
 
 CRITERIA: Mapping[str, Criterion] = MappingProxyType({c.name: c for c in _ALL})

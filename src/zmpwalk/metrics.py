@@ -67,6 +67,53 @@ def debounce(state: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+CONTACT_CHANGE_EXCLUSION = 0.02  # [s] ticks this close to a touchdown or lift-off are excluded
+
+
+def _single_support_metrics(ts: Mapping[str, np.ndarray], period: float) -> dict[str, float]:
+    """The single-support ZMP numbers and the stance slip (see :func:`run_metrics`)."""
+    from zmpwalk.geometry import signed_margin
+
+    phases = debounce(ts["foot_contact"], max(1, round(TOUCHDOWN_DEBOUNCE / period)))
+    out: dict[str, float] = {}
+    change = np.flatnonzero(np.any(phases[1:] != phases[:-1], axis=1)) + 1
+    near = np.zeros(len(phases), dtype=bool)
+    w = round(CONTACT_CHANGE_EXCLUSION / period)
+    for i in change:
+        near[max(0, i - w) : i + w + 1] = True
+    single = (phases.sum(axis=1) == 1) & ~near
+    single &= np.isfinite(np.asarray(ts["zmp_margin"], dtype=float))
+    if single.any():
+        margin = np.asarray(ts["zmp_margin"], dtype=float)[single]
+        out["min_ss_zmp_margin_p1"] = float(np.percentile(margin, 1))
+        zmp = np.asarray(ts["zmp_measured"])[single]
+        ref = np.asarray(ts["zmp_ref"])[single]
+        err = np.linalg.norm(zmp - ref, axis=1)
+        out["max_ss_zmp_tracking_rms"] = float(np.sqrt(np.mean(err**2)))
+        if "support_polygon" in ts:
+            polys = np.asarray(ts["support_polygon"])[single]
+            inside = [
+                signed_margin(r, p[np.isfinite(p).all(axis=1)]) >= 0.0
+                for r, p in zip(ref, polys, strict=True)
+            ]
+            out["min_ss_ref_inside_fraction"] = float(np.mean(inside))
+    else:
+        out["min_ss_zmp_margin_p1"] = math.nan
+        out["max_ss_zmp_tracking_rms"] = math.nan
+        out["min_ss_ref_inside_fraction"] = math.nan
+    if "foot_position" in ts:
+        feet = np.asarray(ts["foot_position"])
+        slip = 0.0
+        for k in range(feet.shape[1]):
+            on = phases[:, k]
+            edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+            for a, b in zip(edges[::2], edges[1::2], strict=True):
+                xy = feet[a:b, k, :2]
+                slip = max(slip, float(np.max(np.linalg.norm(xy - xy[0], axis=1))))
+        out["max_stance_slip"] = slip
+    return out
+
+
 def run_metrics(
     ts: Mapping[str, np.ndarray],
     *,
@@ -91,7 +138,10 @@ def run_metrics(
         settling; ``max_tilt_deg``, ``min_base_height`` [m], ``max_saturation_fraction``
         (fraction of ticks with a saturated motor), ``distance`` [m] (CoM ground travel, first to
         last tick), ``min_forward_speed`` [m/s], ``max_lateral_drift`` [m], ``min_touchdowns``,
-        ``solver_time_median`` and ``solver_time_p99`` [s] (NaN without a solver): all ticks.
+        ``solver_time_median`` and ``solver_time_p99`` [s] (NaN without a solver): all ticks;
+        over single-support ticks (debounced phases, ticks within 20 ms of a contact change
+        excluded): ``min_ss_zmp_margin_p1`` [m], ``max_ss_zmp_tracking_rms`` [m],
+        ``min_ss_ref_inside_fraction``; ``max_stance_slip`` [m] (needs ``foot_position``).
     """
     t = np.asarray(ts["t"], dtype=float)
     out: dict[str, float] = {}
@@ -128,6 +178,8 @@ def run_metrics(
         n = max(1, round(TOUCHDOWN_DEBOUNCE / (t[1] - t[0])))
         phases = debounce(ts["foot_contact"], n)
         out["min_touchdowns"] = float(np.sum(phases[1:] & ~phases[:-1]))
+    if "foot_contact" in ts and len(t) > 1:
+        out.update(_single_support_metrics(ts, float(t[1] - t[0])))
     solver = np.asarray(ts.get("solver_time", np.full(len(t), np.nan)), dtype=float)
     out["solver_time_median"] = _nanquantile(solver, 0.5)
     out["solver_time_p99"] = _nanquantile(solver, 0.99)

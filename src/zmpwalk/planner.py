@@ -31,7 +31,7 @@ from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
 
-__all__ = ["Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
+__all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
 
 @dataclass(frozen=True)
@@ -67,42 +67,48 @@ class ZmpTrack:
     boundaries (and the start/end rest), so the table reproduces it exactly there.
     """
 
-    def __init__(self, gait: BipedGait, resolution: float = 1e-3, swing_gain: float = 0.0):
+    def __init__(self, gait: BipedGait, resolution: float = 1e-3, offset=None):
         knots = [p.start for p in gait.phases] + [gait.duration]
         knots += [gait.phases[0].start + gait.start_delay, gait.duration - gait.start_delay]
         grid = np.arange(0.0, gait.duration + resolution, resolution)
         t = np.unique(np.clip(np.concatenate([grid, knots]), 0.0, gait.duration))
         self.t = t
-        self.xy = gait.zmp_target(t)
-        self.offset = np.zeros_like(self.xy)
-        if swing_gain:
-            self.offset = swing_gain * _swing_acceleration(gait, t)
-            self.xy = self.xy - self.offset
+        self.target = gait.zmp_target(t)
+        self.offset = np.zeros_like(self.target)
+        if offset is not None:
+            ot, ov = offset
+            self.offset = np.stack([np.interp(t, ot, ov[:, 0]), np.interp(t, ot, ov[:, 1])], -1)
+        self.xy = self.target - self.offset
 
     def offset_at(self, t: float) -> NDArray[np.float64]:
-        """(2,) the multibody ZMP offset expected at t (the swing leg's reaction)."""
+        """(2,) the multibody ZMP offset expected at t (what the point mass does not see)."""
         return np.array(
             [np.interp(t, self.t, self.offset[:, 0]), np.interp(t, self.t, self.offset[:, 1])]
         )
 
     def __call__(self, times) -> NDArray[np.float64]:
-        """(K, 2) targets at times (clamped to the plan's span)."""
+        """(K, 2) the point mass's ZMP targets at times (the gait's, less the offset)."""
         ts = np.asarray(times, dtype=float)
         return np.stack(
             [np.interp(ts, self.t, self.xy[:, 0]), np.interp(ts, self.t, self.xy[:, 1])], axis=-1
         )
 
 
-def _swing_acceleration(gait: BipedGait, t: NDArray) -> NDArray[np.float64]:
-    """(K, 2) horizontal acceleration of the swing foot's path at times t (0 in double support)."""
-    h = 1e-3
-    out = np.zeros((len(t), 2))
-    for k, tk in enumerate(t):
-        feet = [gait.swing_foot(tk + d) for d in (-h, 0.0, h)]
-        if all(f is not None for f in feet) and all(f[0] == feet[1][0] for f in feet):
-            pos = [f[1][:2] for f in feet]
-            out[k] = (pos[0] - 2 * pos[1] + pos[2]) / (h * h)
-    return out
+@dataclass(frozen=True)
+class HeightProfile:
+    """CoG height above the ground along a walk [m]: ``stand`` at t = 0, lowered smoothly
+    (minimum jerk) to ``walk`` by ``ramp_end`` (the start delay), held after."""
+
+    stand: float
+    walk: float
+    ramp_end: float
+
+    def __call__(self, times) -> NDArray[np.float64]:
+        ts = np.asarray(times, dtype=float)
+        if self.ramp_end <= 0:
+            return np.full(ts.shape, self.walk)
+        s = np.clip(ts / self.ramp_end, 0.0, 1.0)
+        return self.stand + (self.walk - self.stand) * s**3 * (10 - 15 * s + 6 * s * s)
 
 
 @dataclass(frozen=True)
@@ -119,9 +125,9 @@ class RhcWeights:
 
     zmp: float = 3000.0
     com_xy: float = 1.0
-    com_z: float = 100.0
+    com_z: float = 1000.0
     vel_xy: float = 0.1
-    vel_z: float = 10.0
+    vel_z: float = 100.0
     acc: float = 1.0
 
 
@@ -140,7 +146,7 @@ class RhcPlanner:
         self,
         track: ZmpTrack,
         *,
-        height: float,
+        height: float | HeightProfile,
         dt: float,
         horizon: float = 1.0,
         n_div: int = 20,
@@ -151,13 +157,15 @@ class RhcPlanner:
     ):
         self.track = track
         self.ground = float(ground)
-        self.height = float(height)
-        definition = point_mass_3d(height=height)
+        if not isinstance(height, HeightProfile):
+            height = HeightProfile(float(height), float(height), 0.0)
+        self.height = height
+        definition = point_mass_3d(height=height.walk)
         self.ocp = compile_ocp(definition)
         idx = {n: i for i, n in enumerate(SPATIAL_PARAMS)}
         base = np.asarray(definition.default_params, dtype=float).copy()
         w = weights
-        base[idx["xf_z"]] = height
+        base[idx["xf_z"]] = height.walk
         for name, value in (
             ("q_x", w.com_xy), ("q_y", w.com_xy), ("q_z", w.com_z),
             ("q_dx", w.vel_xy), ("q_dy", w.vel_xy), ("q_dz", w.vel_z),
@@ -169,6 +177,7 @@ class RhcPlanner:
             base[idx[name]] = value
         self._base = base
         self._ix = (idx["uf_u_zmp_x"], idx["uf_u_zmp_y"], idx["xf_x"], idx["xf_y"])
+        self._iz = idx["xf_z"]
         self.solver = CGMRES(
             self.ocp,
             HorizonSchedule(horizon, "fixed"),
@@ -186,6 +195,7 @@ class RhcPlanner:
         a, b, c, d = self._ix
         p[:, a] = p[:, c] = zmp[:, 0]
         p[:, b] = p[:, d] = zmp[:, 1]
+        p[:, self._iz] = self.height(times)
         return p
 
     def update(self, t: float, com, com_vel) -> Plan:
@@ -218,18 +228,20 @@ class PreviewPlanner:
     """Kajita's preview control on the LIPM at constant height (the baseline).
 
     Args:
-        track: The gait's ZMP target. com_xy: initial CoM (x, y) [m]. height: z_c [m] above
-            the ground; com_z: the CoM's world height, held. dt: control period [s].
+        track: The gait's ZMP target. com_xy: initial CoM (x, y) [m]. height: the CoG height
+            above the ground (the LIPM's z_c is its walking value). ground: ground height [m].
+            dt: control period [s].
         preview_time: Preview window [s].
     """
 
-    def __init__(self, track: ZmpTrack, com_xy, *, height: float, com_z: float, dt: float,
-                 preview_time: float = 1.6):  # fmt: skip
+    def __init__(self, track: ZmpTrack, com_xy, *, height: HeightProfile, ground: float,
+                 dt: float, preview_time: float = 1.6):  # fmt: skip
         self.track = track
         self.dt = float(dt)
-        self.gains = preview_gains(dt, height, preview_time=preview_time)
+        self.gains = preview_gains(dt, height.walk, preview_time=preview_time)
         self.controller = PreviewController(self.gains, com_xy)
-        self.com_z = float(com_z)
+        self.height = height
+        self.ground = float(ground)
         self._offsets = np.arange(self.gains.n_preview + 1) * self.dt
 
     def update(self, t: float, com=None, com_vel=None) -> Plan:
@@ -238,10 +250,13 @@ class PreviewPlanner:
         state, zmp = self.controller.state.copy(), self.controller.zmp()  # the pattern at t
         self.controller.step(self.track(t + self._offsets))  # ... and its next tick
         elapsed = time.perf_counter() - start
+        h = float(self.height(t))
+        dh = (float(self.height(t + 1e-3)) - float(self.height(t - 1e-3))) / 2e-3
+        ddh = (float(self.height(t + 1e-3)) - 2 * h + float(self.height(t - 1e-3))) / 1e-6
         return Plan(
-            com=np.array([state[0, 0], state[1, 0], self.com_z]),
-            com_vel=np.array([state[0, 1], state[1, 1], 0.0]),
-            com_acc=np.array([state[0, 2], state[1, 2], 0.0]),
+            com=np.array([state[0, 0], state[1, 0], self.ground + h]),
+            com_vel=np.array([state[0, 1], state[1, 1], dh]),
+            com_acc=np.array([state[0, 2], state[1, 2], ddh]),
             zmp=zmp,
             feedback=True,
             solve_time=elapsed,

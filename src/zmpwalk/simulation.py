@@ -44,13 +44,13 @@ import numpy as np
 from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
 from zmpwalk.gait import plan_biped_walk
-from zmpwalk.planner import PreviewPlanner, RhcPlanner, ZmpTrack
+from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
 from zmpwalk.robot import Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.tracking import PostureController, SwayProfile
-from zmpwalk.walking import WalkingController
+from zmpwalk.walking import WalkingController, multibody_zmp_offset, walking_height
 from zmpwalk.zmp import GroundPlane, ground_plane, measure, zmp_from_dynamics
 
 __all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
@@ -144,7 +144,9 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     right = robot.foot_pose(data, "right_foot")
     mid = 0.5 * (left.position + right.position)
     d = left.position - right.position
-    yaw = math.atan2(-d[0], d[1])  # heading: the left foot is to the left of it
+    # the walk heads along the world's +x (the initial heading of every scenario): a
+    # perturbed start's small yaw is corrected by the first steps instead of walked along
+    yaw = 0.0
     g = scenario.gait
     gait = plan_biped_walk(
         n_steps=g.n_steps, step_length=g.step_length, step_width=float(np.hypot(d[0], d[1])),
@@ -153,49 +155,34 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         start=(float(mid[0]), float(mid[1])), start_yaw=yaw,
     )  # fmt: skip
     com = robot.com_position(data)
-    track = ZmpTrack(gait, swing_gain=_swing_zmp_gain(robot, data, com))
     ground = float(mid[2])
+    stand = float(com[2] - ground)
+    drop = walking_height(robot, q0, g.step_length)
+    height = HeightProfile(stand=stand, walk=stand - drop, ramp_end=g.start_delay)
+    offset = multibody_zmp_offset(robot, q0, gait, ground=ground, height=height)
+    track = ZmpTrack(gait, offset=offset)
     period = scenario.sim.control_period
     p = scenario.planner
     if p.kind == "rhc":
         planner = RhcPlanner(
-            track, height=float(com[2] - ground), dt=period, horizon=p.horizon, n_div=p.n_div,
+            track, height=height, dt=period, horizon=p.horizon, n_div=p.n_div,
             zeta=p.zeta, gmres_iterations=p.gmres_iterations, ground=ground,
         )  # fmt: skip
     else:
-        planner = PreviewPlanner(
-            track, com[:2], height=float(com[2] - ground), com_z=float(com[2]), dt=period
-        )
+        planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
     return WalkingController(robot, q0, gait, planner, control_period=period, ground=ground)
 
 
-def _swing_zmp_gain(robot: Robot, data: mujoco.MjData, com: np.ndarray) -> float:
-    """ZMP shift per unit swing-foot acceleration [s²] from a lumped swing leg.
-
-    The swing leg (mass m_l, its CoM a fraction κ of the way from hip to foot, r_z below the
-    robot's CoM) accelerating with κ a_foot changes the centroidal angular momentum by
-    r_z m_l κ a_foot, which moves the ZMP by −r_z m_l κ a_foot / (m g) in the direction of
-    a_foot (the planner's point mass does not see it).
-    """
-    model = robot.model
-    thigh = model.body("left_thigh").id
-    bodies = [b for b in range(model.nbody) if _is_in_subtree(model, b, thigh)]
-    m_leg = float(sum(model.body_mass[b] for b in bodies))
-    leg_com = sum(model.body_mass[b] * data.xipos[b] for b in bodies) / m_leg
-    hip = data.xpos[thigh]
-    foot = robot.foot_pose(data, "left_foot").position
-    kappa = float((hip[2] - leg_com[2]) / (hip[2] - foot[2]))
-    r_z = float(leg_com[2] - com[2])
-    g = float(np.linalg.norm(model.opt.gravity))
-    return -r_z * m_leg * kappa / (robot.total_mass() * g)
-
-
-def _is_in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
-    while body > 0:
-        if body == root:
-            return True
-        body = int(model.body_parentid[body])
-    return False
+def _heading_drift(ts, model: mujoco.MjModel, trunk: int, controller) -> float:
+    """|final trunk yaw − the plan's final heading| [deg]."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = ts["qpos"][-1]
+    mujoco.mj_kinematics(model, data)
+    rot = data.xmat[trunk].reshape(3, 3)
+    yaw = math.atan2(rot[1, 0], rot[0, 0])
+    last = controller.gait.phases[-1]
+    planned = 0.5 * (last.left.yaw + last.right.yaw)
+    return abs(math.degrees(math.remainder(yaw - planned, 2 * math.pi)))
 
 
 def _check_sway(scenario: Scenario, robot: Robot, controller: PostureController) -> None:
@@ -317,6 +304,7 @@ def run_scenario(
         "contact_force_total": np.zeros((n_ticks, 3)),
         "foot_contact": np.zeros((n_ticks, nf), dtype=bool),
         "foot_force": np.zeros((n_ticks, nf, 3)),
+        "foot_position": np.zeros((n_ticks, nf, 3)),
         "com_velocity": np.zeros((n_ticks, 3)),
         "angular_momentum": np.zeros((n_ticks, 3)),
         "external_force": np.zeros((n_ticks, 3)),
@@ -363,6 +351,7 @@ def run_scenario(
             ts["contact_force_total"][k] = meas.force
             ts["foot_contact"][k] = meas.in_contact
             ts["foot_force"][k] = [f.force for f in meas.feet]
+            ts["foot_position"][k] = [robot.foot_pose(data, j).position for j in range(nf)]
             ts["com_velocity"][k] = com_vel
             ts["angular_momentum"][k] = angmom
             if dist_bodies:
@@ -427,6 +416,8 @@ def run_scenario(
         ts, mass=robot.total_mass(), gravity=float(np.linalg.norm(gravity))
     )
     values["realtime_factor"] = sim_time / wall if wall > 0 else math.nan
+    if isinstance(controller, WalkingController):
+        values["max_heading_drift_deg"] = _heading_drift(ts, model, idx.trunk_body, controller)
     extra: dict[str, Any] = {
         "robot": robot.family,
         "robot_mass": robot.total_mass(),

@@ -69,7 +69,7 @@ class WalkingGains:
     stance_damping: float = 20.0
     w_hard: float = 1e3
     w_force: float = 1e3
-    w_cop: float = 30.0
+    w_cop: float = 1000.0
     w_swing: float = 30.0
     w_trunk: float = 3.0
     w_posture: float = 0.3
@@ -90,6 +90,133 @@ def _blend(s: float) -> tuple[float, float, float]:
         30 * s * s * (1 - s) ** 2,
         60 * s * (1 - s) * (1 - 2 * s),
     )
+
+
+def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float):
+    """The swing foot's path in a single-support phase: position, velocity, acceleration (3,)
+    and yaw at t, from p0 (lift-off, world) to the phase's footstep on the ground.
+
+    Horizontal: minimum-jerk blend; height: height · sin²(π s); zero velocity at both ends.
+    """
+    target = phase.swing_to
+    p1 = np.array([target.position[0], target.position[1], ground])
+    dur = phase.duration
+    s = (t - phase.start) / dur
+    b, db, ddb = _blend(s)
+    p0 = np.asarray(p0, dtype=float)
+    pos = p0 + b * (p1 - p0)
+    vel = db / dur * (p1 - p0)
+    acc = ddb / dur**2 * (p1 - p0)
+    sc = min(max(s, 0.0), 1.0)
+    w = math.pi / dur
+    pos[2] += height * math.sin(math.pi * sc) ** 2
+    vel[2] += height * w * math.sin(2 * math.pi * sc)
+    acc[2] += 2 * height * w * w * math.cos(2 * math.pi * sc)
+    return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
+
+
+def walking_height(robot: Robot, stance_qpos, step_length: float, *, extension: float = 0.95):
+    """How far [m] to lower the hips (and the CoG) from the stance for a walk.
+
+    In double support the feet are |step_length| apart, each about half of it ahead of or
+    behind its hip. With the leg's straight length L (hip pitch axis to sole), the hip height
+    H = √((extension · L)² − (step_length / 2)²) keeps every leg at most ``extension`` of L
+    (knee bent, away from the straight-knee singularity). Never raised above the stance.
+    """
+    model = robot.model
+    data = mujoco.MjData(model)
+    hip = model.joint("left_hip_pitch").id
+    data.qpos[:] = stance_qpos
+    mujoco.mj_kinematics(model, data)
+    standing = float(data.xanchor[hip][2] - robot.foot_pose(data, "left_foot").position[2])
+    data.qpos[robot.index.actuator_qpos] = 0.0
+    mujoco.mj_kinematics(model, data)
+    length = float(np.linalg.norm(data.xanchor[hip] - robot.foot_pose(data, "left_foot").position))
+    reach = (extension * length) ** 2 - (0.5 * step_length) ** 2
+    if reach <= 0:
+        return standing
+    return max(0.0, standing - math.sqrt(reach))
+
+
+def multibody_zmp_offset(
+    robot: Robot, stance_qpos, gait: BipedGait, *, ground: float, height, sample: float = 0.01
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ZMP the point mass does not see, along a walk: times (K,) and offsets (K, 2) [m].
+
+    A kinematic pass (the classic multibody ZMP correction): the CoM follows a preview-control
+    pattern of the gait's ZMP (its height the profile ``height``), the feet their footsteps
+    and swing paths, the trunk stays upright with the walk's heading; inverse kinematics
+    every ``sample`` gives the whole-body motion, whose centroidal angular momentum L
+    changes at L̇. The ground wrench (p − c) × F = L̇ then puts the ZMP at the point mass's plus
+    (−L̇_y, L̇_x) / F_z. The planner aims its point mass at the gait's target less this
+    offset, so that the robot's ZMP lands on the target.
+
+    Raises:
+        ScenarioError: A posture along the walk is out of the legs' reach.
+    """
+    from zmpwalk.errors import ModelError, ScenarioError
+    from zmpwalk.planner import ZmpTrack
+    from zmpwalk.preview import PreviewController, preview_gains
+    from zmpwalk.tracking import solve_stance_ik
+
+    model = robot.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = stance_qpos
+    mujoco.mj_forward(model, data)
+    com0 = robot.com_position(data)
+    dt = 0.002
+    track = ZmpTrack(gait)
+    gains = preview_gains(dt, height.walk)
+    pattern = PreviewController(gains, com0[:2])
+    offsets = np.arange(gains.n_preview + 1) * dt
+    n = round(gait.duration / dt)
+    every = max(1, round(sample / dt))
+    times, coms = [], []
+    for k in range(n + 1):
+        t = k * dt
+        if k % every == 0:
+            times.append(t)
+            coms.append(pattern.state[:, 0].copy())
+        pattern.step(track(t + offsets))
+    times = np.array(times)
+    side = {"left": robot.foot_names.index("left_foot"),
+            "right": robot.foot_names.index("right_foot")}  # fmt: skip
+    q = np.asarray(stance_qpos, dtype=float).copy()
+    qs = []
+    for t, c in zip(times, coms, strict=True):
+        phase = gait.phase_at(t)
+        targets: list = [None, None]
+        for name, step in (("left", phase.left), ("right", phase.right)):
+            targets[side[name]] = (np.array([*step.position, ground]), _rz(step.yaw))
+        if phase.swing_to is not None:
+            f = phase.swing_from
+            pos, _, _, yaw = swing_path(phase, t, [*f.position, ground], f.yaw, ground,
+                                        gait.swing_height)  # fmt: skip
+            targets[side[phase.swing_to.side.value]] = (pos, _rz(yaw))
+        heading = 0.5 * (phase.left.yaw + phase.right.yaw)
+        try:
+            com = np.array([c[0], c[1], ground + float(height(t))])
+            q = solve_stance_ik(robot, q, targets, _rz(heading), com, tol=1e-9, max_iter=30)
+        except ModelError as e:
+            raise ScenarioError(
+                f"the walk is out of the legs' reach at t = {t:.2f} s ({e}); shorten "
+                "gait.step_length, gait.step_width or gait.swing_height"
+            ) from None
+        qs.append(q.copy())
+    nv = model.nv
+    momentum = np.zeros((len(times), 3))
+    for k in range(len(times)):
+        a, b = max(k - 1, 0), min(k + 1, len(times) - 1)
+        v = np.zeros(nv)
+        mujoco.mj_differentiatePos(model, v, times[b] - times[a], qs[a], qs[b])
+        data.qpos[:] = qs[k]
+        data.qvel[:] = v
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        momentum[k] = robot.momentum(data)[1]
+    rate = np.gradient(momentum, times, axis=0)
+    fz = robot.total_mass() * float(np.linalg.norm(model.opt.gravity))
+    return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
 class WalkingController:
@@ -206,23 +333,8 @@ class WalkingController:
         if foot not in self._swing_start or self._swing_start[foot][2] != phase.start:
             yaw0 = math.atan2(rotation[1, 0], rotation[0, 0])
             self._swing_start[foot] = (np.array(position), yaw0, phase.start)
-        p0, yaw0, t0 = self._swing_start[foot]
-        target = phase.swing_to
-        p1 = np.array([target.position[0], target.position[1], self.ground])
-        dur = phase.duration
-        s = (t - t0) / dur
-        b, db, ddb = _blend(s)
-        pos = p0 + b * (p1 - p0)
-        vel = db / dur * (p1 - p0)
-        acc = ddb / dur**2 * (p1 - p0)
-        sc = min(max(s, 0.0), 1.0)
-        h = self.gait.swing_height
-        w = math.pi / dur
-        pos[2] += h * math.sin(math.pi * sc) ** 2
-        vel[2] += h * w * math.sin(2 * math.pi * sc)
-        acc[2] += 2 * h * w * w * math.cos(2 * math.pi * sc)
-        yaw = yaw0 + b * (target.yaw - yaw0)
-        return pos, vel, acc, yaw
+        p0, yaw0, _ = self._swing_start[foot]
+        return swing_path(phase, t, p0, yaw0, self.ground, self.gait.swing_height)
 
     def _heading(self, t: float) -> float:
         phase = self._phase
