@@ -117,6 +117,26 @@ _ALL = (
         "RMS of measured minus reference ZMP over single-support ticks (20 ms around contact "
         "changes excluded)",
     ),
+    Criterion("max_drift", "max", "m", "CoM ground travel from the first to the last tick"),
+    Criterion(
+        "min_lateral_speed",
+        "min",
+        "m/s",
+        "mean sideways speed of the CoM (world y), in the direction of the walk's lateral steps",
+    ),
+    Criterion(
+        "min_heading_change_deg",
+        "min",
+        "deg",
+        "trunk heading change from the first to the last tick, in the direction of the turn",
+    ),
+    Criterion(
+        "min_zmp_side_changes",
+        "min",
+        "count",
+        "times the measured ZMP moves from over one foot to over the other (biped: past a "
+        "quarter of the way from the feet's midpoint to each foot's centre)",
+    ),
     Criterion(
         "max_stance_slip",
         "max",

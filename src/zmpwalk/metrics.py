@@ -114,6 +114,24 @@ def _single_support_metrics(ts: Mapping[str, np.ndarray], period: float) -> dict
     return out
 
 
+def _side_changes(ts: Mapping[str, np.ndarray]) -> int:
+    """Alternations of the measured ZMP between over-the-left and over-the-right foot."""
+    feet = np.asarray(ts["foot_position"])[:, :, :2]
+    zmp = np.asarray(ts["zmp_measured"], dtype=float)
+    axis = feet[:, 0] - feet[:, 1]  # right → left (foot order: left, right)
+    mid = 0.5 * (feet[:, 0] + feet[:, 1])
+    s = np.einsum("ij,ij->i", zmp - mid, axis) / np.maximum(
+        np.einsum("ij,ij->i", axis, axis), 1e-12
+    )
+    side, changes = 0, 0
+    for v in s:
+        new = 1 if v > 0.25 else -1 if v < -0.25 else 0
+        if new and new != side:
+            changes += side != 0
+            side = new
+    return changes
+
+
 def run_metrics(
     ts: Mapping[str, np.ndarray],
     *,
@@ -174,6 +192,13 @@ def run_metrics(
     span = t[-1] - t[0]
     out["min_forward_speed"] = float(travel[0] / span) if span > 0 else math.nan
     out["max_lateral_drift"] = float(abs(travel[1]))
+    out["max_drift"] = out["distance"]
+    out["min_lateral_speed"] = float(abs(travel[1]) / span) if span > 0 else math.nan
+    if "trunk_yaw" in ts:
+        yaw = np.unwrap(np.asarray(ts["trunk_yaw"], dtype=float))
+        out["min_heading_change_deg"] = float(abs(math.degrees(yaw[-1] - yaw[0])))
+    if "foot_position" in ts and np.asarray(ts["foot_position"]).shape[1] == 2:
+        out["min_zmp_side_changes"] = float(_side_changes(ts))
     if "foot_contact" in ts and len(t) > 1:
         n = max(1, round(TOUCHDOWN_DEBOUNCE / (t[1] - t[0])))
         phases = debounce(ts["foot_contact"], n)

@@ -273,10 +273,17 @@ def compile_ocp(definition: OcpDefinition, *, second_order: bool = True) -> Comp
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         sys.modules[module_name] = module
-    names = [*_KERNEL_NAMES, *(_SECOND_ORDER_NAMES if second_order else ())]
-    kernels = SimpleNamespace(
-        **{n: numba.njit(cache=True, error_model="numpy")(getattr(module, n)) for n in names}
-    )
+    if module_name not in _KERNELS:
+        names = [*_KERNEL_NAMES, *(_SECOND_ORDER_NAMES if second_order else ())]
+        jit = numba.njit(cache=True, error_model="numpy")
+        _KERNELS[module_name] = (
+            SimpleNamespace(**{n: jit(getattr(module, n)) for n in names}),
+            {},
+        )
+    # one set of kernels (and of the solvers' compiled closures over them, which numba cannot
+    # cache on disk) per process and problem: a second run of the same model does not
+    # compile again; the default parameters (not part of the key) stay per instance
+    kernels, solver_cache = _KERNELS[module_name]
     return CompiledOcp(
         definition=d,
         nx=len(d.x),
@@ -286,8 +293,11 @@ def compile_ocp(definition: OcpDefinition, *, second_order: bool = True) -> Comp
         default_params=np.asarray(d.default_params, dtype=float),
         kernels=kernels,
         source=source,
+        _solver_cache=solver_cache,
     )
 
+
+_KERNELS: dict[str, tuple[SimpleNamespace, dict]] = {}
 
 _KERNEL_NAMES = (
     "f",

@@ -189,6 +189,12 @@ class RhcPlanner:
         )
         self._state = np.zeros(6)
 
+    def warm_up(self, com, com_vel) -> None:
+        """Compile the solver's kernels (numba, on their first call) outside the loop: one
+        update from the given state, then forget it (the next update starts afresh)."""
+        self.update(0.0, com, com_vel)
+        self.solver.reset()
+
     def _params(self, times) -> NDArray[np.float64]:
         zmp = self.track(times)
         p = np.tile(self._base, (len(zmp), 1))
@@ -265,3 +271,6 @@ class PreviewPlanner:
     @property
     def diverged(self) -> bool:
         return False
+
+    def warm_up(self, com, com_vel) -> None:
+        """Nothing to compile."""

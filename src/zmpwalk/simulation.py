@@ -170,6 +170,7 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         )  # fmt: skip
     else:
         planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
+    planner.warm_up(com, np.zeros(3))
     return WalkingController(robot, q0, gait, planner, control_period=period, ground=ground)
 
 
@@ -412,6 +413,9 @@ def run_scenario(
     if progress is not None:
         progress(min(sim_time, scenario.duration), scenario.duration)
 
+    quat = ts["qpos"][:, idx.base_qpos + 3 : idx.base_qpos + 7]
+    w, x, y, z = quat.T
+    ts["trunk_yaw"] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))  # base = trunk
     values = metrics_mod.run_metrics(
         ts, mass=robot.total_mass(), gravity=float(np.linalg.norm(gravity))
     )
