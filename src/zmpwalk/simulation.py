@@ -321,6 +321,8 @@ def run_scenario(
     warnings0 = _warnings(data)
     wall0 = time.perf_counter()
     k = 0
+    clock = time.perf_counter
+    stage = [0.0, 0.0, 0.0, 0.0]  # planner, tracking, physics, measurement and logging [s]
     try:
         for k in range(n_ticks):
             t = k * period
@@ -328,7 +330,9 @@ def run_scenario(
             for d, b in zip(scenario.disturbances, dist_bodies, strict=True):
                 if d.start <= t < d.start + d.duration:
                     data.xfrc_applied[b, :3] += d.force
+            c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
+            c1 = clock()
             data.ctrl[:] = out.ctrl
             mujoco.mj_forward(model, data)
             meas = measure(robot, data, plane)
@@ -385,8 +389,16 @@ def run_scenario(
                 )
                 break
             before = np.array(data.warning.number)
+            c2 = clock()
             for _ in range(n_sub):
                 mujoco.mj_step(model, data)
+            c3 = clock()
+            plan = getattr(controller, "last_plan", None)
+            planner_s = plan.solve_time if plan is not None else 0.0
+            stage[0] += planner_s
+            stage[1] += (c1 - c0) - planner_s
+            stage[2] += c3 - c2
+            stage[3] += c2 - c1
             # MuJoCo counts warnings (and resets the state on a bad acceleration): checking the
             # counters once per tick catches every one of the tick's steps
             if _warnings(data) != warnings0 or not np.all(np.isfinite(data.qacc)):
@@ -440,7 +452,15 @@ def run_scenario(
         extra["stopped_at_tick"] = n_done - 1
         extra["stopped_at_time"] = (n_done - 1) * period
     summary = make_summary(status, scenario, values, extra)
+    c_rec = clock()
     _record(recorder, ts, robot)
+    summary["stage_times"] = {
+        "planner": stage[0],
+        "tracking": stage[1],
+        "physics": stage[2],
+        "measurement": stage[3],
+        "recording": clock() - c_rec,
+    }
     return RunResult(status=status, summary=summary, timeseries=ts, model=model)
 
 

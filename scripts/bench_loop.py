@@ -1,0 +1,100 @@
+#!/usr/bin/env python
+"""Benchmark: the closed loop's wall time per simulated second against physics alone.
+
+Runs a walking scenario (default ``biped_walk``) with recording on, then, in the same process,
+steps the same compiled model the same number of physics steps with the run's logged torques
+(``mj_step`` only: no controller, no measurement, no logging). The ratio of the two wall times
+is what the loop costs on top of MuJoCo; the per-stage breakdown (planner, tracking, physics,
+measurement and logging, recording) comes from the run's own clock (``summary.json``'s
+``stage_times``). The kernels are compiled by a short warm-up run first, so compile time is
+not counted.
+
+Usage:
+    python scripts/bench_loop.py [SCENARIO] [--set KEY=VALUE ...] [--no-record] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from zmpwalk.recording import NullRecorder, RerunRecorder
+from zmpwalk.scenario import load_scenario
+from zmpwalk.simulation import run_scenario
+
+
+def physics_only(result, scenario) -> float:
+    """Wall time [s] of the run's physics steps alone, replaying its logged ctrl."""
+    model = result.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = result.timeseries["qpos"][0]
+    data.qvel[:] = result.timeseries["qvel"][0]
+    mujoco.mj_forward(model, data)
+    n_sub = round(scenario.sim.control_period / model.opt.timestep)
+    ctrl = result.timeseries["ctrl"]
+    start = time.perf_counter()
+    for row in ctrl:
+        data.ctrl[:] = row
+        for _ in range(n_sub):
+            mujoco.mj_step(model, data)
+    return time.perf_counter() - start
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", nargs="?", default="biped_walk")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--no-record", action="store_true")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+    scenario = load_scenario(args.scenario, overrides=args.set)
+    run_scenario(load_scenario(args.scenario, overrides=[*args.set, "duration=0.1"]))  # warm-up
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = NullRecorder() if args.no_record else RerunRecorder(Path(tmp) / "r.rrd")
+        start = time.perf_counter()
+        result = run_scenario(scenario, recorder=recorder)
+        recorder.close()
+        loop = time.perf_counter() - start
+        rrd_bytes = 0 if args.no_record else (Path(tmp) / "r.rrd").stat().st_size
+    sim = result.summary["simulated_time"]
+    physics = physics_only(result, scenario)
+    stages = result.summary["stage_times"]
+    report = {
+        "scenario": args.scenario,
+        "status": result.status.value,
+        "simulated_s": sim,
+        "loop_wall_per_sim_s": loop / sim,
+        "physics_wall_per_sim_s": physics / sim,
+        "loop_over_physics": loop / physics,
+        "realtime_factor": sim / loop,
+        "stage_share": {k: v / loop for k, v in stages.items()},
+        "stage_ms_per_tick": {k: 1e3 * v / result.summary["ticks"] for k, v in stages.items()},
+        "recording_mb_per_sim_s": rrd_bytes / 1e6 / sim,
+        "machine": platform.processor() or platform.machine(),
+        "python": sys.version.split()[0],
+        "mujoco": mujoco.__version__,
+    }
+    print(f"{args.scenario}: {sim:.1f} s simulated, status {report['status']}")
+    rt = sim / loop
+    print(f"  closed loop   {loop / sim:8.3f} s wall per simulated s  ({rt:.2f}x real time)")
+    print(f"  physics only  {physics / sim:8.3f} s wall per simulated s  ({sim / physics:.1f}x)")
+    print(f"  ratio         {loop / physics:8.1f}x (closed loop / physics)")
+    ticks = result.summary["ticks"]
+    for k, v in stages.items():
+        print(f"  {k:<12} {1e3 * v / ticks:8.3f} ms/tick  {100 * v / loop:5.1f} %")
+    if rrd_bytes:
+        print(f"  recording     {report['recording_mb_per_sim_s']:8.3f} MB per simulated s")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
