@@ -61,7 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         result = run_scenario(scenario, recorder=recorder)
         recorder.close()
-        loop = time.perf_counter() - start
+        total = time.perf_counter() - start
+        # the loop itself (the run's own clock) plus the recording written after it; the
+        # set-up before the loop (model, gait, multibody correction pass) is reported apart
+        loop = result.summary["wall_time"] + result.summary["stage_times"]["recording"]
         rrd_bytes = 0 if args.no_record else (Path(tmp) / "r.rrd").stat().st_size
     sim = result.summary["simulated_time"]
     physics = physics_only(result, scenario)
@@ -71,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         "status": result.status.value,
         "simulated_s": sim,
         "loop_wall_per_sim_s": loop / sim,
+        "setup_s": total - loop,
         "physics_wall_per_sim_s": physics / sim,
         "loop_over_physics": loop / physics,
         "realtime_factor": sim / loop,
@@ -86,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  closed loop   {loop / sim:8.3f} s wall per simulated s  ({rt:.2f}x real time)")
     print(f"  physics only  {physics / sim:8.3f} s wall per simulated s  ({sim / physics:.1f}x)")
     print(f"  ratio         {loop / physics:8.1f}x (closed loop / physics)")
+    print(f"  set-up        {total - loop:8.3f} s before the loop (gait, multibody pass)")
     ticks = result.summary["ticks"]
     for k, v in stages.items():
         print(f"  {k:<12} {1e3 * v / ticks:8.3f} ms/tick  {100 * v / loop:5.1f} %")
