@@ -133,3 +133,10 @@ def test_runs_are_deterministic_and_seeds_differ():
     for key in ("qpos", "qvel", "ctrl", "zmp_ref", "zmp_measured", "opt_error"):
         np.testing.assert_array_equal(a[key], b[key])
     assert not np.array_equal(a["qpos"], c["qpos"])
+
+
+def test_a_solver_the_loop_does_not_run_is_a_scenario_error():
+    from zmpwalk.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"planner\.solver.*'sweep'"):
+        run_scenario(load_scenario("biped_walk", overrides=['planner.solver="sweep"']))

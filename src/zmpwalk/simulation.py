@@ -148,6 +148,13 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     # perturbed start's small yaw is corrected by the first steps instead of walked along
     yaw = 0.0
     g = scenario.gait
+    if scenario.planner.kind == "rhc" and scenario.planner.solver != "cgmres":
+        raise ScenarioError(
+            f"{scenario.planner.solver!r} is not available in the closed loop "
+            'yet: use "cgmres" (the sweep and RHGM run the model-only reproductions)',
+            path=scenario.source,
+            key="planner.solver",
+        )
     gait = plan_biped_walk(
         n_steps=g.n_steps, step_length=g.step_length, step_width=float(np.hypot(d[0], d[1])),
         lateral_step=g.lateral_step, turn_deg=g.turn, single_support=g.single_support,
