@@ -91,3 +91,44 @@ def test_recording_module_imports_rerun_lazily():
     code = "import zmpwalk.recording, sys; print('rerun' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_a_walking_run_records_the_robot_zmps_support_and_layout(tmp_path):
+    from zmpwalk.robot import load_robot
+    from zmpwalk.run_record import record_run
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    result = run_scenario(load_scenario("biped_walk", overrides=["duration=0.8"]))
+    ts = result.timeseries
+    robot = load_robot("biped")
+    path = tmp_path / "walk.rrd"
+    with RerunRecorder(path, recording_name="walk") as rec:
+        record_run(
+            rec, ts, result.model, robot_bodies=robot.index.robot_bodies,
+            foot_names=robot.foot_names, actuator_names=robot.index.actuator_names,
+            scenario_text='robot = "biped"', footsteps=[(0.3, -0.1, 0.0)], sole=(0.22, 0.12),
+        )  # fmt: skip
+    assert rrd("verify", str(path)).returncode == 0
+    listing = rrd("print", "-v", str(path))
+    chunks = [line for line in listing.stdout.splitlines() if line.startswith("Chunk(")]
+    n = len(ts["t"])
+    for entity, component in [
+        ("/world/robot/torso", "Transform3D:translation"),
+        ("/world/robot/torso/boxes", "Boxes3D:half_sizes"),
+        ("/world/robot/left_thigh/capsules", "Capsules3D:lengths"),
+        ("/world/support", "LineStrips3D:strips"),
+        ("/world/contact_forces", "Arrows3D:vectors"),
+        ("/world/zmp_reference", "Points3D:positions"),
+        ("/world/footsteps", "LineStrips3D:strips"),
+        ("/solver/residual", "Scalars:scalars"),
+        ("/scenario", "TextDocument:text"),
+    ]:
+        assert any(f" - {entity} - " in c and component in c for c in chunks), entity
+    # one sample per tick of the ZMP series, body poses and support polygon
+    for entity in ("/zmp/measured", "/zmp/reference", "/world/robot/torso", "/world/support"):
+        rows = [c for c in chunks if f" - {entity} - " in c and "static" not in c]
+        assert any(f"with {n} rows" in c for c in rows), (entity, rows)
+    # the blueprint (default layout) is in the recording: its viewport and views
+    assert any(" - /viewport - " in c and "ViewportBlueprint" in c for c in chunks)
+    assert sum("ViewBlueprint:display_name" in c for c in chunks) >= 5

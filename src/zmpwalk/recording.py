@@ -17,6 +17,7 @@ import contextlib
 import os
 import uuid
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["TIMELINE", "NullRecorder", "Recorder", "RerunRecorder"]
+__all__ = ["TIMELINE", "NullRecorder", "Recorder", "RerunRecorder", "Shape", "walking_layout"]
 
 TIMELINE = "time"
 """Name of the timeline every recorder logs on: simulated time [s]."""
@@ -50,6 +51,39 @@ def _as_points(times: ArrayLike, points: ArrayLike) -> tuple[np.ndarray, np.ndar
     if p.ndim != 2 or p.shape[0] != t.shape[0] or p.shape[1] not in (2, 3):
         raise ValueError(f"points must have shape ({t.shape[0]}, 2 or 3), got {p.shape}")
     return t, p
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A primitive in its entity's frame: ``kind`` "box" (size = half sizes), "capsule" (size
+    = (radius, half length along z)) or "sphere" (size = (radius,)); position (3,) [m] and
+    quaternion (4,) w-x-y-z; colour RGBA in [0, 1]."""
+
+    kind: str
+    size: tuple[float, ...]
+    position: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1.0)
+
+
+def _as_polygons(times: ArrayLike, polygons: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(times, dtype=float)
+    p = np.asarray(polygons, dtype=float)
+    if p.ndim != 3 or p.shape[0] != t.shape[0] or p.shape[2] not in (2, 3):
+        raise ValueError(f"polygons must have shape ({t.shape[0]}, P, 2 or 3), got {p.shape}")
+    return t, p
+
+
+def _as_arrows(times: ArrayLike, origins: ArrayLike, vectors: ArrayLike):
+    t = np.asarray(times, dtype=float)
+    o = np.asarray(origins, dtype=float)
+    v = np.asarray(vectors, dtype=float)
+    if o.shape != v.shape or o.ndim != 3 or o.shape[0] != t.shape[0] or o.shape[2] != 3:
+        raise ValueError(
+            f"origins and vectors must both have shape ({t.shape[0]}, n, 3), got {o.shape} "
+            f"and {v.shape}"
+        )
+    return t, o, v
 
 
 class Recorder:
@@ -81,6 +115,35 @@ class Recorder:
 
     def text(self, entity_path: str, text: str) -> None:
         """Record a static (timeless) Markdown text document."""
+
+    def shapes(self, entity_path: str, shapes: Sequence[Shape]) -> None:
+        """Record static geometry in an entity's own frame (boxes, capsules, spheres)."""
+
+    def poses(
+        self, entity_path: str, times: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+    ) -> None:
+        """Record an entity's pose over time: positions (K, 3) [m], quaternions (K, 4) w-x-y-z."""
+        t, _ = _as_points(times, positions)
+        q = np.asarray(quaternions, dtype=float)
+        if q.shape != (len(t), 4):
+            raise ValueError(f"quaternions must have shape ({len(t)}, 4), got {q.shape}")
+
+    def polygons_series(self, entity_path: str, times: ArrayLike, polygons: ArrayLike) -> None:
+        """Record one closed polygon per instant: (K, P, 2 or 3), rows NaN-padded [m]."""
+        _as_polygons(times, polygons)
+
+    def outlines(self, entity_path: str, polygons: Sequence[ArrayLike]) -> None:
+        """Record static closed polygons (each (P, 2 or 3) [m]), e.g. planned footsteps."""
+
+    def arrows_series(
+        self, entity_path: str, times: ArrayLike, origins: ArrayLike, vectors: ArrayLike
+    ) -> None:
+        """Record n arrows per instant: origins and vectors (K, n, 3); NaN rows are skipped."""
+        _as_arrows(times, origins, vectors)
+
+    def layout(self, blueprint: Any) -> None:
+        """Record the default layout (a description the recorder understands; see
+        :func:`walking_layout`)."""
 
     def close(self) -> None:
         """Flush and release the recording. Safe to call twice."""
@@ -173,6 +236,86 @@ class RerunRecorder(Recorder):
         document = rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN)
         self._stream.log(entity_path, document, static=True)
 
+    def shapes(self, entity_path: str, shapes: Sequence[Shape]) -> None:
+        self._check_open()
+        rr = self._rr
+
+        def xyzw(q):
+            return [q[1], q[2], q[3], q[0]]
+
+        def rgba(c):
+            return [round(255 * x) for x in c]
+
+        boxes = [x for x in shapes if x.kind == "box"]
+        caps = [x for x in shapes if x.kind == "capsule"]
+        balls = [x for x in shapes if x.kind == "sphere"]
+        if boxes:
+            self._stream.log(f"{entity_path}/boxes", rr.Boxes3D(
+                half_sizes=[b.size for b in boxes], centers=[b.position for b in boxes],
+                quaternions=[xyzw(b.quaternion) for b in boxes],
+                colors=[rgba(b.rgba) for b in boxes], fill_mode="solid",
+            ), static=True)  # fmt: skip
+        if caps:
+            # a Rerun capsule runs along its +z from the origin; a MuJoCo one is centred
+            tips = []
+            for c in caps:
+                rot = _quat_matrix(c.quaternion)
+                tips.append(np.asarray(c.position) - rot[:, 2] * c.size[1])
+            self._stream.log(f"{entity_path}/capsules", rr.Capsules3D(
+                lengths=[2 * c.size[1] for c in caps], radii=[c.size[0] for c in caps],
+                translations=tips, quaternions=[xyzw(c.quaternion) for c in caps],
+                colors=[rgba(c.rgba) for c in caps],
+            ), static=True)  # fmt: skip
+        if balls:
+            self._stream.log(f"{entity_path}/spheres", rr.Ellipsoids3D(
+                half_sizes=[[b.size[0]] * 3 for b in balls], centers=[b.position for b in balls],
+                colors=[rgba(b.rgba) for b in balls], fill_mode="solid",
+            ), static=True)  # fmt: skip
+
+    def poses(self, entity_path, times, positions, quaternions) -> None:
+        self._check_open()
+        t, p = _as_points(times, positions)
+        q = np.asarray(quaternions, dtype=float)
+        columns = self._rr.Transform3D.columns(translation=p, quaternion=q[:, [1, 2, 3, 0]])
+        self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
+
+    def polygons_series(self, entity_path, times, polygons) -> None:
+        self._check_open()
+        t, p = _as_polygons(times, polygons)
+        if p.shape[2] == 2:
+            p = np.concatenate([p, np.zeros((*p.shape[:2], 1))], axis=2)
+        # one (K, P + 1, 3) array, converted at once: each row's vertices, then its first
+        # vertex repeated to the end (closing the loop; the repeats draw nothing); a row
+        # without a polygon stays NaN
+        n = np.isfinite(p).all(axis=2).sum(axis=1)  # (K,) valid vertices (NaN-padded at the end)
+        idx = np.arange(p.shape[1] + 1)
+        take = np.where(idx[None, :] < n[:, None], idx[None, :], 0)
+        strips = np.take_along_axis(p, take[:, :, None], axis=1)
+        strips[n == 0] = np.nan
+        columns = self._rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(t), int))
+        self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
+
+    def outlines(self, entity_path: str, polygons: Sequence[ArrayLike]) -> None:
+        self._check_open()
+        strips = []
+        for poly in polygons:
+            p = np.asarray(poly, dtype=float)
+            if p.shape[1] == 2:
+                p = np.column_stack([p, np.zeros(len(p))])
+            strips.append(np.vstack([p, p[:1]]))
+        self._stream.log(entity_path, self._rr.LineStrips3D(strips), static=True)
+
+    def arrows_series(self, entity_path, times, origins, vectors) -> None:
+        self._check_open()
+        t, o, v = _as_arrows(times, origins, vectors)
+        ok = np.isfinite(o).all(axis=2) & np.isfinite(v).all(axis=2)  # (K, n)
+        columns = self._rr.Arrows3D.columns(origins=o[ok], vectors=v[ok]).partition(ok.sum(axis=1))
+        self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
+
+    def layout(self, blueprint: Any) -> None:
+        self._check_open()
+        self._stream.send_blueprint(_blueprint(blueprint))
+
     def close(self) -> None:
         """Flush everything to disk, close the file and move it to its final name."""
         if self._closed:
@@ -184,3 +327,51 @@ class RerunRecorder(Recorder):
             self._stream.disconnect()
             with contextlib.suppress(FileNotFoundError):
                 os.replace(self._partial, self.path)
+
+
+def _quat_matrix(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def walking_layout() -> dict:
+    """The default layout of a run's recording, as data (the recorder builds the blueprint):
+    the robot in 3D, the feet and ZMPs from above, the ZMP x and y reference against
+    measured, and the solver panel."""
+    return {
+        "3d": ("world",),
+        "top": ("world/support", "world/zmp", "world/zmp_reference", "world/com"),
+        "zmp_x": ("zmp/reference/x", "zmp/measured/x"),
+        "zmp_y": ("zmp/reference/y", "zmp/measured/y"),
+        "solver": ("solver",),
+        "scenario": "scenario",
+    }
+
+
+def _blueprint(layout: dict):
+    import rerun.blueprint as rrb
+
+    top = rrb.Spatial3DView(
+        name="from above: support, ZMP, CoG",
+        origin="/world",
+        contents=[f"+ /{p}/**" for p in layout["top"]],
+        eye_controls=rrb.EyeControls3D(
+            position=(0.0, 0.0, 6.0), look_target=(0.0, 0.0, 0.0), eye_up=(1.0, 0.0, 0.0)
+        ),
+    )
+    zmp = rrb.TimeSeriesView(
+        name="ZMP x, y: reference vs measured",
+        origin="/zmp",
+        contents=["+ /zmp/reference", "+ /zmp/measured"],
+    )
+    left = rrb.Vertical(rrb.Spatial3DView(name="robot", origin="/world"), top)
+    right = rrb.Vertical(
+        zmp,
+        rrb.TimeSeriesView(name="solver: time and residual", origin="/solver"),
+        rrb.TextDocumentView(name="scenario", origin=f"/{layout['scenario']}"),
+    )
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]), collapse_panels=True)

@@ -1,0 +1,159 @@
+"""What a closed-loop run puts in its recording (through a :class:`~zmpwalk.recording.Recorder`).
+
+One batched call per signal, after the loop (the loop itself never waits on the recorder):
+
+- ``world/robot/<body>``: every collidable or visual box, capsule and sphere of the MJCF,
+  static in the body's frame, and the body's pose every tick (bodies are separate entities);
+  ``world/floor``: the ground;
+- ``world/zmp`` (measured from the contact forces), ``world/zmp_reference``,
+  ``world/zmp_whole_body``, ``world/com``, ``world/com_reference``: points;
+- ``world/support``: the measured support polygon, a closed line strip every tick;
+- ``world/contact_forces``: each foot's ground force as an arrow (1 mm per N) at its sole;
+- ``world/pushes``: external forces while they act (1 mm per N) at the pushed body;
+- ``world/footsteps``: the planned footsteps' sole outlines (static), when there is a plan;
+- time series: ``zmp/{measured,reference,whole_body,margin}``, ``com/{position,reference}``,
+  ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual}``;
+- ``scenario``: the resolved scenario as text; a default layout (:func:`walking_layout`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from zmpwalk.recording import Recorder, Shape, walking_layout
+
+__all__ = ["FORCE_SCALE", "record_run"]
+
+FORCE_SCALE = 1e-3  # [m per N] arrow length of contact forces and pushes
+
+_KINDS = {
+    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
+}
+
+
+def _body_shapes(model: mujoco.MjModel, body: int) -> list[Shape]:
+    shapes = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != body or int(model.geom_type[g]) not in _KINDS:
+            continue
+        kind = _KINDS[int(model.geom_type[g])]
+        size = model.geom_size[g]
+        dims = {"box": tuple(size), "capsule": (size[0], size[1]), "sphere": (size[0],)}[kind]
+        shapes.append(
+            Shape(
+                kind=kind,
+                size=tuple(float(x) for x in dims),
+                position=tuple(float(x) for x in model.geom_pos[g]),
+                quaternion=tuple(float(x) for x in model.geom_quat[g]),
+                rgba=tuple(float(x) for x in model.geom_rgba[g]),
+            )
+        )
+    return shapes
+
+
+def _sole_outline(x: float, y: float, yaw: float, length: float, width: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [length / 2, width / 2]
+    return corners @ np.array([[c, s], [-s, c]]) + [x, y]
+
+
+def record_run(
+    recorder: Recorder,
+    ts: dict[str, np.ndarray],
+    model: mujoco.MjModel,
+    *,
+    robot_bodies: Sequence[int],
+    foot_names: Sequence[str],
+    actuator_names: Sequence[str],
+    scenario_text: str | None = None,
+    footsteps: Sequence[tuple[float, float, float]] = (),
+    sole: tuple[float, float] | None = None,
+) -> None:
+    """Hand a run's arrays to ``recorder`` (see the module docstring).
+
+    Args:
+        recorder: Where the recording goes.
+        ts: The run's arrays (``timeseries.npz`` keys and the extras of ``run_scenario``).
+        model: The compiled model simulated (geometry and kinematics of the bodies).
+        robot_bodies: Ids of the robot's bodies.
+        foot_names / actuator_names: Legend names.
+        scenario_text: The resolved scenario (TOML), recorded as text.
+        footsteps: Planned footsteps (x, y, yaw), drawn as sole outlines with ``sole``.
+    """
+    t = ts["t"]
+    if len(t) == 0:
+        return
+    recorder.layout(walking_layout())
+    if scenario_text is not None:
+        recorder.text("scenario", f"```toml\n{scenario_text}\n```")
+    recorder.shapes(
+        "world/floor",
+        [Shape("box", (10.0, 10.0, 0.001), (0.0, 0.0, -0.001), (1.0, 0.0, 0.0, 0.0),
+               (0.8, 0.85, 0.8, 1.0))],
+    )  # fmt: skip
+    # body poses every tick, from the logged qpos (forward kinematics, after the loop)
+    data = mujoco.MjData(model)
+    bodies = list(robot_bodies)
+    pos = np.zeros((len(t), len(bodies), 3))
+    quat = np.zeros((len(t), len(bodies), 4))
+    for k, q in enumerate(ts["qpos"]):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pos[k] = data.xpos[bodies]
+        quat[k] = data.xquat[bodies]
+    for j, b in enumerate(bodies):
+        entity = f"world/robot/{model.body(b).name or f'body{b}'}"
+        recorder.shapes(entity, _body_shapes(model, b))
+        recorder.poses(entity, t, pos[:, j], quat[:, j])
+    # ZMPs and CoG on the ground / in space
+    for name, key in (("zmp", "zmp_measured"), ("zmp_reference", "zmp_ref"),
+                      ("zmp_whole_body", "zmp_wbd")):  # fmt: skip
+        xy = ts[key]
+        ok = np.isfinite(xy).all(axis=1)
+        if ok.any():
+            recorder.points_series(
+                f"world/{name}", t[ok], np.column_stack([xy[ok], np.zeros(ok.sum())])
+            )
+    recorder.points_series("world/com", t, ts["cog"])
+    recorder.points_series("world/com_reference", t, ts["cog_ref"])
+    recorder.polygons_series("world/support", t, ts["support_polygon"])
+    if "foot_position" in ts:
+        recorder.arrows_series(
+            "world/contact_forces", t, ts["foot_position"], FORCE_SCALE * ts["foot_force"]
+        )
+    pushed = np.flatnonzero(np.any(ts["xfrc_applied"][:, :, :3] != 0.0, axis=(0, 2)))
+    if pushed.size:
+        force = ts["xfrc_applied"][:, pushed, :3]
+        origins = np.zeros(force.shape)
+        for k, q in enumerate(ts["qpos"]):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            origins[k] = data.xipos[pushed]
+        active = np.any(force != 0.0, axis=2, keepdims=True)
+        vectors = np.where(active, FORCE_SCALE * force, np.nan)
+        recorder.arrows_series("world/pushes", t, origins, vectors)
+    if footsteps and sole is not None:
+        outlines = [_sole_outline(x, y, yaw, *sole) for x, y, yaw in footsteps]
+        recorder.outlines("world/footsteps", outlines)
+    # time series
+    recorder.series("zmp/measured", t, ts["zmp_measured"], names=["x", "y"])
+    recorder.series("zmp/reference", t, ts["zmp_ref"], names=["x", "y"])
+    recorder.series("zmp/whole_body", t, ts["zmp_wbd"], names=["x", "y"])
+    recorder.series("zmp/margin", t, ts["zmp_margin"])
+    recorder.series("com/position", t, ts["cog"], names=["x", "y", "z"])
+    recorder.series("com/reference", t, ts["cog_ref"], names=["x", "y", "z"])
+    recorder.series("contact/force_total", t, ts["contact_force_total"], names=["x", "y", "z"])
+    recorder.series("contact/normal_force", t, ts["foot_force"][:, :, 2], names=list(foot_names))
+    recorder.series("ctrl", t, ts["ctrl"], names=list(actuator_names))
+    recorder.series("base/height", t, ts["base_height"])
+    recorder.series("base/tilt_deg", t, ts["trunk_tilt"])
+    solve = ts["solver_time"]
+    if np.isfinite(solve).any():
+        ok = np.isfinite(solve)
+        recorder.series("solver/time_ms", t[ok], 1e3 * solve[ok])
+        recorder.series("solver/residual", t[ok], ts["opt_error"][ok])
