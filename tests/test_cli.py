@@ -279,3 +279,25 @@ def test_progress_bar_is_rate_limited():
     text = stream.getvalue()
     assert 2 <= text.count("\r") <= 10
     assert "1.00/1.00 s" in text and text.endswith("\n")
+
+
+def test_view_names_a_missing_recording(tmp_path):
+    line = assert_one_line_error(zmpwalk("view", str(tmp_path)))
+    assert "recording.rrd" in line and str(tmp_path) in line
+
+
+def test_view_without_a_display_says_how(tmp_path):
+    import os
+
+    path = tmp_path / "recording.rrd"
+    from zmpwalk.recording import RerunRecorder
+
+    with RerunRecorder(path) as rec:
+        rec.text("notes", "hello")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "zmpwalk", "view", str(tmp_path)],
+        capture_output=True, text=True, env=env, timeout=60, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert "no display available" in proc.stderr and "--serve-web" in proc.stderr

@@ -63,6 +63,9 @@ def _build_parser() -> argparse.ArgumentParser:
     check.add_argument("files", nargs="+", metavar="FILE", help="scenario files or names")
 
     sub.add_parser("list", help="list bundled scenarios and reproduction cases")
+
+    view = sub.add_parser("view", help="open a run's or reproduction's recording in Rerun")
+    view.add_argument("target", metavar="RUN_DIR|FILE.rrd", help="a run directory or .rrd file")
     return parser
 
 
@@ -266,7 +269,43 @@ def _cmd_list(_args: argparse.Namespace) -> int:
     return EXIT_PASSED
 
 
-_COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "check": _cmd_check, "list": _cmd_list}
+def _cmd_view(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+    import subprocess
+
+    target = Path(args.target)
+    path = target / "recording.rrd" if target.is_dir() else target
+    if not path.is_file():
+        raise UsageError(
+            f"{path}: no recording there (expected a run directory with recording.rrd, or an "
+            ".rrd file; runs made with --no-record have none)"
+        )
+    viewer = Path(sys.executable).parent / "rerun"
+    command = str(viewer) if viewer.is_file() else shutil.which("rerun")
+    headless = sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    if command is None or headless:
+        reason = "no display available" if command else "the rerun viewer is not installed"
+        print(
+            f"zmpwalk: {reason}. To look at {path}:\n"
+            f"  - copy it to a machine with a screen and run `rerun {path.name}`, or\n"
+            f"  - serve it to a browser from here: `rerun --serve-web {path}` (then open the "
+            "printed address, forwarding the port if this machine is remote)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    return subprocess.call([command, str(path)])
+
+
+_COMMANDS = {
+    "run": _cmd_run,
+    "reproduce": _cmd_reproduce,
+    "check": _cmd_check,
+    "list": _cmd_list,
+    "view": _cmd_view,
+}
 
 
 def _one_line(text: str) -> str:
