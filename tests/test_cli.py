@@ -301,3 +301,30 @@ def test_view_without_a_display_says_how(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 1
     assert "no display available" in proc.stderr and "--serve-web" in proc.stderr
+
+
+def test_sigterm_mid_run_keeps_what_was_computed(tmp_path):
+    import json
+    import signal
+    import time
+
+    import numpy as np
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zmpwalk", "run", "biped_stand", "--set", "duration=600",
+         "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(6.0)  # import, model set-up, then a few seconds of the loop
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode not in (0, None), err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted", summary
+    ts = np.load(out / "timeseries.npz")
+    assert 0 < len(ts["t"]) < 600 / 0.002
+    assert np.all(np.diff(ts["t"]) > 0)
+    from test_recording import rrd
+
+    assert rrd("verify", str(out / "recording.rrd")).returncode == 0
