@@ -550,6 +550,30 @@ class Robot:
             pos = data.geom_xpos[g] - np.array([0.0, 0.0, self.model.geom_size[g, 0]])
         return FootPose(position=pos, rotation=rot)
 
+    def foot_positions(
+        self, data: mujoco.MjData, out: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """(nfeet, 3) [m] every foot's ``foot_pose(data, k).position`` at once (same values).
+
+        Args:
+            data: MuJoCo data with current kinematics.
+            out: Optional (nfeet, 3) array to write into (the control loop's log row).
+        """
+        idx = self.index
+        if out is None:
+            out = np.empty((idx.nfeet, 3))
+        xpos, xmat, size = data.geom_xpos, data.geom_xmat, self.model.geom_size
+        sole = idx.foot_kind is FootKind.SOLE
+        for k, g in enumerate(idx.contact_geoms):
+            x, y, z = xpos[g].tolist()
+            if sole:  # minus the sole's z axis (rot[:, 2]) times its half height
+                h = float(size[g, 2])
+                _, _, r0, _, _, r1, _, _, r2 = xmat[g].tolist()
+                out[k] = (x - r0 * h, y - r1 * h, z - r2 * h)
+            else:  # minus (0, 0, radius)
+                out[k] = (x - 0.0, y - 0.0, z - float(size[g, 0]))
+        return out
+
     def sole_corners(self, data: mujoco.MjData, foot: int | str) -> NDArray[np.float64]:
         """World corners of a foot's bottom face: (4, 3) for a box sole, (1, 3) for a point."""
         k = self._foot(foot)

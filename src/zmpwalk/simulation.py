@@ -51,7 +51,7 @@ from zmpwalk.robot import Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import WalkingController, multibody_zmp_offset, walking_height
-from zmpwalk.zmp import GroundPlane, ground_plane, measure, zmp_from_dynamics
+from zmpwalk.zmp import GroundPlane, ZmpMeter, ground_plane, zmp_from_dynamics
 
 __all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
 
@@ -322,6 +322,11 @@ def run_scenario(
         "saturation": np.zeros(n_ticks, dtype=int),
     }
     base_height0 = _plane_height(plane, data.xpos[idx.base_body])
+    meter = ZmpMeter(robot, data, plane)
+    # logged per tick, turned into the trunk_tilt and saturation columns after the loop
+    trunk_z = np.zeros(n_ticks)  # vertical component of the trunk's z axis
+    saturated = np.zeros((n_ticks, nu), dtype=bool)
+    upright = math.cos(FALL_TILT) + 1e-9  # a trunk z above this is tilted < 45° for certain
     status = RunStatus.OK
     reason = ""
     last_progress = -math.inf
@@ -342,7 +347,10 @@ def run_scenario(
             c1 = clock()
             data.ctrl[:] = out.ctrl
             mujoco.mj_forward(model, data)
-            meas = measure(robot, data, plane)
+            margin, other = meter(
+                ts["zmp_measured"][k], ts["contact_force_total"][k], ts["foot_force"][k],
+                ts["foot_contact"][k], ts["support_polygon"][k],
+            )  # fmt: skip
             com = robot.com_position(data)
             com_vel, angmom = robot.momentum(data)
             ts["t"][k] = t
@@ -355,15 +363,10 @@ def run_scenario(
             if plan is not None:
                 ts["solver_time"][k] = plan.solve_time
                 ts["opt_error"][k] = plan.opt_error
-            ts["zmp_measured"][k] = meas.zmp[:2]
-            ts["zmp_margin"][k] = meas.margin
-            ts["support_polygon"][k] = meas.support.padded(POLYGON_SIZE)
+            ts["zmp_margin"][k] = margin
             ts["cog_ref"][k] = out.reference.com
             ts["cog"][k] = com
-            ts["contact_force_total"][k] = meas.force
-            ts["foot_contact"][k] = meas.in_contact
-            ts["foot_force"][k] = [f.force for f in meas.feet]
-            ts["foot_position"][k] = [robot.foot_pose(data, j).position for j in range(nf)]
+            robot.foot_positions(data, out=ts["foot_position"][k])
             ts["com_velocity"][k] = com_vel
             ts["angular_momentum"][k] = angmom
             if dist_bodies:
@@ -373,23 +376,20 @@ def run_scenario(
                 ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + data.xfrc_applied[
                     :, 3:
                 ].sum(axis=0)
-            height = _plane_height(plane, data.xpos[idx.base_body])
-            tilt = robot.trunk_tilt(data)
+            height = meter.plane_height(data.xpos[idx.base_body])
             ts["base_height"][k] = height
-            ts["trunk_tilt"][k] = math.degrees(tilt)
-            ts["saturation"][k] = int(out.saturated.sum())
+            trunk_z[k] = z = data.xmat[idx.trunk_body, 8]
+            saturated[k] = out.saturated
             if progress is not None and t - last_progress >= 0.1:
                 progress(t, scenario.duration)
                 last_progress = t
-            if (
-                meas.other_contact
-                or tilt > FALL_TILT
-                or height < FALL_HEIGHT_FRACTION * base_height0
-            ):
+            # the exact tilt only near the limit: far above it, arccos is surely < 45°
+            tilt = robot.trunk_tilt(data) if not z > upright else 0.0
+            if other or tilt > FALL_TILT or height < FALL_HEIGHT_FRACTION * base_height0:
                 status = RunStatus.FELL
                 reason = (
                     "a robot geom other than a foot touches the ground"
-                    if meas.other_contact
+                    if other
                     else f"trunk tilted {math.degrees(tilt):.0f}° (> 45°)"
                     if tilt > FALL_TILT
                     else f"base {height:.3f} m above the ground (< half of {base_height0:.3f} m)"
@@ -422,6 +422,11 @@ def run_scenario(
     wall = time.perf_counter() - wall0
     n_done = k + 1
     ts = {key: value[:n_done] for key, value in ts.items()}
+    # Robot.trunk_tilt in degrees and the count of saturated motors, for every tick at once
+    # (elementwise, so the same values as per tick)
+    tilt_rad = np.arccos(np.clip(trunk_z[:n_done], -1.0, 1.0))
+    ts["trunk_tilt"] = tilt_rad * (180.0 / math.pi)  # = math.degrees
+    ts["saturation"] = saturated[:n_done].sum(axis=1, dtype=int)
     gravity = model.opt.gravity.copy()
     ts["zmp_wbd"] = _wbd_zmp(ts, robot.total_mass(), gravity, plane, period)
     # contact phases debounced over 40 ms (DESIGN.md §4); foot_contact stays the raw per-tick

@@ -18,6 +18,7 @@ of pressure p = Σ p_i f_zi / Σ f_zi.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -33,6 +34,7 @@ __all__ = [
     "GroundPlane",
     "SupportPolygon",
     "ZmpMeasurement",
+    "ZmpMeter",
     "contact_wrench_on_robot",
     "cop_flat",
     "ground_plane",
@@ -282,6 +284,294 @@ def measure(
         margin=float(margin),
         other_contact=other,
     )
+
+
+class ZmpMeter:
+    """:func:`measure` for the control loop: the logged quantities, written into arrays.
+
+    The control loop logs, per tick, the ZMP, its margin, the total and per-foot ground forces,
+    the contact flags and the support polygon. This computes exactly those, with the same
+    numbers as :func:`measure` bit for bit (a run's log must not depend on which path computed
+    it), but without a FootContact, SupportPolygon or ZmpMeasurement per tick nor a Python
+    call per contact beyond ``mj_contactForce``. Every value goes through the same
+    floating-point operations in the same order as in :func:`measure`:
+
+    * ``frame.T @ f`` batched over the contacts (numpy's matmul calls the same BLAS gemv for
+      each item of a stack as for one matrix);
+    * the moments, sums (contact by contact, from 0) and ZMP on Python floats, which are the
+      same IEEE operations as numpy's float64 scalars;
+    * ``n · v`` with the plane normal ``n = e_z`` read as ``v_z`` (the other BLAS terms are
+      ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot;
+    * the hull by the same monotone chain, on Python floats, and the inside margin by the same
+      edge distances.
+
+    Whatever is off that common path (a non-finite wrench, a degenerate or borderline support,
+    a ZMP outside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
+
+    Args:
+        robot: The robot.
+        data: The MjData the loop measures (read in place at each call).
+        plane: Ground plane for the ZMP.
+        threshold: Contact threshold as a fraction of the robot's weight.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        data: mujoco.MjData,
+        plane: GroundPlane,
+        threshold: float = CONTACT_THRESHOLD,
+    ):
+        model = robot.model
+        idx = robot.index
+        self._robot = robot
+        self._model = model
+        self._data = data
+        self._plane = plane
+        self._threshold = threshold
+        self._limit = threshold * robot.weight()  # as measure() computes it
+        self._nfeet = idx.nfeet
+        ground = set(idx.ground_geoms)
+        self._ground = [g in ground for g in range(model.ngeom)]
+        self._foot_of_geom = idx.foot_of_body[model.geom_bodyid].tolist()  # (ngeom,)
+        self._p0 = np.asarray(plane.point, dtype=float)
+        self._p0_list = self._p0.tolist()
+        self._normal = np.asarray(plane.normal, dtype=float)
+        self._normal_list = self._normal.tolist()
+        self._flat = self._normal_list == [0.0, 0.0, 1.0]
+        # condim ≤ 3 everywhere and no explicit pairs: every contact has dim ≤ 3, no torque
+        self._torque_free = model.npair == 0 and int(model.geom_condim.max(initial=1)) <= 3
+        self._f6 = np.zeros((0, 6))  # (capacity, 6) mj_contactForce results, grown on demand
+        self._f6_rows: list[NDArray[np.float64]] = []
+
+    def plane_height(self, point: NDArray[np.float64]) -> float:
+        """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
+        if self._flat:
+            h = float(point[2]) - self._p0_list[2]  # (point − p0)_z
+            if h != 0.0 and math.isfinite(h):  # else the sign of the BLAS dot's zero, or NaN
+                return h
+        return float(self._normal @ (point - self._p0))
+
+    def __call__(
+        self,
+        zmp: NDArray[np.float64],
+        force: NDArray[np.float64],
+        foot_force: NDArray[np.float64],
+        in_contact: NDArray[np.bool_],
+        polygon: NDArray[np.float64],
+    ) -> tuple[float, bool]:
+        """Measure the current contacts (after ``mj_forward``) into the given arrays.
+
+        Args:
+            zmp: (2,) out: ZMP xy [m], NaN without ground contact.
+            force: (3,) out: total ground force on the robot [N].
+            foot_force: (nfeet, 3) out: ground force per foot [N].
+            in_contact: (nfeet,) out: contact flag per foot.
+            polygon: (P, 2) out: support polygon vertices, NaN-padded (or truncated) to P.
+
+        Returns:
+            The ZMP's margin [m] in the support polygon (NaN without a ZMP), and whether a robot
+            geom that is not part of a foot touches the ground (a fall).
+        """
+        model, data = self._model, self._data
+        nfeet = self._nfeet
+        tfx = tfy = tfz = tmx = tmy = tmz = 0.0
+        ff = [[0.0, 0.0, 0.0] for _ in range(nfeet)]
+        points: list[list[tuple[float, float]]] = [[] for _ in range(nfeet)]
+        other = False
+        ncon = data.ncon
+        rows: list[int] = []
+        if ncon:
+            con = data.contact
+            ground = self._ground
+            feet: list[int] = []
+            flip: list[bool] = []
+            for i, (g0, g1) in enumerate(con.geom.tolist()):
+                if ground[g0] and not ground[g1]:
+                    rows.append(i)
+                    feet.append(self._foot_of_geom[g1])
+                    flip.append(False)
+                elif ground[g1] and not ground[g0]:
+                    rows.append(i)
+                    feet.append(self._foot_of_geom[g0])
+                    flip.append(True)  # the robot's geom is geom 0: it gets −f
+        n = len(rows)
+        if n:
+            if len(self._f6) < n:
+                self._f6 = np.zeros((max(n, 2 * len(self._f6)), 6))
+                self._f6_rows = list(self._f6)
+            f6_rows = self._f6_rows
+            for j, i in enumerate(rows):
+                mujoco.mj_contactForce(model, data, i, f6_rows[j])
+            f6 = self._f6[:n]
+            frame, pos = (con.frame, con.pos) if n == ncon else (con.frame[rows], con.pos[rows])
+            frame_t = frame.reshape(n, 3, 3).transpose(0, 2, 1)  # (n, 3, 3)
+            f = np.matmul(frame_t, f6[:, :3, None])[:, :, 0].tolist()  # (n, 3) force on geom 1
+            if self._torque_free:  # mj_contactForce left f6[:, 3:] = 0: frame.T @ 0 is +0
+                tau = [(0.0, 0.0, 0.0)] * n
+            else:
+                tau = np.matmul(frame_t, f6[:, 3:, None])[:, :, 0].tolist()
+            p0x, p0y, p0z = self._p0_list
+            for (fx, fy, fz), (ux, uy, uz), (px, py, pz), k, neg in zip(
+                f, tau, pos.tolist(), feet, flip, strict=True
+            ):
+                if neg:
+                    fx, fy, fz, ux, uy, uz = -fx, -fy, -fz, -ux, -uy, -uz
+                rx = px - p0x
+                ry = py - p0y
+                rz = pz - p0z
+                tfx += fx
+                tfy += fy
+                tfz += fz
+                tmx += (ry * fz - rz * fy) + ux  # (c.pos − p0) × f + τ
+                tmy += (rz * fx - rx * fz) + uy
+                tmz += (rx * fy - ry * fx) + uz
+                if k < 0:
+                    other = True
+                    continue
+                fk = ff[k]
+                fk[0] += fx
+                fk[1] += fy
+                fk[2] += fz
+                points[k].append((px, py))
+            if not all(map(math.isfinite, (tfx, tfy, tfz, tmx, tmy, tmz))):
+                return self._general(zmp, force, foot_force, in_contact, polygon)
+        flat = self._flat
+        support: list[tuple[float, float]] = []
+        for k in range(nfeet):
+            fk = ff[k]
+            fn = fk[2] if flat else float(self._normal @ np.array(fk))
+            on = fn > self._limit
+            in_contact[k] = on
+            if on:
+                support.extend(points[k])
+        foot_force[:] = ff
+        force[:] = (tfx, tfy, tfz)
+        # zmp_on_plane: p = p0 + n × M_0 / (n·F), kept only for n·F > 0
+        fn = tfz if flat else float(self._normal @ np.array([tfx, tfy, tfz]))
+        finite = False
+        zx = zy = math.nan
+        if fn > 0.0 and math.isfinite(fn):
+            n0, n1, n2 = self._normal_list
+            p0x, p0y, p0z = self._p0_list
+            zx = p0x + (n1 * tmz - n2 * tmy) / fn
+            zy = p0y + (n2 * tmx - n0 * tmz) / fn
+            zz = p0z + (n0 * tmy - n1 * tmx) / fn
+            finite = math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz)
+        zmp[0] = zx
+        zmp[1] = zy
+        hull, is_polygon = _hull(support)
+        if hull is None:  # a borderline degenerate hull: decide it as convex_hull does
+            vertices = geometry.convex_hull(np.array(support).reshape(-1, 2))
+            hull, is_polygon = vertices.tolist(), False
+        m = min(len(hull), len(polygon))
+        if m:
+            polygon[:m] = hull[:m]
+        polygon[m:] = np.nan
+        if not finite:
+            return math.nan, other
+        margin = _inside_margin(zx, zy, hull) if is_polygon else None
+        if margin is None:
+            margin = geometry.signed_margin(
+                np.array([zx, zy]), np.array(hull, dtype=float).reshape(-1, 2)
+            )
+        return float(margin), other
+
+    def _general(self, zmp, force, foot_force, in_contact, polygon) -> tuple[float, bool]:
+        meas = measure(self._robot, self._data, self._plane, self._threshold)
+        zmp[:] = meas.zmp[:2]
+        force[:] = meas.force
+        foot_force[:] = [f.force for f in meas.feet]
+        in_contact[:] = meas.in_contact
+        polygon[:] = meas.support.padded(len(polygon))
+        return meas.margin, meas.other_contact
+
+
+_EPS = geometry._EPS
+_ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
+
+
+def _chain(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """One half of the monotone chain (geometry.convex_hull's ``half``), cross inlined."""
+    tol = _EPS * _EPS
+    chain: list[tuple[float, float]] = []
+    for r in seq:
+        bx, by = r
+        while len(chain) >= 2:
+            ox, oy = chain[-2]
+            ax, ay = chain[-1]
+            if (ax - ox) * (by - oy) - (ay - oy) * (bx - ox) > tol:
+                break
+            chain.pop()
+        chain.append(r)
+    return chain
+
+
+def _hull(points: list[tuple[float, float]]) -> tuple[list | None, bool]:
+    """geometry.convex_hull on Python floats, for the loop's few contact points.
+
+    Returns:
+        The hull's vertices (the same, in the same order) and whether it is a polygon (≥ 3
+        vertices); (None, False) when the area test that tells a polygon from a segment is too
+        close to its threshold to be decided without numpy's own summation.
+    """
+    if not points:
+        return [], False
+    p = sorted(points)  # = lexsort by x then y; stable like it, so ties keep their order
+    q = [p[0]]
+    ax, ay = p[0]
+    for b in p[1:]:
+        bx, by = b
+        dx = bx - ax
+        dy = by - ay
+        if math.sqrt(dx * dx + dy * dy) > _EPS:
+            q.append(b)
+        ax, ay = bx, by
+    if len(q) <= 2:
+        return q, False
+    hull = _chain(q)[:-1] + _chain(q[::-1])[:-1]
+    ends = [q[0], q[-1]]
+    if len(hull) <= 2:
+        return ends, False
+    ys = [v[1] for v in q]
+    y_low, y_high = min(ys), max(ys)
+    threshold = _EPS * max(q[-1][0] - q[0][0], y_high - y_low)
+    # The shoelace sum here and numpy's dot products round differently, each by at most
+    # (m + 2) units of round-off of Σ|x_i y_j| ≤ 2 m max|x| max|y|: decide outside that band.
+    plus = minus = 0.0
+    x0, y0 = hull[-1]
+    for x1, y1 in hull:
+        plus += x0 * y1
+        minus += x1 * y0
+        x0, y0 = x1, y1
+    area = abs(0.5 * (plus - minus))
+    m = len(hull)
+    extent = max(-q[0][0], q[-1][0]) * max(-y_low, y_high)
+    band = 4.0 * (m + 2) * m * _ULP * extent
+    if area > threshold + band:
+        return hull, True
+    if area < threshold - band:
+        return ends, False
+    return None, False
+
+
+def _inside_margin(x: float, y: float, hull: list[tuple[float, float]]) -> float | None:
+    """geometry.signed_margin of a point inside a counter-clockwise polygon, None outside."""
+    margin = math.inf
+    ax, ay = hull[-1]
+    for b in hull:
+        bx, by = b
+        ex = bx - ax  # the edge from the previous vertex to this one
+        ey = by - ay
+        length = math.sqrt(ex * ex + ey * ey)
+        if length > 0.0:
+            side = (ex * (y - ay) - ey * (x - ax)) / length
+            if not side >= 0.0:
+                return None
+            if side < margin:
+                margin = side
+        ax, ay = bx, by
+    return margin if margin != 0.0 and margin != math.inf else None  # numpy decides those
 
 
 def zmp_from_dynamics(
