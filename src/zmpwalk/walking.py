@@ -33,6 +33,7 @@ The controller reads only qpos and qvel of the plant and computes with its own m
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -40,9 +41,17 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._walking_kernels import (
+    GAIN_FIELDS,
+    assemble,
+    contact_feet,
+    pin_cops,
+    sole_frames,
+    torques,
+)
 from zmpwalk.gait import BipedGait, Side, SupportPhase
 from zmpwalk.robot import Robot
-from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
+from zmpwalk.tracking import PostureReference, TrackingOutput
 
 __all__ = ["WalkingController", "WalkingGains"]
 
@@ -99,19 +108,21 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float):
     Horizontal: minimum-jerk blend; height: height · sin²(π s); zero velocity at both ends.
     """
     target = phase.swing_to
-    p1 = np.array([target.position[0], target.position[1], ground])
     dur = phase.duration
     s = (t - phase.start) / dur
     b, db, ddb = _blend(s)
-    p0 = np.asarray(p0, dtype=float)
-    pos = p0 + b * (p1 - p0)
-    vel = db / dur * (p1 - p0)
-    acc = ddb / dur**2 * (p1 - p0)
+    # in floats, per axis: called every tick, and numpy's per-call cost would dominate
+    p0 = [float(x) for x in p0]
+    d = [target.position[0] - p0[0], target.position[1] - p0[1], ground - p0[2]]
+    pos = [x0 + b * dx for x0, dx in zip(p0, d, strict=True)]
+    vel = [db / dur * dx for dx in d]
+    acc = [ddb / dur**2 * dx for dx in d]
     sc = min(max(s, 0.0), 1.0)
     w = math.pi / dur
     pos[2] += height * math.sin(math.pi * sc) ** 2
     vel[2] += height * w * math.sin(2 * math.pi * sc)
     acc[2] += 2 * height * w * w * math.cos(2 * math.pi * sc)
+    pos, vel, acc = np.array(pos), np.array(vel), np.array(acc)
     return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
 
 
@@ -258,22 +269,55 @@ class WalkingController:
         self.gravity = float(np.linalg.norm(model.opt.gravity))
         self._side = {Side.LEFT: robot.foot_names.index("left_foot"),
                       Side.RIGHT: robot.foot_names.index("right_foot")}  # fmt: skip
-        nv = model.nv
-        self._base = np.arange(idx.base_dof, idx.base_dof + 6)
+        nv, nf = model.nv, idx.nfeet
         self._dof = idx.actuator_dof
+        self._joint_qpos = idx.actuator_qpos
+        self._gear = idx.actuator_gear
+        self._gains = np.array([getattr(gains, name) for name in GAIN_FIELDS], dtype=float)
+        self._half = 0.5 * robot.sole_size(0) - gains.cop_margin  # (2,) the CoP's box
+        # the tick's matrices, filled in place: M, the CoM Jacobian, the feet's J and J̇
+        # (rows 6k..6k+5 of foot k) through per-foot views MuJoCo writes into, the trunk's
         self._mass = np.zeros((nv, nv))
-        self._jp = np.zeros((3, nv))
-        self._jr = np.zeros((3, nv))
-        self._jpd = np.zeros((3, nv))
-        self._jrd = np.zeros((3, nv))
-        self._held: set[int] = set(range(idx.nfeet))
+        self._jcom = np.zeros((3, nv))
+        self._jac = np.zeros((6 * nf, nv))
+        self._jac_dot = np.zeros((6 * nf, nv))
+        self._jac_views = [
+            (self._jac[6 * k : 6 * k + 3], self._jac[6 * k + 3 : 6 * k + 6],
+             self._jac_dot[6 * k : 6 * k + 3], self._jac_dot[6 * k + 3 : 6 * k + 6])
+            for k in range(nf)
+        ]  # fmt: skip
+        self._trunk_jr = np.zeros((3, nv))
+        self._trunk_jrd = np.zeros((3, nv))
+        self._zero3 = np.zeros(3)
+        # views into _data (its buffers never move), made once: each attribute access of an
+        # MjData array makes a new view, which adds up over the tick's reads
+        data = self._data
+        self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
+        self._geom_xpos, self._geom_xmat = data.geom_xpos, data.geom_xmat
+        self._trunk_xpos = data.xpos[idx.trunk_body]
+        self._trunk_xmat = data.xmat[idx.trunk_body]
+        self._com = data.subtree_com[idx.base_body]
+        self._damping = model.dof_damping
+        # the walking controller needs box soles (CoPs); their centre is half the box's
+        # height below the geom's centre, along its z axis
+        self._contact_geoms = np.asarray(idx.contact_geoms)
+        self._sole_depth = model.geom_size[self._contact_geoms, 2].copy()  # (nf,)
+        self._is_ground = np.zeros(model.ngeom, dtype=bool)
+        self._is_ground[list(idx.ground_geoms)] = True
+        self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
+        self._phase_starts = [p.start for p in gait.phases]
+        track = planner.track
+        self._offset_t = np.ascontiguousarray(track.t)
+        self._offset_x = np.ascontiguousarray(track.offset[:, 0])
+        self._offset_y = np.ascontiguousarray(track.offset[:, 1])
+        self._ridge: dict[int, NDArray[np.float64]] = {}  # n → 1e-9 I (n, n)
+        self._held: set[int] = set(range(nf))
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self.last_plan = None
         self.last_zmp_command = np.zeros(2)
-        self._sole = robot.sole_size(0)
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -282,37 +326,53 @@ class WalkingController:
 
     # ------------------------------------------------------------------ kinematics helpers
 
-    def _frame(self, foot: int):
-        """Sole-centre point, rotation, 6D Jacobian (6, nv) and J̇q̇ (6,) of a foot."""
+    def _kinematics(self) -> None:
+        """What the problem reads from MuJoCo, and no more: poses, CoMs, M, the contact list
+        (for touch-down), velocities and the bias h = C q̇ + g (RNE without acceleration).
+
+        The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint
+        assembly, actuation and passive forces (the controller uses its own q_passive).
+        """
         model, data = self.robot.model, self._data
-        body = self.robot.index.foot_bodies[foot]
-        pose = self.robot.foot_pose(data, foot)
-        mujoco.mj_jac(model, data, self._jp, self._jr, pose.position, body)
-        mujoco.mj_jacDot(model, data, self._jpd, self._jrd, pose.position, body)
-        jac = np.vstack([self._jp, self._jr])
-        bias = np.concatenate([self._jpd @ data.qvel, self._jrd @ data.qvel])
-        return pose.position, pose.rotation, jac, bias
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_makeM(model, data)
+        mujoco.mj_collision(model, data)
+        mujoco.mj_comVel(model, data)
+        mujoco.mj_rne(model, data, 0, self._qfrc_bias)
+
+    def _frames(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
+        into ``_jac`` and ``_jac_dot`` (6 nfeet, nv) and the trunk's into ``_trunk_jr`` and
+        ``_trunk_jrd`` (3, nv).
+
+        Every foot is held, swinging or descending, so each tick needs all of them. The sole
+        centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once.
+        """
+        model, data, idx = self.robot.model, self._data, self.robot.index
+        points, rot = sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms,
+                                  self._sole_depth)  # fmt: skip
+        for k, (jp, jr, jpd, jrd) in enumerate(self._jac_views):
+            mujoco.mj_jac(model, data, jp, jr, points[k], idx.foot_bodies[k])
+            mujoco.mj_jacDot(model, data, jpd, jrd, points[k], idx.foot_bodies[k])
+        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, idx.trunk_body)
+        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, idx.trunk_body)
+        return points, rot
 
     def _in_contact(self) -> set[int]:
-        idx = self.robot.index
-        model = self.robot.model
-        data = self._data
-        ground = set(idx.ground_geoms)
-        feet = set()
-        for i in range(data.ncon):
-            g0, g1 = (int(x) for x in data.contact[i].geom)
-            other = g1 if g0 in ground else g0 if g1 in ground else -1
-            if other >= 0 and data.contact[i].dist < 2e-3:
-                k = int(idx.foot_of_body[model.geom_bodyid[other]])
-                if k >= 0:
-                    feet.add(k)
-        return feet
+        """The feet touching a ground geom (closer than 2 mm)."""
+        contact = self._data.contact
+        feet = contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
+                            self.robot.index.nfeet)  # fmt: skip
+        return {k for k in range(len(feet)) if feet[k]}
 
     # ------------------------------------------------------------------ schedule
 
     def _support(self, t: float, contact: set[int]) -> tuple[list[int], int | None]:
         """Held feet and the swinging foot (None in double support) at t."""
-        phase = self.gait.phase_at(t)
+        # the gait's phase_at, with the phase starts listed once
+        i = bisect.bisect_right(self._phase_starts, t) - 1
+        phase = self.gait.phases[min(max(i, 0), len(self.gait.phases) - 1)]
         self._phase = phase
         if phase.kind is SupportPhase.DOUBLE:
             planned = [self._side[Side.LEFT], self._side[Side.RIGHT]]
@@ -336,52 +396,35 @@ class WalkingController:
         p0, yaw0, _ = self._swing_start[foot]
         return swing_path(phase, t, p0, yaw0, self.ground, self.gait.swing_height)
 
+    def _zmp_offset(self, t: float) -> NDArray[np.float64]:
+        """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, on
+        contiguous copies of the table: np.interp would copy a strided column every call)."""
+        return np.array([np.interp(t, self._offset_t, self._offset_x),
+                         np.interp(t, self._offset_t, self._offset_y)])  # fmt: skip
+
     def _heading(self, t: float) -> float:
         phase = self._phase
         return 0.5 * (phase.left.yaw + phase.right.yaw)
 
-    def _cops(self, held: list[int], points: list[NDArray], zmp: NDArray):
-        """Load shares and CoPs (2,) of the held feet whose weighted CoP is the ZMP.
-
-        One foot: share 1, the CoP at the ZMP clipped into the sole shrunk by ``cop_margin``.
-        Two feet: the shares 1 − s and s by where the ZMP projects on the segment between the
-        sole centres (s ∈ [0, 1]), each foot's CoP at its centre plus the ZMP's offset from
-        that segment (clipped likewise).
-        """
-        if len(held) == 1:
-            return [1.0], [self._clip_cop(held[0], points[0], zmp)]
-        a, b = points[0][:2], points[1][:2]
-        d = b - a
-        s = float(np.clip((zmp - a) @ d / max(d @ d, 1e-12), 0.0, 1.0))
-        off = zmp - (a + s * d)
-        cops = [self._clip_cop(k, p, p[:2] + off) for k, p in zip(held, points, strict=True)]
-        return [1.0 - s, s], cops
-
-    def _clip_cop(self, foot: int, centre: NDArray, cop: NDArray) -> NDArray:
-        """cop clipped into the foot's sole (sole frame box) shrunk by ``cop_margin``."""
-        rot = self._data.geom_xmat[self.robot.index.contact_geoms[foot]].reshape(3, 3)
-        half = 0.5 * self._sole - self.gains.cop_margin
-        local = rot[:2, :2].T @ (cop - centre[:2])
-        local = np.clip(local, -half, half)
-        return centre[:2] + rot[:2, :2] @ local
-
     # ------------------------------------------------------------------ update
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
-        """Motor commands at time t from the measured qpos and qvel."""
+        """Motor commands at time t from the measured qpos and qvel.
+
+        The schedule, references and MuJoCo kinematics here; the least-squares problem is
+        assembled, its CoPs pinned and the torques formed in :mod:`zmpwalk._walking_kernels`.
+        """
         model = self.robot.model
         idx = self.robot.index
         g = self.gains
         data = self._data
-        data.qpos[:] = state.qpos
-        data.qvel[:] = state.qvel
-        mujoco.mj_fwdPosition(model, data)
-        mujoco.mj_fwdVelocity(model, data)
-        nv = model.nv
-        jcom = np.zeros((3, nv))
-        mujoco.mj_jacSubtreeCom(model, data, jcom, idx.base_body)
-        com = data.subtree_com[idx.base_body].copy()
-        com_vel = jcom @ data.qvel
+        qpos, qvel = self._qpos, self._qvel
+        qpos[:] = state.qpos
+        qvel[:] = state.qvel
+        self._kinematics()
+        mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
+        com = self._com.copy()
+        com_vel = self._jcom @ qvel
 
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
@@ -390,150 +433,53 @@ class WalkingController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        contact = self._in_contact()
-        held, swing = self._support(t, contact)
+        held, swing = self._support(t, self._in_contact())
         mujoco.mj_fullM(model, data, self._mass)
-        bias = data.qfrc_bias
-        passive = -model.dof_damping * data.qvel
-
-        n_lam = 6 * len(held)
-        n = nv + n_lam
-        blocks_a: list[NDArray] = []
-        blocks_b: list[NDArray] = []
-
-        def add(a, b, w):
-            blocks_a.append(w * a)
-            blocks_b.append(w * b)
-
-        # stance feet: positions p_i, Jacobians; wrench columns λ_i = [f_i, n_i]
-        jc = np.zeros((n_lam, nv))
-        jcd = np.zeros(n_lam)
-        points = []
-        for j, k in enumerate(held):
-            p, _, jac, jb = self._frame(k)
-            jc[6 * j : 6 * j + 6] = jac
-            jcd[6 * j : 6 * j + 6] = jb
-            points.append(p)
-        # base rows of the equations of motion: M_b q̈ − J_c,bᵀ λ = −h_b
-        a = np.zeros((6, n))
-        a[:, :nv] = self._mass[self._base]
-        a[:, nv:] = -jc[:, self._base].T
-        add(a, -(bias[self._base] - passive[self._base]), g.w_hard)
-        # stance feet still
-        a = np.zeros((n_lam, n))
-        a[:, :nv] = jc
-        add(a, -jcd - g.stance_damping * (jc @ data.qvel), g.w_hard)
+        points, rot = self._frames()
         # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
         # into the support), split between the held feet with each foot's CoP inside its sole
-        # (see _cops); the horizontal force follows the plan's m c̈_xy only as far as the
-        # trunk's orientation allows (soft), which is how the multibody effects the point
-        # mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC re-plans
-        # from next tick, not by the ZMP
+        # (see _walking_kernels._cops); the horizontal force follows the plan's m c̈_xy only
+        # as far as the trunk's orientation allows (soft), which is how the multibody effects
+        # the point mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC
+        # re-plans from next tick, not by the ZMP
         fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
-        zmp = plan.zmp + self.planner.track.offset_at(t)
+        zmp_ref = plan.zmp + self._zmp_offset(t)
+        zmp = zmp_ref
         if plan.feedback:  # the preview: the ZMP of the commanded CoM acceleration
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
-        shares, cops = self._cops(held, points, np.asarray(zmp, dtype=float))
-        self.last_zmp_command = sum(sh * c for sh, c in zip(shares, cops, strict=True))
-        cop_rows = []  # (first row, foot j, cop) of each foot's CoP rows, soft for now
-        for j, (cop, p) in enumerate(zip(cops, points, strict=True)):
-            a = np.zeros((2, n))
-            c0 = nv + 6 * j
-            ax, ay = cop[0] - p[0], cop[1] - p[1]
-            a[0, c0 + 3], a[0, c0 + 2] = 1.0, -ay  # n_x − a_y f_z = 0: the CoP at cop
-            a[1, c0 + 4], a[1, c0 + 2] = 1.0, ax  # n_y + a_x f_z = 0
-            cop_rows.append((sum(len(b) for b in blocks_b), j))
-            add(a, np.zeros(2), g.w_cop / (self.mass * self.gravity))
-        if len(held) == 2:  # f_B (1 − s) − f_A s = 0: the force split by the shares
-            a = np.zeros((3, n))
-            a[:, nv : nv + 3] = -shares[1] * np.eye(3)
-            a[:, nv + 6 : nv + 9] = shares[0] * np.eye(3)
-            add(a, np.zeros(3), g.w_hard / self.mass)
-        a = np.zeros((3, n))
-        for j in range(len(held)):
-            a[:, nv + 6 * j : nv + 6 * j + 3] = np.eye(3)
-        add(a, self.mass * acc_des + np.array([0.0, 0.0, fz - self.mass * acc_des[2]]),
-            g.w_force / self.mass)  # fmt: skip
-        yaw_rows = np.arange(5, n_lam, 6)
-        a = np.zeros((len(yaw_rows), n))
-        a[np.arange(len(yaw_rows)), nv + yaw_rows] = 1.0
-        add(a, np.zeros(len(yaw_rows)), g.w_wrench)
-        # swing foot
-        heading = self._heading(t)
         if swing is not None:
-            p, rot, jac, jb = self._frame(swing)
-            pos, vel, acc, yaw = self._swing_target(swing, t, p, rot)
-            v = jac @ data.qvel
-            ws = g.swing_omega
-            lin = acc + ws * ws * (pos - p) + 2 * ws * (vel - v[:3])
-            ang = -ws * ws * _rot_error(rot, _rz(yaw)) - 2 * ws * v[3:]
-            a = np.zeros((6, n))
-            a[:, :nv] = jac
-            add(a, np.concatenate([lin, ang]) - jb, g.w_swing)
-        for k in range(idx.nfeet):  # a planned stance foot that has not landed yet: descend
-            if k in held or k == swing:
-                continue
-            p, rot, jac, jb = self._frame(k)
-            v = jac @ data.qvel
-            ws = g.swing_omega
-            lin = ws * ws * np.array([0.0, 0.0, self.ground - 0.01 - p[2]]) - 2 * ws * v[:3]
-            lin[:2] = -2 * ws * v[:2]
-            ang = -ws * ws * _rot_error(rot, _rz(math.atan2(rot[1, 0], rot[0, 0]))) - 2 * ws * v[3:]
-            a = np.zeros((6, n))
-            a[:, :nv] = jac
-            add(a, np.concatenate([lin, ang]) - jb, g.w_swing)
-        # trunk upright with the walk's heading
-        trunk_point = data.xpos[idx.trunk_body]
-        mujoco.mj_jac(model, data, None, self._jr, trunk_point, idx.trunk_body)
-        mujoco.mj_jacDot(model, data, None, self._jrd, trunk_point, idx.trunk_body)
-        trunk_rot = data.xmat[idx.trunk_body].reshape(3, 3)
-        wt = g.trunk_omega
-        omega = self._jr @ data.qvel
-        ang = -wt * wt * _rot_error(trunk_rot, _rz(heading)) - 2 * wt * omega
-        a = np.zeros((3, n))
-        a[:, :nv] = self._jr
-        add(a, ang - self._jrd @ data.qvel, g.w_trunk)
-        # joint posture (light)
-        wp = g.posture_omega
-        qj = data.qpos[idx.actuator_qpos]
-        vj = data.qvel[self._dof]
-        a = np.zeros((len(self._dof), n))
-        a[np.arange(len(self._dof)), self._dof] = 1.0
-        add(a, wp * wp * (self._q_nom - qj) - 2 * wp * vj, g.w_posture)
-        big_a = np.vstack(blocks_a)
-        big_b = np.concatenate(blocks_b)
-        y = np.linalg.solve(big_a.T @ big_a + 1e-9 * np.eye(n), big_a.T @ big_b)
+            pos, vel, acc, yaw = self._swing_target(swing, t, points[swing],
+                                                    rot[swing].reshape(3, 3))  # fmt: skip
+        else:
+            pos = vel = acc = self._zero3
+            yaw = 0.0
+        held_ids = np.array(held, dtype=np.int64)
+        a, b, jc, cop_rows, self.last_zmp_command = assemble(
+            self._mass, self._qfrc_bias, qvel, qpos, self._damping,
+            idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
+            self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held_ids,
+            -1 if swing is None else swing, self._half, np.asarray(zmp, dtype=float), acc_des,
+            fz, pos, vel, acc, yaw, self._heading(t), self.ground, self.mass, self.gravity,
+            self._gains,
+        )  # fmt: skip
+        # the normal equations in numpy, as assembled: see the module docstring of
+        # _walking_kernels for why this solve is not compiled
+        reg = self._ridge.get(a.shape[1])
+        if reg is None:
+            reg = self._ridge[a.shape[1]] = 1e-9 * np.eye(a.shape[1])
+        y = np.linalg.solve(a.T @ a + reg, a.T @ b)
         # a CoP that the soft rows let out of its sole (less the margin): pin it to the
         # boundary (hard) and solve again, once
-        again = False
-        for row, j in cop_rows:
-            lam_j = y[nv + 6 * j : nv + 6 * j + 6]
-            p = points[j]
-            if lam_j[2] <= 1e-6:
-                continue
-            cop = p[:2] + np.array([-lam_j[4], lam_j[3]]) / lam_j[2]
-            clipped = self._clip_cop(held[j], p, cop)
-            if np.any(np.abs(clipped - cop) > 1e-9):
-                ax, ay = clipped[0] - p[0], clipped[1] - p[1]
-                c0 = nv + 6 * j
-                big_a[row : row + 2] = 0.0
-                big_a[row, c0 + 3], big_a[row, c0 + 2] = 1.0, -ay
-                big_a[row + 1, c0 + 4], big_a[row + 1, c0 + 2] = 1.0, ax
-                big_a[row : row + 2] *= g.w_hard / self.mass
-                big_b[row : row + 2] = 0.0
-                again = True
-        if again:
-            y = np.linalg.solve(big_a.T @ big_a + 1e-9 * np.eye(n), big_a.T @ big_b)
-        qacc, lam = y[:nv], y[nv:]
-        gen = self._mass @ qacc + bias - passive - jc.T @ lam
-        tau = gen[self._dof]
-        ctrl = tau / idx.actuator_gear
-        if not np.all(np.isfinite(ctrl)):
-            ctrl = np.zeros_like(ctrl)  # never send non-finite torques
-        clipped = np.clip(ctrl, self._low, self._high)
-        ref = PostureReference(
-            qpos=data.qpos.copy(), qvel=data.qvel.copy(), qacc=qacc, com=plan.com.copy(),
-            zmp=plan.zmp + self.planner.track.offset_at(t),
+        if pin_cops(a, b, y, model.nv, held_ids, points, rot, self._half, cop_rows,
+                    g.w_hard / self.mass):  # fmt: skip
+            y = np.linalg.solve(a.T @ a + reg, a.T @ b)
+        ctrl, saturated, qacc = torques(
+            self._mass, self._qfrc_bias, qvel, self._damping, jc, y, self._dof, self._gear,
+            self._low, self._high,
         )  # fmt: skip
-        return TrackingOutput(ctrl=clipped, saturated=clipped != ctrl, reference=ref)
+        ref = PostureReference(
+            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
+            zmp=zmp_ref,
+        )  # fmt: skip
+        return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)

@@ -1,0 +1,346 @@
+"""Compiled per-tick core of :class:`zmpwalk.walking.WalkingController` (numba).
+
+The controller gathers the tick's kinematics from MuJoCo (mass matrix, bias, foot and trunk
+Jacobians, poses) and its references (planner, gait); :func:`assemble` builds the weighted
+least-squares problem in y = (q̈, λ) that the module docstring of :mod:`zmpwalk.walking`
+describes, :func:`pin_cops` pins the CoPs that left their soles, :func:`torques` turns y into
+motor commands. Compiled because the problem is small (about 57 × 30) and built from some
+hundred small blocks: as numpy calls, their per-call overhead, not the arithmetic, would be
+the controller's cost.
+
+The normal equations (AᵀA + 1e-9 I) y = Aᵀb are solved by the controller in numpy, not here:
+they are ill-conditioned (condition number about 1e15; the ridge is of the order of AᵀA's
+rounding error), so a different summation order alone (a compiled AᵀA, or LAPACK's LU from
+another build) moves the torques by about 2e-5 relative, and the closed loop amplifies that
+within a few hundred ticks. numpy's A.T @ A and solve keep the controller's arithmetic.
+
+No MuJoCo in here: only arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# order of the gains vector handed to assemble (the controller builds it once)
+GAIN_FIELDS = (
+    "w_hard", "w_force", "w_cop", "w_swing", "w_trunk", "w_posture", "w_wrench",
+    "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
+)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def contact_feet(geom, dist, is_ground, foot_of_geom, nfeet):
+    """(nfeet,) bool: the feet with a contact to a ground geom closer than 2 mm.
+
+    geom (ncon, 2) and dist (ncon,) are MuJoCo's contact list; is_ground (ngeom,) bool and
+    foot_of_geom (ngeom,) the foot a geom belongs to (−1: none).
+    """
+    feet = np.zeros(nfeet, dtype=np.bool_)
+    for i in range(geom.shape[0]):
+        g0, g1 = geom[i, 0], geom[i, 1]
+        other = g1 if is_ground[g0] else g0 if is_ground[g1] else -1
+        if other >= 0 and dist[i] < 2e-3:
+            k = foot_of_geom[other]
+            if k >= 0:
+                feet[k] = True
+    return feet
+
+
+@numba.njit(cache=True)
+def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth):
+    """Sole centres (nfeet, 3) and rotations (nfeet, 9): each contact geom's centre less its
+    z axis times the box's half height ``depth`` (nfeet,) (as Robot.foot_pose)."""
+    nf = contact_geoms.shape[0]
+    points = np.empty((nf, 3))
+    rot = np.empty((nf, 9))
+    for k in range(nf):
+        g = contact_geoms[k]
+        rot[k] = geom_xmat[g]
+        for i in range(3):
+            points[k, i] = geom_xpos[g, i] - rot[k, 3 * i + 2] * depth[k]
+    return points, rot
+
+
+@numba.njit(cache=True)
+def _rot_error(rot, yaw):
+    """(3,) world-frame rotation vector from Rz(yaw) to rot (9,), row-major.
+
+    MuJoCo's mju_mat2Quat of rot · Rz(yaw)ᵀ, then mju_quat2Vel with dt = 1 (as
+    :func:`zmpwalk.tracking._rot_error`).
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    m = np.empty(9)
+    for i in range(3):  # row i of rot times the columns of Rz(yaw)ᵀ (the rows of Rz(yaw))
+        r0, r1, r2 = rot[3 * i], rot[3 * i + 1], rot[3 * i + 2]
+        m[3 * i] = r0 * c - r1 * s
+        m[3 * i + 1] = r0 * s + r1 * c
+        m[3 * i + 2] = r2
+    q = np.empty(4)
+    if m[0] + m[4] + m[8] > 0:
+        q[0] = 0.5 * math.sqrt(1 + m[0] + m[4] + m[8])
+        q[1] = 0.25 * (m[7] - m[5]) / q[0]
+        q[2] = 0.25 * (m[2] - m[6]) / q[0]
+        q[3] = 0.25 * (m[3] - m[1]) / q[0]
+    elif m[0] > m[4] and m[0] > m[8]:
+        q[1] = 0.5 * math.sqrt(1 + m[0] - m[4] - m[8])
+        q[0] = 0.25 * (m[7] - m[5]) / q[1]
+        q[2] = 0.25 * (m[1] + m[3]) / q[1]
+        q[3] = 0.25 * (m[2] + m[6]) / q[1]
+    elif m[4] > m[8]:
+        q[2] = 0.5 * math.sqrt(1 - m[0] + m[4] - m[8])
+        q[0] = 0.25 * (m[2] - m[6]) / q[2]
+        q[1] = 0.25 * (m[1] + m[3]) / q[2]
+        q[3] = 0.25 * (m[5] + m[7]) / q[2]
+    else:
+        q[3] = 0.5 * math.sqrt(1 - m[0] - m[4] + m[8])
+        q[0] = 0.25 * (m[3] - m[1]) / q[3]
+        q[1] = 0.25 * (m[2] + m[6]) / q[3]
+        q[2] = 0.25 * (m[5] + m[7]) / q[3]
+    q /= math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sin_half = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    out = np.zeros(3)
+    if sin_half < 1e-15:  # no rotation (MuJoCo's axis fallback times a zero angle)
+        return out
+    angle = 2 * math.atan2(sin_half, q[0])
+    if angle > math.pi:  # the shorter way round
+        angle -= 2 * math.pi
+    for i in range(3):
+        out[i] = q[i + 1] / sin_half * angle
+    return out
+
+
+@numba.njit(cache=True)
+def _clip_cop(rot, half, centre, cop):
+    """(2,) cop clipped into the sole box of half sizes half (2,) (sole rotation rot (9,))."""
+    out = np.empty(2)
+    dx, dy = cop[0] - centre[0], cop[1] - centre[1]
+    lx = min(max(rot[0] * dx + rot[3] * dy, -half[0]), half[0])  # R[:2, :2]ᵀ d, clipped
+    ly = min(max(rot[1] * dx + rot[4] * dy, -half[1]), half[1])
+    out[0] = centre[0] + rot[0] * lx + rot[1] * ly
+    out[1] = centre[1] + rot[3] * lx + rot[4] * ly
+    return out
+
+
+@numba.njit(cache=True)
+def _cops(held, points, foot_rot, half, zmp):
+    """Load shares (nh,) and CoPs (nh, 2) of the held feet whose weighted CoP is the ZMP.
+
+    One foot: share 1, the CoP at the ZMP clipped into the sole shrunk by the margin (half
+    sizes half). Two feet: the shares 1 − s and s by where the ZMP projects on the segment
+    between the sole centres (s ∈ [0, 1]), each foot's CoP at its centre plus the ZMP's
+    offset from that segment (clipped likewise).
+    """
+    nh = held.shape[0]
+    shares = np.ones(nh)
+    cops = np.empty((nh, 2))
+    if nh == 1:
+        k = held[0]
+        cops[0] = _clip_cop(foot_rot[k], half, points[k], zmp)
+        return shares, cops
+    a, b = points[held[0]], points[held[1]]
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    s = ((zmp[0] - a[0]) * dx + (zmp[1] - a[1]) * dy) / max(dx * dx + dy * dy, 1e-12)
+    s = min(max(s, 0.0), 1.0)
+    off = np.array([zmp[0] - (a[0] + s * dx), zmp[1] - (a[1] + s * dy)])
+    for j in range(2):
+        p = points[held[j]]
+        cops[j] = _clip_cop(foot_rot[held[j]], half, p, p[:2] + off)
+    shares[0], shares[1] = 1.0 - s, s
+    return shares, cops
+
+
+@numba.njit(cache=True)
+def _cop_rows(a, b, row, col, ax, ay, w):
+    """Rows row, row + 1: n_x − a_y f_z = 0 and n_y + a_x f_z = 0 (the CoP at the sole centre
+    plus (a_x, a_y)) of the wrench whose columns start at col, weight w."""
+    a[row : row + 2] = 0.0
+    a[row, col + 3], a[row, col + 2] = w, -ay * w
+    a[row + 1, col + 4], a[row + 1, col + 2] = w, ax * w
+    b[row : row + 2] = 0.0
+
+
+@numba.njit(cache=True)
+def _foot_task(a, b, row, nv, jac, jac_dot, qvel, k, target, w):
+    """Rows row..row + 5: J_k q̈ = target − J̇_k q̇ (foot k's 6D acceleration), weight w."""
+    jk = jac[6 * k : 6 * k + 6]
+    jb = jac_dot[6 * k : 6 * k + 6] @ qvel
+    for i in range(6):
+        a[row + i, :nv] = w * jk[i]
+        b[row + i] = w * (target[i] - jb[i])
+
+
+@numba.njit(cache=True)
+def assemble(
+    mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
+    jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
+    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, heading, ground, mass,
+    gravity, gains,
+):  # fmt: skip
+    """The tick's weighted least-squares problem min ‖A y − b‖² in y = (q̈, λ).
+
+    Args:
+        mass_matrix: M (nv, nv); bias: h (nv,) (Coriolis, centrifugal, gravity); qvel (nv,);
+            qpos (nq,); damping (nv,) joint damping (q_passive = −damping · q̇).
+        base_dof: First of the 6 floating-base dofs. dof (nu,), joint_qpos (nu,): the
+            actuated joints' dof and qpos addresses; q_nom (nu,) their posture.
+        jac, jac_dot: (6 nfeet, nv) J and J̇ of the feet (sole centres; rows 6k..6k+2
+            translation, 6k+3..6k+5 rotation, world frame). trunk_jr, trunk_jrd: (3, nv) the
+            trunk's rotational J and J̇.
+        points: (nfeet, 3) sole centres [m]; foot_rot: (nfeet, 9) sole rotations; trunk_rot:
+            (9,) (row-major).
+        held: (nh,) the held feet, nh ∈ {1, 2}; swing: the swinging foot (−1: none); the
+            other feet descend to land.
+        half: (2,) the sole's half sizes less the CoP margin [m]. zmp: (2,) the reference
+            ZMP [m]. acc_des: (3,) c̈_des [m/s²]; fz: the vertical ground force [N].
+        swing_pos, swing_vel, swing_acc: (3,) the swing path at t; swing_yaw: its heading
+            [rad]. heading: the trunk's [rad]. ground: ground height [m].
+        mass [kg], gravity [m/s²]; gains: the WalkingGains fields in GAIN_FIELDS order.
+
+    Returns:
+        A (rows, nv + 6 nh), b (rows,), J_c (6 nh, nv) of the held feet, the first row of
+        each held foot's CoP rows (nh,), and the ZMP the feet's CoPs command (2,)
+        (Σ share · CoP). The rows are in the order of the module docstring of
+        :mod:`zmpwalk.walking` (the order the normal equations are summed in).
+    """
+    w_hard, w_force, w_cop, w_swing = gains[0], gains[1], gains[2], gains[3]
+    w_trunk, w_posture, w_wrench = gains[4], gains[5], gains[6]
+    ws, wt, wp, kd = gains[7], gains[8], gains[9], gains[10]
+    nv = qvel.shape[0]
+    nfeet = points.shape[0]
+    nh = held.shape[0]
+    nu = dof.shape[0]
+    n_lam = 6 * nh
+    n = nv + n_lam
+    n_free = nfeet - nh  # swinging or descending
+    rows = 6 + n_lam + 2 * nh + (3 if nh == 2 else 0) + 3 + nh + 6 * n_free + 3 + nu
+    a = np.zeros((rows, n))
+    b = np.zeros(rows)
+    passive = -damping * qvel
+    # stance feet: Jacobians J_c (n_lam, nv) and J̇_c q̇; wrench columns λ_j = [f_j, n_j]
+    jc = np.empty((n_lam, nv))
+    jcd = np.empty(n_lam)
+    for j in range(nh):
+        jc[6 * j : 6 * j + 6] = jac[6 * held[j] : 6 * held[j] + 6]
+        jcd[6 * j : 6 * j + 6] = jac_dot[6 * held[j] : 6 * held[j] + 6] @ qvel
+    r = 0
+    # base rows of the equations of motion: M_b q̈ − J_c,bᵀ λ = −h_b
+    for i in range(6):
+        d = base_dof + i
+        a[r + i, :nv] = w_hard * mass_matrix[d]
+        a[r + i, nv:] = -w_hard * jc[:, d]
+        b[r + i] = -w_hard * (bias[d] - passive[d])
+    r += 6
+    # stance feet still: J_c q̈ = −J̇_c q̇ − k J_c q̇
+    vc = jc @ qvel
+    for i in range(n_lam):
+        a[r + i, :nv] = w_hard * jc[i]
+        b[r + i] = w_hard * (-jcd[i] - kd * vc[i])
+    r += n_lam
+    # each foot's CoP at its share's point (soft)
+    shares, cops = _cops(held, points, foot_rot, half, zmp)
+    zmp_command = np.zeros(2)
+    cop_row = np.empty(nh, dtype=np.int64)
+    for j in range(nh):
+        p = points[held[j]]
+        zmp_command += shares[j] * cops[j]
+        cop_row[j] = r
+        _cop_rows(a, b, r, nv + 6 * j, cops[j, 0] - p[0], cops[j, 1] - p[1],
+                  w_cop / (mass * gravity))  # fmt: skip
+        r += 2
+    if nh == 2:  # f_B (1 − s) − f_A s = 0: the force split by the shares
+        w = w_hard / mass
+        for i in range(3):
+            a[r + i, nv + i] = -shares[1] * w
+            a[r + i, nv + 6 + i] = shares[0] * w
+        r += 3
+    # the ground force: m c̈_des horizontally, fz vertically
+    w = w_force / mass
+    for i in range(3):
+        for j in range(nh):
+            a[r + i, nv + 6 * j + i] = w
+    b[r] = w * mass * acc_des[0]
+    b[r + 1] = w * mass * acc_des[1]
+    b[r + 2] = w * (mass * acc_des[2] + (fz - mass * acc_des[2]))
+    r += 3
+    for j in range(nh):  # small yaw moments
+        a[r + j, nv + 6 * j + 5] = w_wrench
+    r += nh
+    target = np.empty(6)
+    if swing >= 0:  # swing foot: the path by PD
+        v = jac[6 * swing : 6 * swing + 6] @ qvel
+        p = points[swing]
+        ang = _rot_error(foot_rot[swing], swing_yaw)
+        for i in range(3):
+            target[i] = (swing_acc[i] + ws * ws * (swing_pos[i] - p[i])
+                         + 2 * ws * (swing_vel[i] - v[i]))  # fmt: skip
+            target[3 + i] = -ws * ws * ang[i] - 2 * ws * v[3 + i]
+        _foot_task(a, b, r, nv, jac, jac_dot, qvel, swing, target, w_swing)
+        r += 6
+    for k in range(nfeet):  # a planned stance foot that has not landed yet: descend
+        if k == swing or (held == k).any():
+            continue
+        v = jac[6 * k : 6 * k + 6] @ qvel
+        rot = foot_rot[k]
+        # to 1 cm below the ground, no horizontal motion, flat with the heading it has
+        ang = _rot_error(rot, math.atan2(rot[3], rot[0]))
+        target[0] = -2 * ws * v[0]
+        target[1] = -2 * ws * v[1]
+        target[2] = ws * ws * (ground - 0.01 - points[k, 2]) - 2 * ws * v[2]
+        for i in range(3):
+            target[3 + i] = -ws * ws * ang[i] - 2 * ws * v[3 + i]
+        _foot_task(a, b, r, nv, jac, jac_dot, qvel, k, target, w_swing)
+        r += 6
+    # trunk upright with the walk's heading
+    omega = trunk_jr @ qvel
+    jrd = trunk_jrd @ qvel
+    ang = _rot_error(trunk_rot, heading)
+    for i in range(3):
+        a[r + i, :nv] = w_trunk * trunk_jr[i]
+        b[r + i] = w_trunk * ((-wt * wt * ang[i] - 2 * wt * omega[i]) - jrd[i])
+    r += 3
+    # joint posture (light)
+    for i in range(nu):
+        a[r + i, dof[i]] = w_posture
+        b[r + i] = w_posture * (wp * wp * (q_nom[i] - qpos[joint_qpos[i]]) - 2 * wp * qvel[dof[i]])
+    return a, b, jc, cop_row, zmp_command
+
+
+@numba.njit(cache=True)
+def pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, weight):
+    """Pin to the sole's boundary (rows made hard, weight ``weight``) each CoP of the solution
+    y that left its sole less the margin; in place on A and b. True if any was pinned."""
+    again = False
+    for j in range(held.shape[0]):
+        c0 = nv + 6 * j
+        if y[c0 + 2] <= 1e-6:
+            continue
+        p = points[held[j]]
+        cop = np.array([p[0] - y[c0 + 4] / y[c0 + 2], p[1] + y[c0 + 3] / y[c0 + 2]])
+        clipped = _clip_cop(foot_rot[held[j]], half, p, cop)
+        if abs(clipped[0] - cop[0]) > 1e-9 or abs(clipped[1] - cop[1]) > 1e-9:
+            _cop_rows(a, b, cop_row[j], c0, clipped[0] - p[0], clipped[1] - p[1], weight)
+            again = True
+    return again
+
+
+@numba.njit(cache=True)
+def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
+    """The motor commands from y = (q̈, λ): τ the joint rows of M q̈ + h − q_passive − J_cᵀ λ,
+    over the gears (zeros if not finite), clipped to [low, high] (nu,).
+
+    Returns:
+        ctrl (nu,) clipped, saturated (nu,) (where the clip acted), q̈ (nv,).
+    """
+    nv, nu = qvel.shape[0], dof.shape[0]
+    qacc = y[:nv].copy()
+    gen = mass_matrix @ qacc + bias + damping * qvel - jc.T @ y[nv:]
+    raw = np.empty(nu)
+    for i in range(nu):
+        raw[i] = gen[dof[i]] / gear[i]
+    if not np.all(np.isfinite(raw)):
+        raw[:] = 0.0  # never send non-finite torques
+    ctrl = np.minimum(np.maximum(raw, low), high)
+    return ctrl, ctrl != raw, qacc
