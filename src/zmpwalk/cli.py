@@ -66,6 +66,15 @@ def _build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list bundled scenarios and reproduction cases")
 
+    sweep = sub.add_parser("sweep", help="run a parameter sweep (grid, random, bisection)")
+    sweep.add_argument("file", metavar="SWEEP.toml", help="sweep file (docs/sweeps.md)")
+    sweep.add_argument("--workers", type=int, default=1, help="parallel variants (default 1)")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local",
+                       help="local process pool (default) or a Ray cluster")  # fmt: skip
+    sweep.add_argument("--address", help="Ray cluster address (default: start a local one)")
+    sweep.add_argument("--out", type=Path, help="output directory (default sweeps/NAME)")
+    sweep.add_argument("--resume", action="store_true", help="skip variants already done")
+
     view = sub.add_parser("view", help="open a run's or reproduction's recording in Rerun")
     view.add_argument("target", metavar="RUN_DIR|FILE.rrd", help="a run directory or .rrd file")
     return parser
@@ -271,6 +280,29 @@ def _cmd_list(_args: argparse.Namespace) -> int:
     return EXIT_PASSED
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from zmpwalk.sweep import load_sweep, print_progress, run_sweep
+
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected an integer ≥ 1")
+    spec = load_sweep(args.file)
+    out = args.out if args.out is not None else Path("sweeps") / Path(args.file).stem
+    progress = print_progress if sys.stderr.isatty() else None
+    summary = run_sweep(
+        spec, out, workers=args.workers, backend=args.backend, address=args.address,
+        resume=args.resume, progress=progress,
+    )  # fmt: skip
+    line = f"{summary['variants']} variants: {summary['passed']} passed, {summary['errors']} errors"
+    if "largest_passing" in summary:
+        line += (
+            f"; largest passing {summary['bisect_key']} = {summary['largest_passing']:.4g} "
+            f"(fails at {summary['smallest_failing']:.4g})"
+        )
+    print(line)
+    print(f"wrote {out}/ (results.csv, summary.json, variants/)")
+    return EXIT_PASSED if summary["errors"] == 0 else EXIT_FAILED
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     import os
     import shutil
@@ -307,6 +339,7 @@ _COMMANDS = {
     "check": _cmd_check,
     "list": _cmd_list,
     "view": _cmd_view,
+    "sweep": _cmd_sweep,
 }
 
 
