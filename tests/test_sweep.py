@@ -114,3 +114,35 @@ def test_cli_sweep_exit_codes(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "1 variants" in proc.stdout and (out / "results.csv").is_file()
+
+
+def test_ray_backend_gives_the_local_results(tmp_path):
+    pytest.importorskip("ray", reason="the test extra installs Ray")  # CI has it
+    path = write(tmp_path, 'base = "biped_stand"\nset = ["duration=0.3"]\n[grid]\nseed = [0, 1]\n')
+    run_sweep(load_sweep(path), tmp_path / "local", workers=2)
+    run_sweep(load_sweep(path), tmp_path / "ray", workers=2, backend="ray")
+    local, remote = rows(tmp_path / "local"), rows(tmp_path / "ray")
+    skip = {"wall_time", "realtime_factor", "solver_time_median", "solver_time_p99"}
+    for a, b in zip(local, remote, strict=True):
+        assert {k: v for k, v in a.items() if k not in skip} == {
+            k: v for k, v in b.items() if k not in skip
+        }
+
+
+def test_ray_backend_joins_an_existing_cluster(tmp_path):
+    pytest.importorskip("ray", reason="the test extra installs Ray")
+    ray_cli = str(__import__("pathlib").Path(sys.executable).parent / "ray")
+    port = "6391"
+    start = subprocess.run(
+        [ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert start.returncode == 0, start.stderr
+    try:
+        path = write(tmp_path, 'base = "biped_stand"\nset = ["duration=0.3"]\n[grid]\nseed = [0]\n')
+        summary = run_sweep(load_sweep(path), tmp_path / "o", backend="ray",
+                            address=f"127.0.0.1:{port}")  # fmt: skip
+        assert summary["variants"] == 1 and summary["errors"] == 0
+        assert rows(tmp_path / "o")[0]["status"] == "ok"
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, check=False)
