@@ -79,19 +79,18 @@ class ZmpTrack:
             ot, ov = offset
             self.offset = np.stack([np.interp(t, ot, ov[:, 0]), np.interp(t, ot, ov[:, 1])], -1)
         self.xy = self.target - self.offset
+        # contiguous columns: np.interp would copy a strided column of the table every call
+        self._x, self._y = (np.ascontiguousarray(c) for c in self.xy.T)
+        self._ox, self._oy = (np.ascontiguousarray(c) for c in self.offset.T)
 
     def offset_at(self, t: float) -> NDArray[np.float64]:
         """(2,) the multibody ZMP offset expected at t (what the point mass does not see)."""
-        return np.array(
-            [np.interp(t, self.t, self.offset[:, 0]), np.interp(t, self.t, self.offset[:, 1])]
-        )
+        return np.array([np.interp(t, self.t, self._ox), np.interp(t, self.t, self._oy)])
 
     def __call__(self, times) -> NDArray[np.float64]:
         """(K, 2) the point mass's ZMP targets at times (the gait's, less the offset)."""
         ts = np.asarray(times, dtype=float)
-        return np.stack(
-            [np.interp(ts, self.t, self.xy[:, 0]), np.interp(ts, self.t, self.xy[:, 1])], axis=-1
-        )
+        return np.stack([np.interp(ts, self.t, self._x), np.interp(ts, self.t, self._y)], axis=-1)
 
 
 @dataclass(frozen=True)
