@@ -47,7 +47,7 @@ from zmpwalk.gait import plan_biped_walk
 from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
-from zmpwalk.robot import Robot, load_robot
+from zmpwalk.robot import FootKind, Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import WalkingController, multibody_zmp_offset, walking_height
@@ -465,7 +465,7 @@ def run_scenario(
         extra["stopped_at_time"] = (n_done - 1) * period
     summary = make_summary(status, scenario, values, extra)
     c_rec = clock()
-    _record(recorder, ts, robot)
+    _record(recorder, ts, robot, scenario, controller)
     summary["stage_times"] = {
         "planner": stage[0],
         "tracking": stage[1],
@@ -498,26 +498,22 @@ def _wbd_zmp(
     return out
 
 
-def _record(recorder: Recorder, ts: dict[str, np.ndarray], robot: Robot) -> None:
-    """Hand the run's signals to the recorder, one batched call per signal."""
-    t = ts["t"]
-    if len(t) == 0:
-        return
-    recorder.series("zmp/measured", t, ts["zmp_measured"], names=["x", "y"])
-    recorder.series("zmp/reference", t, ts["zmp_ref"], names=["x", "y"])
-    recorder.series("zmp/whole_body", t, ts["zmp_wbd"], names=["x", "y"])
-    recorder.series("zmp/margin", t, ts["zmp_margin"])
-    recorder.series("com/position", t, ts["cog"], names=["x", "y", "z"])
-    recorder.series("com/reference", t, ts["cog_ref"], names=["x", "y", "z"])
-    recorder.series("contact/force_total", t, ts["contact_force_total"], names=["x", "y", "z"])
-    recorder.series(
-        "contact/normal_force", t, ts["foot_force"][:, :, 2], names=list(robot.foot_names)
-    )
-    recorder.series("ctrl", t, ts["ctrl"], names=list(robot.index.actuator_names))
-    recorder.series("base/height", t, ts["base_height"])
-    recorder.series("base/tilt_deg", t, ts["trunk_tilt"])
-    finite = np.all(np.isfinite(ts["zmp_measured"]), axis=1)
-    if finite.any():
-        zmp3 = np.column_stack([ts["zmp_measured"][finite], np.zeros(finite.sum())])
-        recorder.points_series("world/zmp", t[finite], zmp3)
-    recorder.points_series("world/com", t, ts["cog"])
+def _record(
+    recorder: Recorder, ts: dict[str, np.ndarray], robot: Robot, scenario, controller
+) -> None:
+    """Hand the run to the recorder (``zmpwalk.run_record``), one batched call per signal."""
+    from zmpwalk.run_record import record_run
+    from zmpwalk.scenario import scenario_to_toml
+
+    footsteps: list[tuple[float, float, float]] = []
+    gait = getattr(controller, "gait", None)
+    if gait is not None:
+        first = gait.phases[0]
+        feet = [first.left, first.right, *gait.footsteps]
+        footsteps = [(f.position[0], f.position[1], f.yaw) for f in feet]
+    sole = tuple(robot.sole_size(0)) if robot.index.foot_kind is FootKind.SOLE else None
+    record_run(
+        recorder, ts, robot.model, robot_bodies=robot.index.robot_bodies,
+        foot_names=robot.foot_names, actuator_names=robot.index.actuator_names,
+        scenario_text=scenario_to_toml(scenario), footsteps=footsteps, sole=sole,
+    )  # fmt: skip
