@@ -186,3 +186,42 @@ def test_support_polygon_of_two_point_feet_is_a_segment_with_nonpositive_margin(
     assert poly.margin([0.0, 0.05]) < 0.0
     padded = poly.padded(16)
     assert padded.shape == (16, 2) and np.isnan(padded[2:]).all()
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("biped_walk", ["duration=1.6", "terrain.slope=3.0"]),
+        ("quadruped_stand", ["duration=0.6", "terrain.slope=5.0"]),
+        ("biped_stand", ["duration=1.0",
+                         'disturbances=[{body="torso", force=[300, 100, 0], start=0.3, '
+                         "duration=0.3}]"]),
+    ],
+)  # fmt: skip
+def test_loop_meter_matches_measure_bit_for_bit(monkeypatch, name, overrides):
+    """The control loop's fast ZmpMeter logs exactly what measure() computes, every tick."""
+    from zmpwalk import zmp as zmp_module
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    def same(a, b):
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+
+    ticks = []
+    original = zmp_module.ZmpMeter.__call__
+
+    def checked(self, zmp, force, foot_force, in_contact, polygon):
+        margin, other = original(self, zmp, force, foot_force, in_contact, polygon)
+        m = zmp_module.measure(self._robot, self._data, self._plane, self._threshold)
+        ticks.append(
+            same(zmp, m.zmp[:2]) and same(force, m.force)
+            and same(foot_force, [f.force for f in m.feet]) and same(in_contact, m.in_contact)
+            and same(polygon, m.support.padded(len(polygon))) and same(margin, m.margin)
+            and other == m.other_contact
+        )  # fmt: skip
+        return margin, other
+
+    monkeypatch.setattr(zmp_module.ZmpMeter, "__call__", checked)
+    run_scenario(load_scenario(name, overrides=overrides))
+    assert len(ticks) > 100 and all(ticks), f"{ticks.count(False)} of {len(ticks)} ticks differ"
