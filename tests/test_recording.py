@@ -132,3 +132,30 @@ def test_a_walking_run_records_the_robot_zmps_support_and_layout(tmp_path):
     # the blueprint (default layout) is in the recording: its viewport and views
     assert any(" - /viewport - " in c and "ViewportBlueprint" in c for c in chunks)
     assert sum("ViewBlueprint:display_name" in c for c in chunks) >= 5
+
+
+def test_a_run_recording_reads_back_equal_to_the_timeseries(tmp_path):
+    """Read the .rrd back with Rerun's own reader: one ZMP sample per tick, equal to the npz."""
+    import rerun.chunk
+
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "zmpwalk", "run", "biped_stand", "--set", "duration=0.5",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode in (0, 1), proc.stderr
+    ts = np.load(out / "timeseries.npz")
+    assert rrd("verify", str(out / "recording.rrd")).returncode == 0
+    series = {}
+    for chunk in rerun.chunk.RrdReader(out / "recording.rrd").stream():
+        if chunk.is_static or chunk.entity_path not in ("/zmp/measured", "/zmp/reference"):
+            continue
+        batch = chunk.to_record_batch()
+        times = np.asarray(batch.column("time").cast("int64").to_numpy()) * 1e-9
+        values = np.array(batch.column("Scalars:scalars").to_pylist(), dtype=float)
+        series[chunk.entity_path] = (times, values)
+    for entity, key in (("/zmp/measured", "zmp_measured"), ("/zmp/reference", "zmp_ref")):
+        times, values = series[entity]
+        np.testing.assert_allclose(times, ts["t"], atol=1e-9)  # durations are whole ns
+        np.testing.assert_array_equal(values, ts[key])  # float64 round trip
