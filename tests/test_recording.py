@@ -123,6 +123,8 @@ def test_a_walking_run_records_the_robot_zmps_support_and_layout(tmp_path):
         ("/world/footsteps", "LineStrips3D:strips"),
         ("/solver/residual", "Scalars:scalars"),
         ("/scenario", "TextDocument:text"),
+        ("/world/plan/zmp", "LineStrips3D:strips"),
+        ("/world/plan/com", "LineStrips3D:strips"),
     ]:
         assert any(f" - {entity} - " in c and component in c for c in chunks), entity
     # one sample per tick of the ZMP series, body poses and support polygon

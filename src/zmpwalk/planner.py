@@ -188,6 +188,20 @@ class RhcPlanner:
         )
         self._state = np.zeros(6)
 
+    def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The plan over the horizon from the last update's state: CoM (N+1, 3) in the world
+        frame [m] and the robot's expected ZMP (N, 2) [m] (the point mass's plus the offset)."""
+        states, inputs = self.solver.predicted(t, self._state)
+        com = states[:, :3].copy()
+        com[:, 2] += self.ground
+        n = inputs.shape[0]
+        times = t + np.arange(n) * (self.solver.horizon(t) / n)
+        offsets = np.stack(
+            [np.interp(times, self.track.t, self.track._ox),
+             np.interp(times, self.track.t, self.track._oy)], axis=-1,
+        )  # fmt: skip
+        return com, inputs[:, 3:5] + offsets
+
     def warm_up(self, com, com_vel) -> None:
         """Compile the solver's kernels (numba, on their first call) outside the loop: one
         update from the given state, then forget it (the next update starts afresh)."""

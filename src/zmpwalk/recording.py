@@ -132,6 +132,10 @@ class Recorder:
         """Record one closed polygon per instant: (K, P, 2 or 3), rows NaN-padded [m]."""
         _as_polygons(times, polygons)
 
+    def strips_series(self, entity_path: str, times: ArrayLike, strips: ArrayLike) -> None:
+        """Record one open polyline per instant: (K, P, 3) [m] (e.g. a predicted trajectory)."""
+        _as_polygons(times, strips)
+
     def outlines(self, entity_path: str, polygons: Sequence[ArrayLike]) -> None:
         """Record static closed polygons (each (P, 2 or 3) [m]), e.g. planned footsteps."""
 
@@ -295,6 +299,14 @@ class RerunRecorder(Recorder):
         columns = self._rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(t), int))
         self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
 
+    def strips_series(self, entity_path: str, times: ArrayLike, strips: ArrayLike) -> None:
+        self._check_open()
+        t, p = _as_polygons(times, strips)
+        if p.shape[2] == 2:
+            p = np.concatenate([p, np.zeros((*p.shape[:2], 1))], axis=2)
+        columns = self._rr.LineStrips3D.columns(strips=p).partition(np.ones(len(t), int))
+        self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
+
     def outlines(self, entity_path: str, polygons: Sequence[ArrayLike]) -> None:
         self._check_open()
         strips = []
@@ -344,7 +356,14 @@ def walking_layout() -> dict:
     measured, and the solver panel."""
     return {
         "3d": ("world",),
-        "top": ("world/support", "world/zmp", "world/zmp_reference", "world/com"),
+        "top": (
+            "world/support",
+            "world/zmp",
+            "world/zmp_reference",
+            "world/com",
+            "world/plan",
+            "world/footsteps",
+        ),
         "zmp_x": ("zmp/reference/x", "zmp/measured/x"),
         "zmp_y": ("zmp/reference/y", "zmp/measured/y"),
         "solver": ("solver",),

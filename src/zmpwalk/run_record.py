@@ -11,6 +11,7 @@ One batched call per signal, after the loop (the loop itself never waits on the 
 - ``world/contact_forces``: each foot's ground force as an arrow (1 mm per N) at its sole;
 - ``world/pushes``: external forces while they act (1 mm per N) at the pushed body;
 - ``world/footsteps``: the planned footsteps' sole outlines (static), when there is a plan;
+- ``world/plan/{com,zmp}``: the RHC's prediction over its horizon, a polyline every 20 ms;
 - time series: ``zmp/{measured,reference,whole_body,margin}``, ``com/{position,reference}``,
   ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual}``;
 - ``scenario``: the resolved scenario as text; a default layout (:func:`walking_layout`).
@@ -140,6 +141,9 @@ def record_run(
     if footsteps and sole is not None:
         outlines = [_sole_outline(x, y, yaw, *sole) for x, y, yaw in footsteps]
         recorder.outlines("world/footsteps", outlines)
+    if "horizon_t" in ts:  # the planner's prediction over its horizon (every 20 ms)
+        recorder.strips_series("world/plan/com", ts["horizon_t"], ts["horizon_com"])
+        recorder.strips_series("world/plan/zmp", ts["horizon_t"], ts["horizon_zmp"])
     # time series
     recorder.series("zmp/measured", t, ts["zmp_measured"], names=["x", "y"])
     recorder.series("zmp/reference", t, ts["zmp_ref"], names=["x", "y"])

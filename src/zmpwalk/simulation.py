@@ -56,6 +56,7 @@ from zmpwalk.zmp import GroundPlane, ZmpMeter, ground_plane, zmp_from_dynamics
 __all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
 
 POLYGON_SIZE = 16
+HORIZON_EVERY = 10  # [ticks] the planner's horizon prediction is kept at 50 Hz
 """Rows P of ``support_polygon`` (K, P, 2): a hull of 4 sole corners × 2 feet has ≤ 8."""
 
 FALL_TILT = math.radians(45.0)
@@ -333,6 +334,11 @@ def run_scenario(
     warnings0 = _warnings(data)
     wall0 = time.perf_counter()
     k = 0
+    # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
+    predictor = getattr(getattr(controller, "planner", None), "predict", None)
+    horizon_t: list[float] = []
+    horizon_com: list[np.ndarray] = []
+    horizon_zmp: list[np.ndarray] = []
     clock = time.perf_counter
     stage = [0.0, 0.0, 0.0, 0.0]  # planner, tracking, physics, measurement and logging [s]
     try:
@@ -363,6 +369,11 @@ def run_scenario(
             if plan is not None:
                 ts["solver_time"][k] = plan.solve_time
                 ts["opt_error"][k] = plan.opt_error
+            if predictor is not None and k % HORIZON_EVERY == 0:
+                hc, hz = predictor(t)
+                horizon_t.append(t)
+                horizon_com.append(hc)
+                horizon_zmp.append(hz)
             ts["zmp_margin"][k] = margin
             ts["cog_ref"][k] = out.reference.com
             ts["cog"][k] = com
@@ -464,6 +475,10 @@ def run_scenario(
         extra["stopped_at_tick"] = n_done - 1
         extra["stopped_at_time"] = (n_done - 1) * period
     summary = make_summary(status, scenario, values, extra)
+    if horizon_t:
+        ts["horizon_t"] = np.array(horizon_t)
+        ts["horizon_com"] = np.array(horizon_com)
+        ts["horizon_zmp"] = np.array(horizon_zmp)
     c_rec = clock()
     _record(recorder, ts, robot, scenario, controller)
     summary["stage_times"] = {
