@@ -29,7 +29,7 @@ def cases(tmp_path_factory):
     def get(name):
         if name not in done:
             out = tmp_path_factory.mktemp(name)
-            run_case(name, out, record=False)
+            run_case(name, out)  # with its recording, which a test verifies
             data = dict(np.load(out / "timeseries.npz"))
             summary = json.loads((out / "summary.json").read_text())
             done[name] = (name, out, data, summary)
@@ -282,3 +282,18 @@ def test_walk_cog_keeps_its_height_and_stays_over_the_plan(cases, name, method, 
     # 10 cm / 30 cm: sanity bounds of a walk (measured ≤ 6 cm / 18 cm for C/GMRES and sweep).
     assert np.abs(x[:, 2] - s["cog_height"]).max() <= 0.1, f"{method}: CoG height"
     assert np.linalg.norm(x[:, :2] - gait.zmp_target(t), axis=1).max() <= 0.3, f"{method}: CoG"
+
+
+@pytest.mark.parametrize("name", (*CASES, "pseudo-zmp"))
+def test_reproduction_recording_verifies(cases, name):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    _, out, _, _ = cases(name)
+    local = Path(sys.executable).parent / "rerun"
+    rerun = str(local) if local.is_file() else shutil.which("rerun")
+    proc = subprocess.run([rerun, "rrd", "verify", str(out / "recording.rrd")],
+                          capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr

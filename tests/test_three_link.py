@@ -17,15 +17,29 @@ METHODS = ("rhgm", "cgmres", "sweep")
 @pytest.fixture(scope="module", params=["three-link-tuned", "three-link"])
 def case(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(request.param)
-    run_case(request.param, out, record=False)
+    run_case(request.param, out)  # with its recording, which a test verifies
     summary = json.loads((out / "summary.json").read_text())
     with np.load(out / "timeseries.npz") as data:
         series = {k: data[k] for k in data.files}
-    return request.param, summary, series
+    return request.param, summary, series, out
+
+
+def test_recording_verifies(case):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = case[3]
+    local = Path(sys.executable).parent / "rerun"
+    rerun = str(local) if local.is_file() else shutil.which("rerun")
+    proc = subprocess.run([rerun, "rrd", "verify", str(out / "recording.rrd")],
+                          capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_tuned_case_reaches_the_upright_where_claimed(case):
-    name, summary, series = case
+    name, summary, series, _ = case
     if name == "three-link":  # as printed, the arm falls: check that no method claims otherwise
         assert not any(summary["methods"][m]["reached_upright"] for m in METHODS)
         assert summary["methods"]["rhgm"]["final_state"][0] < -2.0  # fell past horizontal
@@ -46,7 +60,7 @@ def test_tuned_case_reaches_the_upright_where_claimed(case):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_logged_torques_replay_through_mujoco(case, method):
-    name, summary, series = case
+    name, summary, series, _ = case
     x, u = series[f"{method}/x"], series[f"{method}/u"]
     dt = THREE_LINK_SETTINGS["dt"]
     # Rows before any divergence: finite, |u| < 1e3 and |θ̇| < 50 rad/s (beyond that, a run

@@ -13,7 +13,7 @@ One batched call per signal, after the loop (the loop itself never waits on the 
 - ``world/footsteps``: the planned footsteps' sole outlines (static), when there is a plan;
 - ``world/plan/{com,zmp}``: the RHC's prediction over its horizon, a polyline every 20 ms;
 - time series: ``zmp/{measured,reference,whole_body,margin}``, ``com/{position,reference}``,
-  ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual}``;
+  ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual,status}``;
 - ``scenario``: the resolved scenario as text; a default layout (:func:`walking_layout`).
 """
 
@@ -161,3 +161,5 @@ def record_run(
         ok = np.isfinite(solve)
         recorder.series("solver/time_ms", t[ok], 1e3 * solve[ok])
         recorder.series("solver/residual", t[ok], ts["opt_error"][ok])
+        if "solver_status" in ts:  # SolverStatus: 0 ok, 1 not converged, 2 diverged, ...
+            recorder.series("solver/status", t[ok], ts["solver_status"][ok].astype(float))

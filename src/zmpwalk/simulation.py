@@ -309,6 +309,7 @@ def run_scenario(
         "cog": np.zeros((n_ticks, 3)),
         "solver_time": np.full(n_ticks, np.nan),  # no solver in the posture controller
         "opt_error": np.full(n_ticks, np.nan),
+        "solver_status": np.full(n_ticks, -1, dtype=np.int8),  # SolverStatus; −1: no solver
         "zmp_wbd": np.full((n_ticks, 2), np.nan),
         "contact_force_total": np.zeros((n_ticks, 3)),
         "foot_contact": np.zeros((n_ticks, nf), dtype=bool),
@@ -369,6 +370,7 @@ def run_scenario(
             if plan is not None:
                 ts["solver_time"][k] = plan.solve_time
                 ts["opt_error"][k] = plan.opt_error
+                ts["solver_status"][k] = plan.status
             if predictor is not None and k % HORIZON_EVERY == 0:
                 hc, hz = predictor(t)
                 horizon_t.append(t)
