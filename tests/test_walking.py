@@ -98,7 +98,15 @@ def test_the_planner_is_solved_every_tick(walk):
 
 
 @pytest.mark.parametrize(
-    "name", ["biped_walk", "biped_step_in_place", "biped_turn", "biped_lateral", "biped_sway"]
+    "name",
+    [
+        "biped_walk",
+        "biped_step_in_place",
+        "biped_turn",
+        "biped_lateral",
+        "biped_sway",
+        "biped_push",
+    ],
 )
 def test_biped_scenario_meets_its_criteria(name, walk):
     result = walk if name == "biped_walk" else run_scenario(load_scenario(name))
@@ -106,6 +114,10 @@ def test_biped_scenario_meets_its_criteria(name, walk):
     assert result.status is RunStatus.OK, result.summary.get("reason")
     assert not failed
     assert result.summary["passed"]
+    if name == "biped_push":  # each push's impulse [N·s] and the response after it
+        pushes = result.summary["pushes"]
+        assert [p["impulse"] for p in pushes] == pytest.approx([10.0, 5.0])
+        assert all(p["max_com_velocity_change"] > 0.05 for p in pushes)  # measured ~0.26 m/s
 
 
 @pytest.mark.parametrize(("step", "seed"), [(0.2, 1), (0.25, 2)])

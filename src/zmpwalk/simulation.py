@@ -182,6 +182,33 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     return WalkingController(robot, q0, gait, planner, control_period=period, ground=ground)
 
 
+def _push_responses(scenario: Scenario, ts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """Each push's impulse and the robot's response in the second after it started."""
+    out = []
+    t = ts["t"]
+    for d in scenario.disturbances:
+        window = (t >= d.start) & (t < d.start + d.duration + 1.0)
+        before = np.flatnonzero(t < d.start)
+        entry: dict[str, Any] = {
+            "body": d.body,
+            "force": list(d.force),
+            "start": d.start,
+            "duration": d.duration,
+            "impulse": float(np.linalg.norm(d.force) * d.duration),  # [N·s]
+        }
+        if window.any() and before.size:
+            v0 = ts["com_velocity"][before[-1]]
+            dv = np.linalg.norm(ts["com_velocity"][window] - v0, axis=1)
+            entry["max_com_velocity_change"] = float(dv.max())  # [m/s]
+            entry["max_tilt_deg"] = float(np.nanmax(ts["trunk_tilt"][window]))
+            margin = ts["zmp_margin"][window]
+            entry["min_zmp_margin"] = (
+                float(np.nanmin(margin)) if np.isfinite(margin).any() else None
+            )
+        out.append(entry)
+    return out
+
+
 def _heading_drift(ts, model: mujoco.MjModel, trunk: int, controller) -> float:
     """|final trunk yaw − the plan's final heading| [deg]."""
     data = mujoco.MjData(model)
@@ -472,6 +499,8 @@ def run_scenario(
         ),
         "gait": scenario.gait.kind,
     }
+    if scenario.disturbances:
+        extra["pushes"] = _push_responses(scenario, ts)
     if reason:
         extra["reason"] = reason
         extra["stopped_at_tick"] = n_done - 1
