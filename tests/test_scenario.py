@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -110,7 +111,11 @@ def test_relative_robot_path_resolves_against_the_scenario_file(tmp_path):
 
 def test_bundled_name_resolves_to_bundled_file():
     names = list_bundled_scenarios()
-    assert names == tuple(sorted(p.stem for p in resources.data_dir("scenarios").glob("*.toml")))
+    files = resources.data_dir("scenarios").glob("*.toml")
+    # every bundled file but the studies (sweep files, which name a base scenario)
+    assert names == tuple(
+        sorted(p.stem for p in files if "base" not in tomllib.loads(p.read_text()))
+    )
     if names:  # scenarios/ is filled by the scenario authors
         assert load_scenario(names[0]).source == str(resources.bundled_scenario(names[0]))
     with pytest.raises(ScenarioError, match="no bundled scenario named 'no_such_bundled'"):

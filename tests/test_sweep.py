@@ -146,3 +146,17 @@ def test_ray_backend_joins_an_existing_cluster(tmp_path):
         assert rows(tmp_path / "o")[0]["status"] == "ok"
     finally:
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, check=False)
+
+
+def test_bundled_study_is_a_sweep_checked_as_one():
+    from zmpwalk.scenario import is_sweep_file, list_bundled_scenarios, list_bundled_sweeps
+
+    studies = [p.name for p in list_bundled_sweeps()]
+    assert "sole_sweep.toml" in studies and "sole_sweep" not in list_bundled_scenarios()
+    (path,) = [p for p in list_bundled_sweeps() if p.name == "sole_sweep.toml"]
+    assert is_sweep_file(path)
+    spec = load_sweep(path)  # every variant validated against the scenario schema
+    assert len(spec.variants) >= 6
+    proc = subprocess.run([sys.executable, "-m", "zmpwalk", "check", str(path)],
+                          capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+    assert proc.returncode == 0 and proc.stdout.startswith("ok ")

@@ -239,12 +239,16 @@ def _scalars(mapping: Any) -> str:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from zmpwalk.errors import ScenarioError
-    from zmpwalk.scenario import load_scenario
+    from zmpwalk.scenario import is_sweep_file, load_scenario
+    from zmpwalk.sweep import load_sweep
 
     ok = True
     for file in args.files:
         try:
-            load_scenario(file)
+            if is_sweep_file(file):  # a study (sweep file): its variants are checked too
+                load_sweep(file)
+            else:
+                load_scenario(file)
         except ScenarioError as exc:
             ok = False
             print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
@@ -267,6 +271,16 @@ def _cmd_list(_args: argparse.Namespace) -> int:
         print(f"  {name:<{width}}  {description}")
     if not names:
         print("  (none bundled)")
+    from zmpwalk.scenario import list_bundled_sweeps
+
+    sweeps = list_bundled_sweeps()
+    if sweeps:
+        print("studies (zmpwalk sweep FILE):")
+        for path in sweeps:
+            import tomllib
+
+            description = tomllib.loads(path.read_text()).get("description", "")
+            print(f"  {path.name:<{width}}  {description}")
     try:
         reproductions = importlib.import_module("zmpwalk.reproductions")
     except ModuleNotFoundError as exc:

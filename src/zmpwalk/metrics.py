@@ -90,6 +90,17 @@ def _single_support_metrics(ts: Mapping[str, np.ndarray], period: float) -> dict
         ref = np.asarray(ts["zmp_ref"])[single]
         err = np.linalg.norm(zmp - ref, axis=1)
         out["max_ss_zmp_tracking_rms"] = float(np.sqrt(np.mean(err**2)))
+        if "foot_position" in ts:  # the seed's sole-design index (§3.4.1), measured
+            feet = np.asarray(ts["foot_position"])[single][:, :, :2]
+            stance = np.argmax(phases[single], axis=1)
+            rel = zmp - feet[np.arange(len(stance)), stance]
+            ok = np.isfinite(rel).all(axis=1)
+            if ok.any():
+                # 99 % of the ticks, like the margin criterion (the last 1 % are the
+                # instants a CoP is pinned at its sole's edge); world axes: straight walks
+                need = 2.0 * np.percentile(np.abs(rel[ok]), 99, axis=0)
+                out["zmp_sway_sole_length"] = float(need[0])
+                out["zmp_sway_sole_width"] = float(need[1])
         if "support_polygon" in ts:
             polys = np.asarray(ts["support_polygon"])[single]
             inside = [
@@ -159,7 +170,10 @@ def run_metrics(
         ``solver_time_median`` and ``solver_time_p99`` [s] (NaN without a solver): all ticks;
         over single-support ticks (debounced phases, ticks within 20 ms of a contact change
         excluded): ``min_ss_zmp_margin_p1`` [m], ``max_ss_zmp_tracking_rms`` [m],
-        ``min_ss_ref_inside_fraction``; ``max_stance_slip`` [m] (needs ``foot_position``).
+        ``min_ss_ref_inside_fraction``; ``zmp_sway_sole_length`` and ``_width`` [m] (twice the
+        measured ZMP's distance from the stance sole's centre that 99 % of the ticks stay
+        within, world axes: the sole the sway needs, the seed's §3.4.1 index);
+        ``max_stance_slip`` [m] (needs ``foot_position``).
     """
     t = np.asarray(ts["t"], dtype=float)
     out: dict[str, float] = {}

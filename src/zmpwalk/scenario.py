@@ -807,7 +807,24 @@ def list_bundled_scenarios() -> tuple[str, ...]:
         directory = resources.data_dir("scenarios")
     except FileNotFoundError:
         return ()
-    return tuple(sorted(p.stem for p in directory.glob("*.toml")))
+    return tuple(sorted(p.stem for p in directory.glob("*.toml") if not is_sweep_file(p)))
+
+
+def list_bundled_sweeps() -> tuple[Path, ...]:
+    """The bundled sweep files (studies) among ``scenarios/*.toml``."""
+    try:
+        directory = resources.data_dir("scenarios")
+    except FileNotFoundError:
+        return ()
+    return tuple(sorted(p for p in directory.glob("*.toml") if is_sweep_file(p)))
+
+
+def is_sweep_file(path: str | os.PathLike) -> bool:
+    """Whether a TOML file is a sweep (it names a ``base`` scenario), not a scenario."""
+    try:
+        return "base" in tomllib.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
 
 
 # --------------------------------------------------------------------------------------------
