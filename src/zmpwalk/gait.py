@@ -77,6 +77,13 @@ def _xy(v) -> tuple[float, float]:
     return (float(v[0]), float(v[1]))
 
 
+def _phase_at(phases, t: float):
+    """The phase of a time-ordered tuple containing t (clamped to the first and the last)."""
+    starts = [p.start for p in phases]
+    i = int(np.searchsorted(starts, t, side="right")) - 1
+    return phases[min(max(i, 0), len(phases) - 1)]
+
+
 def _rot(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s], [s, c]])
@@ -101,9 +108,7 @@ class BipedGait:
 
     def phase_at(self, t: float) -> Phase:
         """The phase containing t (the last one after the end, the first one before 0)."""
-        starts = [p.start for p in self.phases]
-        i = int(np.searchsorted(starts, t, side="right")) - 1
-        return self.phases[min(max(i, 0), len(self.phases) - 1)]
+        return _phase_at(self.phases, t)
 
     def zmp_target(self, t) -> np.ndarray:
         """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""
@@ -301,9 +306,7 @@ class TrotGait:
 
     def phase_at(self, t: float) -> TrotPhase:
         """The phase containing t (the last one after the end, the first one before 0)."""
-        starts = [p.start for p in self.phases]
-        i = int(np.searchsorted(starts, t, side="right")) - 1
-        return self.phases[min(max(i, 0), len(self.phases) - 1)]
+        return _phase_at(self.phases, t)
 
     def zmp_target(self, t) -> np.ndarray:
         """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""

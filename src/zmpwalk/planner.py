@@ -29,7 +29,7 @@ from zmpwalk.gait import BipedGait
 from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
-from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
+from zmpwalk.solvers import CGMRES, HorizonSchedule
 
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
@@ -45,7 +45,6 @@ class Plan:
             (the preview pattern runs open loop; the RHC re-plans from the measured state).
         solve_time: Wall time of the update [s]; opt_error: its optimality residual (NaN for
             the preview). status: the solver status (0 OK, see ``SolverStatus``).
-        horizon_com, horizon_zmp: (N+1, 3) and (N, 2) the prediction over the horizon, or None.
     """
 
     com: NDArray[np.float64]
@@ -56,8 +55,6 @@ class Plan:
     solve_time: float = math.nan
     opt_error: float = math.nan
     status: int = 0
-    horizon_com: NDArray[np.float64] | None = None
-    horizon_zmp: NDArray[np.float64] | None = None
 
 
 class ZmpTrack:
@@ -238,10 +235,6 @@ class RhcPlanner:
             status=int(self.solver.status),
         )
 
-    @property
-    def diverged(self) -> bool:
-        return self.solver.status == SolverStatus.DIVERGED
-
 
 class PreviewPlanner:
     """Kajita's preview control on the LIPM at constant height (the baseline).
@@ -280,10 +273,6 @@ class PreviewPlanner:
             feedback=True,
             solve_time=elapsed,
         )
-
-    @property
-    def diverged(self) -> bool:
-        return False
 
     def warm_up(self, com, com_vel) -> None:
         """Nothing to compile."""

@@ -440,7 +440,6 @@ def run_scenario(
             for _ in range(n_sub):
                 mujoco.mj_step(model, data)
             c3 = clock()
-            plan = getattr(controller, "last_plan", None)
             planner_s = plan.solve_time if plan is not None else 0.0
             stage[0] += planner_s
             stage[1] += (c1 - c0) - planner_s

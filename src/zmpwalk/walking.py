@@ -68,7 +68,7 @@ class WalkingGains:
         com_omega: Bandwidth of the CoM feedback [rad/s] (preview baseline only: the RHC
             re-plans from the measured state instead).
         stance_damping: k [1/s] of the stance feet's velocity correction.
-        w_hard / w_force / w_zmp / w_swing / w_trunk / w_posture / w_wrench: task weights.
+        w_hard / w_force / w_cop / w_swing / w_trunk / w_posture / w_wrench: task weights.
     """
 
     swing_omega: float = 40.0
