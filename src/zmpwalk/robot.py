@@ -368,7 +368,8 @@ def _attr(obj: Any, name: str, default: Any = None) -> Any:
 def _apply_variation(
     spec: mujoco.MjSpec, model: mujoco.MjModel, family: str, variation: Any, where: str
 ) -> None:
-    """Edit ``spec`` in place: sole size, masses/inertias, trunk CoM, friction."""
+    """Edit ``spec`` in place: sole size, masses/inertias (all, the trunk's), trunk CoM,
+    friction."""
     sole_length = _attr(variation, "sole_length")
     sole_width = _attr(variation, "sole_width")
     feet = BIPED_FEET if family == "biped" else QUADRUPED_FEET
@@ -390,19 +391,24 @@ def _apply_variation(
                 size[1] = 0.5 * float(sole_width)
             boxes[0].size = size
     mass_scale = float(_attr(variation, "mass_scale", 1.0))
+    trunk_scale = float(_attr(variation, "trunk_mass_scale", 1.0))
     com_offset = np.asarray(_attr(variation, "com_offset", (0.0, 0.0, 0.0)), dtype=float)
-    if mass_scale != 1.0 or np.any(com_offset != 0.0):
+    if mass_scale != 1.0 or trunk_scale != 1.0 or np.any(com_offset != 0.0):
         trunk_name = "torso" if family == "biped" else "trunk"
         # Freeze the compiled inertial of every body into the spec, then scale it: mass and
-        # inertia scale together (a uniform density error); the trunk's CoM moves by com_offset.
+        # inertia scale together (a uniform density error), the trunk's by trunk_mass_scale
+        # on top (a payload at its CoM); the trunk's CoM moves by com_offset.
         for b in range(1, model.nbody):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
             body = spec.body(name) if name else None
             if body is None:
-                raise ModelError(f"{where}: mass_scale/com_offset need every body named")
+                raise ModelError(
+                    f"{where}: mass_scale/trunk_mass_scale/com_offset need every body named"
+                )
+            scale = mass_scale * (trunk_scale if name == trunk_name else 1.0)
             body.explicitinertial = True
-            body.mass = float(model.body_mass[b]) * mass_scale
-            body.inertia = model.body_inertia[b] * mass_scale
+            body.mass = float(model.body_mass[b]) * scale
+            body.inertia = model.body_inertia[b] * scale
             body.fullinertia = np.full(6, np.nan)
             body.ipos = model.body_ipos[b] + (com_offset if name == trunk_name else 0.0)
             body.iquat = model.body_iquat[b]

@@ -297,8 +297,8 @@ class RobotVariation:
     """``[robot_variation]``: changes to the robot.
 
     ``sole_length`` and ``sole_width`` change the robot itself (planner and plant alike);
-    ``mass_scale``, ``com_offset``, ``friction`` and ``force_noise`` are plant-only errors the
-    planner does not know.
+    ``mass_scale``, ``trunk_mass_scale``, ``com_offset``, ``friction`` and ``force_noise`` are
+    plant-only errors the planner does not know.
     """
 
     sole_length: float | None = _key(
@@ -319,6 +319,13 @@ class RobotVariation:
     )
     mass_scale: float = _key(
         "float", "plant-only factor on every body mass and inertia", 1.0, low=0.5, high=2.0
+    )
+    trunk_mass_scale: float = _key(
+        "float",
+        "plant-only factor on the trunk's (torso, trunk) mass and inertia, on top of mass_scale",
+        1.0,
+        low=0.5,
+        high=2.0,
     )
     com_offset: tuple[float, float, float] = _key(
         "vector",
