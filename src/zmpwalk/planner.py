@@ -80,6 +80,22 @@ class ZmpTrack:
         self._x, self._y = (np.ascontiguousarray(c) for c in self.xy.T)
         self._ox, self._oy = (np.ascontiguousarray(c) for c in self.offset.T)
 
+    def retarget(self, gait: BipedGait, after: float) -> None:
+        """Take the targets of an adjusted gait from ``after`` [s] on (in place; the table's
+        times and the multibody offset stay). The target is linear between the knots (phase
+        boundaries and the start and end rests), so evaluating the gait there and
+        interpolating onto the table is exact and costs a few dozen evaluations, not one per
+        row."""
+        knots = [p.start for p in gait.phases] + [gait.duration]
+        knots += [gait.phases[0].start + gait.start_delay, gait.duration - gait.start_delay]
+        knots = np.unique(np.clip(knots, 0.0, gait.duration))
+        values = gait.zmp_target(knots)  # (M, 2)
+        rows = self.t >= after
+        for i in range(2):
+            self.target[rows, i] = np.interp(self.t[rows], knots, values[:, i])
+        self.xy = self.target - self.offset
+        self._x, self._y = (np.ascontiguousarray(c) for c in self.xy.T)
+
     def offset_at(self, t: float) -> NDArray[np.float64]:
         """(2,) the multibody ZMP offset expected at t (what the point mass does not see)."""
         return np.array([np.interp(t, self.t, self._ox), np.interp(t, self.t, self._oy)])

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -49,11 +49,17 @@ from zmpwalk._walking_kernels import (
     sole_frames,
     torques,
 )
-from zmpwalk.gait import BipedGait, Side, SupportPhase
+from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.robot import Robot
 from zmpwalk.tracking import PostureReference, TrackingOutput
 
-__all__ = ["WalkingController", "WalkingGains"]
+__all__ = [
+    "FootstepAdjustment",
+    "StepAdjustment",
+    "WalkingController",
+    "WalkingGains",
+    "shift_footsteps",
+]
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,80 @@ class WalkingGains:
     w_posture: float = 0.3
     w_wrench: float = 1e-3
     cop_margin: float = 0.01
+
+
+@dataclass(frozen=True)
+class StepAdjustment:
+    """Footstep adjustment where a push exceeds what the ZMP inside the sole absorbs.
+
+    The point mass's divergent component of motion (the capture point) ξ = c + ċ/ω,
+    ω = √(g / z), obeys ξ̇ = ω (ξ − p) (linear inverted pendulum, p the ZMP): its error e
+    against the plan's ξ_ref(t) = ω ∫₀^∞ e^{−ωτ} p_ref(t + τ) dτ grows as e^{ωT} until the swing
+    foot lands T later, less what a ZMP offset δ held in the stance sole takes off,
+    δ (e^{ωT} − 1). Each single-support tick the controller asks how much of e^{ωT} e is left
+    once the ZMP uses ``zmp_share`` of the sole's CoP range (less ``cop_margin``), and moves the
+    swing foot's footstep, and every later one with it, by that residual (in the stance foot's
+    frame, within the bounds below). The plan's ξ_ref then includes the move, so the next
+    tick's residual is what is still missing: the adjustment converges instead of adding up.
+
+    Attributes:
+        enabled: Adjust footsteps at all (default True; an undisturbed walk stays below
+            the threshold and is unchanged).
+        zmp_share: Share of the sole's CoP range the ZMP may use before a footstep moves
+            (default 1.0, in (0, 1]: less moves footsteps sooner, and also in undisturbed
+            walking, whose measured ξ lags the LIPM ξ_ref by about 2.5 cm late in a swing).
+        freeze: No change in the last ``freeze`` [s] of a swing (default 0.15: a later target
+            would ask the swing foot for an acceleration it cannot make).
+        min_width / max_width: Lateral distance between the feet [m] the footstep keeps in
+            the stance foot's frame (default 0.14, the soles clear of each other, and 0.4).
+        max_shift: Largest sagittal change of one footstep [m] (default 0.15, within the
+            legs' reach at the walking height).
+        tolerance: Changes smaller than this are not applied [m] (default 2 mm).
+        horizon: Window [s] of the ξ_ref integral (default 2.0; its tail e^{−ωH} < 0.2 %).
+    """
+
+    enabled: bool = True
+    zmp_share: float = 1.0
+    freeze: float = 0.15
+    min_width: float = 0.14
+    max_width: float = 0.4
+    max_shift: float = 0.15
+    tolerance: float = 0.002
+    horizon: float = 2.0
+
+
+@dataclass(frozen=True)
+class FootstepAdjustment:
+    """One footstep change the controller made: at time ``t`` [s], the footstep ``step``
+    (index into the gait's touchdowns) of foot ``side`` moved by ``delta`` (2,) [m] to
+    ``position`` (2,) [m], with every later footstep moved alike."""
+
+    t: float
+    step: int
+    side: str
+    delta: tuple[float, float]
+    position: tuple[float, float]
+
+
+def shift_footsteps(gait: BipedGait, phase_index: int, delta) -> BipedGait:
+    """The gait with the touchdown of single-support phase ``phase_index`` and every later
+    touchdown moved by ``delta`` (2,) [m] (the footsteps already on the ground stay)."""
+    dx, dy = float(delta[0]), float(delta[1])
+    moved: dict[int, Footstep] = {}
+
+    def move(f: Footstep | None) -> Footstep | None:
+        return None if f is None else moved.get(id(f), f)
+
+    phases = list(gait.phases[:phase_index])
+    for p in gait.phases[phase_index:]:
+        if p.swing_to is not None and id(p.swing_to) not in moved:
+            x, y = p.swing_to.position
+            moved[id(p.swing_to)] = replace(p.swing_to, position=(x + dx, y + dy))
+        phases.append(
+            replace(p, left=move(p.left), right=move(p.right), swing_from=move(p.swing_from),
+                    swing_to=move(p.swing_to))
+        )  # fmt: skip
+    return replace(gait, phases=tuple(phases))
 
 
 def _rz(yaw: float) -> NDArray[np.float64]:
@@ -254,6 +334,7 @@ class WalkingController:
         control_period: float,
         ground: float = 0.0,
         gains: WalkingGains = WalkingGains(),
+        adjustment: StepAdjustment = StepAdjustment(),
     ):
         self.robot = robot
         self.gait = gait
@@ -318,6 +399,19 @@ class WalkingController:
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self.last_plan = None
         self.last_zmp_command = np.zeros(2)
+        # footstep adjustment (StepAdjustment): ω of the planner's walking height, the
+        # weights of the ξ_ref integral (trapezoid, the tail folded into the last one,
+        # normalised: a constant ZMP is its own ξ), the changes made
+        self.adjustment = adjustment
+        self.adjustments: list[FootstepAdjustment] = []
+        self._omega = math.sqrt(self.gravity / float(planner.height.walk))
+        n = max(2, round(adjustment.horizon / 0.01))
+        self._dcm_tau = np.linspace(0.0, adjustment.horizon, n + 1)
+        w = self._omega * np.exp(-self._omega * self._dcm_tau) * (adjustment.horizon / n)
+        w[0] *= 0.5
+        w[-1] = 0.5 * w[-1] + math.exp(-self._omega * adjustment.horizon)
+        self._dcm_w = w / w.sum()
+        self._step_shift: dict[int, NDArray[np.float64]] = {}  # phase → its footstep's change
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -396,6 +490,54 @@ class WalkingController:
         p0, yaw0, _ = self._swing_start[foot]
         return swing_path(phase, t, p0, yaw0, self.ground, self.gait.swing_height)
 
+    def _adjust_step(self, t: float, com, com_vel) -> None:
+        """Move the swing foot's footstep (and the later ones) by what the capture point's
+        error at touchdown leaves once the stance sole's ZMP has taken its share
+        (:class:`StepAdjustment`)."""
+        cfg = self.adjustment
+        phase = self._phase
+        remaining = phase.end - t
+        if not cfg.enabled or remaining <= cfg.freeze or phase.swing_to is None:
+            return
+        w = self._omega
+        track = self.planner.track
+        zmp = track(t + self._dcm_tau)  # (n, 2) the point mass's ZMP plan
+        ref = self._dcm_w @ zmp
+        error = com[:2] + com_vel[:2] / w - ref  # (2,) world
+        stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
+        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
+        local = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1]])
+        grow = math.exp(w * remaining)
+        at_touchdown = local * grow
+        capacity = cfg.zmp_share * self._half * (grow - 1.0)
+        residual = np.sign(at_touchdown) * np.maximum(np.abs(at_touchdown) - capacity, 0.0)
+        if np.all(np.abs(residual) < cfg.tolerance):
+            return
+        i = self.gait.phases.index(phase)
+        before = self._step_shift.get(i, np.zeros(2))
+        total = before + residual
+        total[0] = min(max(total[0], -cfg.max_shift), cfg.max_shift)
+        # the lateral distance between the feet, on the swing foot's side of the stance foot
+        rel = np.array(phase.swing_to.position) - np.array(stance.position)
+        lateral = -s * rel[0] + c * rel[1] - before[1]  # as planned before any change
+        side = 1.0 if phase.swing_to.side is Side.LEFT else -1.0
+        wide = min(max(side * (lateral + total[1]), cfg.min_width), cfg.max_width)
+        total[1] = side * wide - lateral
+        step = total - before
+        if np.all(np.abs(step) < cfg.tolerance):
+            return
+        delta = (c * step[0] - s * step[1], s * step[0] + c * step[1])
+        self.gait = shift_footsteps(self.gait, i, delta)
+        track.retarget(self.gait, after=phase.end)
+        self._step_shift[i] = total
+        self._phase = phase = self.gait.phases[i]
+        n = sum(1 for p in self.gait.phases[:i] if p.swing_to is not None)
+        self.adjustments.append(
+            FootstepAdjustment(t=t, step=n, side=phase.swing_to.side.value,
+                               delta=(float(delta[0]), float(delta[1])),
+                               position=phase.swing_to.position)
+        )  # fmt: skip
+
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
         """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, on
         contiguous copies of the table: np.interp would copy a strided column every call)."""
@@ -434,6 +576,8 @@ class WalkingController:
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
         held, swing = self._support(t, self._in_contact())
+        if swing is not None:
+            self._adjust_step(t, com, com_vel)
         mujoco.mj_fullM(model, data, self._mass)
         points, rot = self._frames()
         # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
