@@ -25,7 +25,10 @@ import numpy as np
 
 from zmpwalk.errors import ScenarioError
 
-__all__ = ["BipedGait", "Footstep", "Phase", "Side", "SupportPhase", "plan_biped_walk"]
+__all__ = [
+    "BipedGait", "Footstep", "Phase", "Side", "SupportPhase", "TrotGait", "TrotPhase",
+    "plan_biped_walk", "plan_crawl", "plan_trot",
+]  # fmt: skip
 
 
 class Side(enum.Enum):
@@ -263,6 +266,9 @@ QUADRUPED_FEET = ("FL", "FR", "RL", "RR")
 QUADRUPED_HALF_LENGTH = 0.25  # [m]
 QUADRUPED_HALF_WIDTH = 0.15  # [m]
 _DIAGONALS = (("FL", "RR"), ("FR", "RL"))
+# the crawl's swing order, the lateral sequence of walking quadrupeds: each front foot lifts
+# after the hind foot of its side, and the three feet left always span a triangle
+CRAWL_ORDER = ("RL", "FL", "RR", "FR")
 
 
 def _crossing(a: tuple, b: tuple, c: tuple, d: tuple) -> np.ndarray:
@@ -274,13 +280,22 @@ def _crossing(a: tuple, b: tuple, c: tuple, d: tuple) -> np.ndarray:
     return a + k * r
 
 
+def _incentre(points: np.ndarray) -> np.ndarray:
+    """The centre of a triangle's inscribed circle (the point farthest from its edges)."""
+    a, b, c = points
+    la, lb, lc = np.linalg.norm(b - c), np.linalg.norm(c - a), np.linalg.norm(a - b)
+    return (la * a + lb * b + lc * c) / (la + lb + lc)
+
+
 @dataclass(frozen=True)
 class TrotPhase:
-    """One support phase of a point-foot trot on [start, end) [s].
+    """One support phase of a point-foot quadruped gait on [start, end) [s].
 
     ``feet`` maps every foot name (``QUADRUPED_FEET``) to its ground position [m] during the
-    phase, ``stance`` names the feet in support (a diagonal pair, or all four), and the ZMP
-    target moves linearly from ``zmp_from`` to ``zmp_to`` over the phase.
+    phase (a swinging foot: where it lifts off; it lands where the next phase has it),
+    ``stance`` names the feet in support (a diagonal pair, three feet, or all four), the ZMP
+    target moves linearly from ``zmp_from`` to ``zmp_to`` over the phase, and ``heading`` is
+    the trunk's planned yaw [rad].
     """
 
     start: float
@@ -289,20 +304,44 @@ class TrotPhase:
     stance: tuple[str, ...]
     zmp_from: tuple[float, float]
     zmp_to: tuple[float, float]
+    heading: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
 
     def foot(self, name: str) -> np.ndarray:
         return np.array(dict(self.feet)[name])
 
+    @property
+    def swing(self) -> tuple[str, ...]:
+        """The feet in the air."""
+        return tuple(n for n in QUADRUPED_FEET if n not in self.stance)
+
 
 @dataclass(frozen=True)
 class TrotGait:
-    """A planned trot with point feet: phases in time order, covering [0, duration]."""
+    """A planned point-foot gait (trot or crawl): phases in time order, covering
+    [0, duration], and the swing feet's apex height [m]."""
 
     phases: tuple[TrotPhase, ...]
+    swing_height: float = 0.05
+    kind: str = "trot"
 
     @property
     def duration(self) -> float:
         return self.phases[-1].end
+
+    @property
+    def start_delay(self) -> float:
+        """The four-foot stance at the start (and at the end) [s]."""
+        return self.phases[0].duration
+
+    def phase_index(self, t: float) -> int:
+        """Index of the phase containing t (clamped to the first and the last)."""
+        starts = [p.start for p in self.phases]
+        i = int(np.searchsorted(starts, t, side="right")) - 1
+        return min(max(i, 0), len(self.phases) - 1)
 
     def phase_at(self, t: float) -> TrotPhase:
         """The phase containing t (the last one after the end, the first one before 0)."""
@@ -319,9 +358,39 @@ class TrotGait:
         return out[0] if np.ndim(t) == 0 else out
 
     def support_points(self, t: float) -> np.ndarray:
-        """Ground positions (M, 2) of the stance feet at t: 2 (a diagonal segment) or 4."""
+        """Ground positions (M, 2) of the stance feet at t: 2 (a diagonal segment), 3 or 4."""
         p = self.phase_at(t)
         return np.array([p.foot(n) for n in p.stance])
+
+    @property
+    def footsteps(self) -> tuple[tuple[str, tuple[float, float], float], ...]:
+        """Every planned touchdown: (foot, position, time) in time order."""
+        out = []
+        for before, after in zip(self.phases[:-1], self.phases[1:], strict=True):
+            for name in before.swing:
+                out.append((name, _xy(after.foot(name)), after.start))
+        return tuple(out)
+
+
+def _body_poses(n: int, step_length: float, lateral_step: float, turn: float, start) -> list:
+    """Body poses (x, y, yaw) after 0..n steps: each step advances (step_length, lateral_step)
+    in the heading frame of the step, then turns by ``turn`` [rad]."""
+    x, y, yaw = start
+    poses = [(x, y, yaw)]
+    for _ in range(n):
+        c, s = math.cos(yaw), math.sin(yaw)
+        x += c * step_length - s * lateral_step
+        y += s * step_length + c * lateral_step
+        yaw += turn
+        poses.append((x, y, yaw))
+    return poses
+
+
+def _placed(name: str, pose, nominal: dict) -> tuple[float, float]:
+    x, y, yaw = pose
+    nx, ny = nominal[name]
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (x + c * nx - s * ny, y + s * nx + c * ny)
 
 
 def plan_trot(
@@ -332,61 +401,161 @@ def plan_trot(
     start_delay: float = 0.5,
     half_length: float = QUADRUPED_HALF_LENGTH,
     half_width: float = QUADRUPED_HALF_WIDTH,
+    four_foot: float = 0.0,
+    lateral_step: float = 0.0,
+    turn_deg: float = 0.0,
+    swing_height: float = 0.05,
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    start_feet: dict | None = None,
 ) -> TrotGait:
-    """A straight trot with point feet along +x (seed §3.4.2, Fig. 11).
+    """A trot with point feet (seed §3.4.2, Fig. 11).
 
     The robot stands square (four-foot support, ZMP at the centre) for ``start_delay``, then
     the diagonal pairs (FL, RR) and (FR, RL) support in turn, ``n_steps`` phases of
-    ``step_duration`` with no four-foot phase between them, and it stands square again for
-    ``start_delay``. Each swing moves its pair 2 · step_length forward (the first and the last
-    swing: step_length, to stagger and to square the feet), so the body advances step_length per
-    step. In a diagonal phase the ZMP target runs along the stance diagonal from its crossing
-    with the previous diagonal to its crossing with the next one: at each switch it sits on both
-    segments, so the ZMP passes from support segment to support segment continuously.
+    ``step_duration`` (with a four-foot phase of ``four_foot`` between them, 0: none), and it
+    stands square again for ``start_delay``. The body advances one step per phase (body poses
+    B_0 … B_{n−1}: each step moves (step_length, lateral_step) in the step's heading frame and
+    turns by turn_deg); the pair swinging in phase i lands at the nominal feet of B_{i+1}
+    (the last swing: of B_{n−1}, which squares the feet), so a straight trot's swings move a
+    pair 2 · step_length (the first and the last: step_length). In a diagonal phase the ZMP
+    target runs along the stance diagonal from its crossing with the previous diagonal to its
+    crossing with the next one: at each switch it sits on both segments, so the ZMP passes from
+    support segment to support segment continuously.
 
     Args:
         n_steps: Diagonal support phases (≥ 2: the first swing staggers, the last squares).
-        step_length: Body advance per step [m].
+        step_length: Body advance per step [m] (negative: backwards).
         step_duration: Duration of one diagonal support phase [s].
         start_delay: Four-foot stance at the start and at the end [s].
         half_length / half_width: Nominal foot placement about the trunk centre [m].
+        four_foot: Four-foot phase between diagonal phases [s].
+        lateral_step: Sideways body motion per step [m] (positive to the left).
+        turn_deg: Heading change per step [deg] (positive counter-clockwise).
+        swing_height: Apex of the swing feet [m].
+        start: Body pose (x, y, yaw) at the start [m, m, rad].
+        start_feet: Where the feet stand at the start (name → (x, y)); None: the nominal feet
+            of ``start``.
     """
-    if n_steps < 2 or step_duration <= 0 or start_delay < 0:
-        raise ScenarioError("trot: need n_steps ≥ 2, step_duration > 0, start_delay ≥ 0")
+    if n_steps < 2 or step_duration <= 0 or start_delay < 0 or four_foot < 0:
+        raise ScenarioError(
+            "trot: need n_steps ≥ 2, step_duration > 0, start_delay ≥ 0 and four_foot ≥ 0"
+        )
     nominal = {
         "FL": (half_length, half_width),
         "FR": (half_length, -half_width),
         "RL": (-half_length, half_width),
         "RR": (-half_length, -half_width),
     }
-    offset = [0.0, 0.0]  # forward offset of pair 0 (FL, RR) and pair 1 (FR, RL)
+    poses = _body_poses(n_steps - 1, step_length, lateral_step, math.radians(turn_deg), start)
+    feet = {n: _placed(n, poses[0], nominal) for n in QUADRUPED_FEET}
+    if start_feet is not None:
+        feet = {n: _xy(start_feet[n]) for n in QUADRUPED_FEET}
 
-    def feet() -> tuple:
-        return tuple(
-            (n, (nominal[n][0] + offset[0 if n in _DIAGONALS[0] else 1], nominal[n][1]))
-            for n in QUADRUPED_FEET
-        )
+    def now() -> tuple:
+        return tuple((n, feet[n]) for n in QUADRUPED_FEET)
 
-    def crossing(fs: tuple) -> np.ndarray:
+    def crossing(fs: tuple) -> tuple[float, float]:
         f = dict(fs)
-        return _crossing(f["RR"], f["FL"], f["RL"], f["FR"])
+        return _xy(_crossing(f["RR"], f["FL"], f["RL"], f["FR"]))
 
-    phases = []
-    t = 0.0
-    stand = feet()
-    phases.append(TrotPhase(t, t + start_delay, stand, QUADRUPED_FEET, _xy(crossing(stand)),
-                            _xy(crossing(stand))))  # fmt: skip
+    stand = now()
+    centre = crossing(stand)
+    phases = [TrotPhase(0.0, start_delay, stand, QUADRUPED_FEET, centre, centre, poses[0][2])]
+    t = start_delay
     for i in range(n_steps):
         pair = i % 2  # the stance pair; the other one swings
-        before = feet()
-        advance = step_length if i in (0, n_steps - 1) else 2.0 * step_length
-        offset[1 - pair] += advance
-        after = feet()
-        t = start_delay + i * step_duration
+        before = now()
+        landing = poses[min(i + 1, n_steps - 1)]
+        for name in _DIAGONALS[1 - pair]:
+            feet[name] = _placed(name, landing, nominal)
+        after = now()
+        heading = poses[i][2]
         phases.append(TrotPhase(t, t + step_duration, before, _DIAGONALS[pair],
-                                _xy(crossing(before)), _xy(crossing(after))))  # fmt: skip
-    t = start_delay + n_steps * step_duration
-    end = feet()
-    phases.append(TrotPhase(t, t + start_delay, end, QUADRUPED_FEET, _xy(crossing(end)),
-                            _xy(crossing(end))))  # fmt: skip
-    return TrotGait(phases=tuple(phases))
+                                crossing(before), crossing(after), heading))  # fmt: skip
+        t += step_duration
+        if four_foot > 0 and i < n_steps - 1:
+            c = crossing(after)
+            phases.append(TrotPhase(t, t + four_foot, after, QUADRUPED_FEET, c, c, heading))
+            t += four_foot
+    end = now()
+    c = crossing(end)
+    phases.append(TrotPhase(t, t + start_delay, end, QUADRUPED_FEET, c, c, poses[-1][2]))
+    return TrotGait(phases=tuple(phases), swing_height=swing_height, kind="trot")
+
+
+def plan_crawl(
+    *,
+    n_steps: int,
+    step_length: float,
+    swing_duration: float,
+    shift_duration: float,
+    start_delay: float = 0.5,
+    half_length: float = QUADRUPED_HALF_LENGTH,
+    half_width: float = QUADRUPED_HALF_WIDTH,
+    lateral_step: float = 0.0,
+    turn_deg: float = 0.0,
+    swing_height: float = 0.05,
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    start_feet: dict | None = None,
+) -> TrotGait:
+    """A statically stable crawl: one foot at a time (order ``CRAWL_ORDER``), the other three
+    supporting.
+
+    Before each swing a four-foot phase of ``shift_duration`` moves the ZMP target to the
+    incentre of the triangle the three other feet will span (the point farthest from its
+    edges); it rests there while the foot swings for ``swing_duration``. Body poses advance
+    one step per swing; the foot of swing j lands at the nominal place of pose B_{j+1}, the
+    last four swings at B_{n−3} (so the feet end square), and a foot moves up to
+    4 · step_length per swing.
+
+    Args:
+        n_steps: Swings (≥ 4: every foot once).
+        step_length: Body advance per swing [m].
+        swing_duration / shift_duration: Three-foot swing phase and four-foot ZMP shift [s].
+        Others as :func:`plan_trot`.
+    """
+    if n_steps < 4 or swing_duration <= 0 or shift_duration <= 0 or start_delay < 0:
+        raise ScenarioError(
+            "crawl: need n_steps ≥ 4, swing and shift durations > 0, start_delay ≥ 0"
+        )
+    nominal = {
+        "FL": (half_length, half_width),
+        "FR": (half_length, -half_width),
+        "RL": (-half_length, half_width),
+        "RR": (-half_length, -half_width),
+    }
+    poses = _body_poses(max(n_steps - 3, 0), step_length, lateral_step,
+                        math.radians(turn_deg), start)  # fmt: skip
+    feet = {n: _placed(n, poses[0], nominal) for n in QUADRUPED_FEET}
+    if start_feet is not None:
+        feet = {n: _xy(start_feet[n]) for n in QUADRUPED_FEET}
+
+    def now() -> tuple:
+        return tuple((n, feet[n]) for n in QUADRUPED_FEET)
+
+    stand = now()
+    centre = _xy(np.mean([feet[n] for n in QUADRUPED_FEET], axis=0))
+    phases = [TrotPhase(0.0, start_delay, stand, QUADRUPED_FEET, centre, centre, poses[0][2])]
+    t = start_delay
+    zmp = centre
+    for j in range(n_steps):
+        name = CRAWL_ORDER[j % 4]
+        stance = tuple(n for n in QUADRUPED_FEET if n != name)
+        target = _xy(_incentre(np.array([feet[n] for n in stance])))
+        heading = poses[min(j, len(poses) - 1)][2]
+        before = now()
+        phases.append(TrotPhase(t, t + shift_duration, before, QUADRUPED_FEET, zmp, target,
+                                heading))  # fmt: skip
+        t += shift_duration
+        phases.append(TrotPhase(t, t + swing_duration, before, stance, target, target, heading))
+        t += swing_duration
+        feet[name] = _placed(name, poses[min(j + 1, len(poses) - 1)], nominal)
+        zmp = target
+    end = now()
+    centre = _xy(np.mean([feet[n] for n in QUADRUPED_FEET], axis=0))
+    phases.append(TrotPhase(t, t + shift_duration, end, QUADRUPED_FEET, zmp, centre,
+                            poses[-1][2]))  # fmt: skip
+    t += shift_duration
+    phases.append(TrotPhase(t, t + start_delay, end, QUADRUPED_FEET, centre, centre,
+                            poses[-1][2]))  # fmt: skip
+    return TrotGait(phases=tuple(phases), swing_height=swing_height, kind="crawl")

@@ -43,12 +43,13 @@ import numpy as np
 
 from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
-from zmpwalk.gait import plan_biped_walk
+from zmpwalk.gait import TrotGait, plan_biped_walk
 from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
 from zmpwalk.robot import FootKind, Robot, load_robot
 from zmpwalk.scenario import Scenario
+from zmpwalk.solvers import CGMRES, SolverStatus
 from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import WalkingController, multibody_zmp_offset, walking_height
 from zmpwalk.zmp import GroundPlane, ZmpMeter, ground_plane, zmp_from_dynamics
@@ -118,6 +119,10 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     gait = scenario.gait
     if gait.kind == "walk" and robot.family == "biped":
         return _walking_controller(scenario, robot, stance)
+    if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
+        from zmpwalk.quadruped import quadruped_controller
+
+        return quadruped_controller(scenario, robot, stance)
     if gait.kind not in ("stand", "sway"):
         raise ScenarioError(
             f"gait kind {gait.kind!r} is not available yet: the posture controller runs "
@@ -552,7 +557,10 @@ def _record(
 
     footsteps: list[tuple[float, float, float]] = []
     gait = getattr(controller, "gait", None)
-    if gait is not None:
+    if isinstance(gait, TrotGait):  # point feet: where each stands, then every touchdown
+        points = [p for _, p in gait.phases[0].feet] + [p for _, p, _ in gait.footsteps]
+        footsteps = [(x, y, 0.0) for x, y in points]
+    elif gait is not None:
         first = gait.phases[0]
         feet = [first.left, first.right, *gait.footsteps]
         footsteps = [(f.position[0], f.position[1], f.yaw) for f in feet]

@@ -35,6 +35,7 @@ __all__ = [
     "GRAVITY",
     "SAGITTAL_PARAMS",
     "SPATIAL_PARAMS",
+    "SPATIAL_PARAMS_COUPLED",
     "param_index",
     "point_mass_3d",
     "point_mass_sagittal",
@@ -77,6 +78,7 @@ SPATIAL_PARAMS = (
     "support_ay",
     "support_w",
 )
+SPATIAL_PARAMS_COUPLED = (*SPATIAL_PARAMS, "r_u_zmp_xy")
 
 
 def param_index(names: tuple[str, ...], name: str) -> int:
@@ -127,16 +129,24 @@ def point_mass_sagittal(*, height: float = 1.0, support: bool = True) -> OcpDefi
     )
 
 
-def point_mass_3d(*, height: float = 1.0) -> OcpDefinition:
+def point_mass_3d(*, height: float = 1.0, zmp_coupling: bool = False) -> OcpDefinition:
     """3D point mass: x = [x, y, z, ẋ, ẏ, ż], u = [u_x, u_y, u_z, u_zmp_x, u_zmp_y].
 
     Two ZMP constraints, u_zmp_x u_z = x u_z − z u_x and u_zmp_y u_z = y u_z − z u_y, the cost
     of :func:`point_mass_sagittal` in both horizontal axes, and a support-box penalty
     w (((u_zmp_x − c_x)/a_x)⁸ + ((u_zmp_y − c_y)/a_y)⁸) (see the module docstring).
+
+    Args:
+        height: The CoG target height of the default parameters [m].
+        zmp_coupling: Add the off-diagonal weight r_u_zmp_xy of the ZMP's cost
+            (+ 2 r_xy (u_zmp_x − u_f,x)(u_zmp_y − u_f,y); parameter layout
+            ``SPATIAL_PARAMS_COUPLED``), so that the ZMP can be held to a line in any direction
+            (a trot's diagonal support segment: heavy across it, light along it).
     """
     x = sp.symbols("x y z dx dy dz")
     u = sp.symbols("u_x u_y u_z u_zmp_x u_zmp_y")
-    p = sp.symbols(" ".join(SPATIAL_PARAMS))
+    names = SPATIAL_PARAMS_COUPLED if zmp_coupling else SPATIAL_PARAMS
+    p = sp.symbols(" ".join(names))
     xf, uf, qw, rw, sf = p[0:6], p[6:11], p[11:17], p[17:22], p[22:28]
     cx, cy, ax, ay, w = p[28:33]
     penalty = w * (((u[3] - cx) / ax) ** SUPPORT_POWER + ((u[4] - cy) / ay) ** SUPPORT_POWER)
@@ -148,13 +158,17 @@ def point_mass_3d(*, height: float = 1.0) -> OcpDefinition:
         + (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
         + (0.0, 0.0, 0.11, 0.06, 0.0)  # a 0.22 × 0.12 m sole at the origin, penalty off
     )
+    stage_cost = _quadratic(qw, x, xf) + _quadratic(rw, u, uf) + penalty
+    if zmp_coupling:
+        stage_cost += 2 * p[33] * (u[3] - uf[3]) * (u[4] - uf[4])
+        default += (0.0,)
     return OcpDefinition(
-        name="point_mass_3d",
+        name="point_mass_3d" + ("_coupled" if zmp_coupling else ""),
         x=x,
         u=u,
         p=p,
         f=(x[3], x[4], x[5], u[0], u[1], u[2] - GRAVITY),
-        stage_cost=_quadratic(qw, x, xf) + _quadratic(rw, u, uf) + penalty,
+        stage_cost=stage_cost,
         terminal_cost=_quadratic(sf, x, xf),
         constraints=(
             zmp_constraint(x[0], x[2], u[0], u[2], u[3]),

@@ -1,0 +1,479 @@
+"""Quadruped trot and crawl controller: the planner every tick, then floating-base computed
+torque on point feet (the seed's Fig. 10 and §3.4.2 applied to a quadruped).
+
+The same two blocks as the biped's (:mod:`zmpwalk.walking`): the RHC
+(:class:`~zmpwalk.planner.RhcPlanner`) re-plans the CoG and the ZMP from the measured CoM
+every tick, with the gait's ZMP target along the horizon (:class:`~zmpwalk.gait.TrotGait`: in a
+trot the ZMP runs along the stance diagonal from its crossing with the previous diagonal to its
+crossing with the next one, Fig. 11; in a crawl it rests at the incentre of the support
+triangle); the tracking layer turns the plan into torques. What differs is the contact: point
+feet carry forces only, so the ground wrench is three forces per stance foot, and the ZMP they
+make is Σ f_z p / Σ f_z: on a diagonal it lies on the segment whatever the split, and the plan
+must keep it there (the CoM moves so that the ZMP it needs is on the segment).
+
+Each tick, one weighted least-squares problem in y = (q̈, f), f the stance feet's forces
+(world frame, at the contact points, the lowest points of the foot spheres):
+
+- the 6 floating-base rows of M q̈ + h = Sᵀτ + J_cᵀ f and the stance feet's contact points
+  still (J_c q̈ + J̇_c q̇ = −k v_c): heavily weighted (equalities in effect);
+- the ground force Σf = m (c̈_des + g) (the planner's CoG acceleration), heavily weighted;
+- each foot's horizontal force its share of the total (the same ratio to its vertical
+  force for every foot: no internal forces; soft, see ``w_tangent``);
+- the forces' CoP at the reference ZMP, projected onto the support (the diagonal segment, the
+  triangle or the four-foot quadrilateral) so that the rows are consistent;
+- each swing foot on its path (minimum-jerk from lift-off to the planned foothold, apex
+  ``swing_height`` · sin²(π s)), a planned stance foot that has not landed yet descending; the
+  trunk level with the gait's heading; the joints towards the standing posture (light); small
+  forces (regularisation).
+
+τ = the joint rows of M q̈ + h − q_passive − J_cᵀ f, clipped to the motors' limits
+(:func:`zmpwalk._walking_kernels.torques`). The controller reads only qpos and qvel of the
+plant and computes with its own model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from zmpwalk._walking_kernels import contact_feet, torques
+from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
+from zmpwalk.geometry import convex_hull, signed_margin
+from zmpwalk.models.point_mass import SPATIAL_PARAMS_COUPLED, point_mass_3d
+from zmpwalk.ocp import compile_ocp
+from zmpwalk.planner import RhcPlanner
+from zmpwalk.robot import Robot
+from zmpwalk.solvers import CGMRES
+from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
+from zmpwalk.walking import _blend
+
+__all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_controller"]
+
+
+LINE_ALONG = 3000.0  # [1/m²] the ZMP's weight along a diagonal (the biped's isotropic one)
+LINE_ACROSS = 2e4  # [1/m²] and across it
+
+
+@dataclass(frozen=True)
+class QuadrupedGains:
+    """Gains and task weights of the quadruped controller.
+
+    Attributes:
+        swing_omega: Bandwidth of the swing feet's PD [rad/s] (critically damped).
+        trunk_omega: Bandwidth of the trunk orientation's PD [rad/s].
+        posture_omega: Bandwidth of the joint-posture regularisation [rad/s].
+        stance_damping: k [1/s] of the stance feet's velocity correction.
+        com_omega: Bandwidth of the CoM feedback [rad/s] (preview baseline only: the RHC
+            re-plans from the measured state instead).
+        w_force_xy: Weight of the horizontal ground force towards m c̈_xy of the plan (soft:
+            on a diagonal the ground cannot make a moment about the support line, so the
+            trunk's orientation there comes from tilting the force; the RHC re-plans the CoM
+            from what results).
+        w_tangent: Weight of each foot's horizontal force towards its share of the total
+            (f_xy,j = f_z,j · F_xy / F_z: every foot at the same friction ratio, no internal
+            forces), soft so that the trunk can still draw yaw moments from them.
+        w_hard / w_force / w_cop / w_swing / w_trunk / w_posture / w_force_reg: task weights.
+    """
+
+    swing_omega: float = 40.0
+    trunk_omega: float = 20.0
+    posture_omega: float = 5.0
+    stance_damping: float = 20.0
+    com_omega: float = 6.0
+    w_hard: float = 1e3
+    w_force: float = 1e3
+    w_force_xy: float = 20.0
+    w_cop: float = 1e3
+    w_swing: float = 30.0
+    w_trunk: float = 3.0
+    w_posture: float = 0.3
+    w_tangent: float = 10.0
+    w_force_reg: float = 0.05
+
+
+class LinePlanner(RhcPlanner):
+    """The RHC of :class:`~zmpwalk.planner.RhcPlanner` with the ZMP held to the support line.
+
+    On a diagonal the ZMP of point feet can only be on the segment between them; a planner that
+    believes it free would plan ZMPs across the line that no force can make, and the CoM would
+    drift where the plan does not expect. Here the ZMP's weight is anisotropic in a diagonal
+    phase: ``across`` perpendicular to the stance diagonal, ``along`` it
+    (R = along d dᵀ + across n nᵀ, the model :func:`point_mass_3d` with ``zmp_coupling``), so
+    the plan corrects the CoM with ZMP motion along the line, and (over the next diagonal, at
+    about 60° to this one) across it. Three- and four-foot phases keep the isotropic weight.
+
+    Args:
+        track: The gait's ZMP target; gait: the gait (its phases give the lines).
+        along / across: The ZMP weights along and across a diagonal [1/m²].
+        Others as :class:`~zmpwalk.planner.RhcPlanner`.
+    """
+
+    def __init__(self, track, gait: TrotGait, *, along: float, across: float, **kwargs):
+        super().__init__(track, **kwargs)
+        definition = point_mass_3d(height=self.height.walk, zmp_coupling=True)
+        self.ocp = compile_ocp(definition)
+        idx = {n: i for i, n in enumerate(SPATIAL_PARAMS_COUPLED)}
+        self._base = np.concatenate([self._base, [0.0]])
+        self._ir = (idx["r_u_zmp_x"], idx["r_u_zmp_y"], idx["r_u_zmp_xy"])
+        iso = self._base[idx["r_u_zmp_x"]]
+        weights = np.empty((len(track.t), 3))
+        for k, tk in enumerate(track.t):
+            phase = gait.phase_at(float(tk))
+            if len(phase.stance) != 2:
+                weights[k] = (iso, iso, 0.0)
+                continue
+            d = phase.foot(phase.stance[1]) - phase.foot(phase.stance[0])
+            dx, dy = d / np.linalg.norm(d)
+            # along d dᵀ + across n nᵀ with n = (−dy, dx)
+            weights[k] = (along * dx * dx + across * dy * dy,
+                          along * dy * dy + across * dx * dx,
+                          (along - across) * dx * dy)  # fmt: skip
+        self._weights = [np.ascontiguousarray(c) for c in weights.T]
+        old = self.solver  # the same solver settings, on the coupled model
+        self.solver = CGMRES(
+            self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
+            gmres_iterations=old.kmax, params=self._params,
+        )  # fmt: skip
+
+    def _params(self, times) -> NDArray[np.float64]:
+        p = super()._params(times)
+        ts = np.asarray(times, dtype=float)
+        for i, column in zip(self._ir, self._weights, strict=True):
+            p[:, i] = np.interp(ts, self.track.t, column)
+        return p
+
+
+def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
+    """The point of the support (M, 2): a point, a segment or a convex polygon, closest to
+    ``point`` (the point itself when inside)."""
+    if len(support) == 1:
+        return support[0].copy()
+    if len(support) == 2:
+        a, b = support
+        ab = b - a
+        s = float(np.clip((point - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+        return a + s * ab
+    hull = convex_hull(support)
+    if signed_margin(point, hull) >= 0.0:
+        return np.asarray(point, dtype=float).copy()
+    best, dist = None, math.inf
+    for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
+        q = _project_into(point, np.array([a, b]))
+        d = float(np.linalg.norm(q - point))
+        if d < dist:
+            best, dist = q, d
+    return best
+
+
+class QuadrupedController:
+    """Planner + floating-base computed torque for a point-foot quadruped (module docstring).
+
+    Args:
+        robot: The controller's robot model (nominal).
+        stance_qpos: (nq,) the starting posture; its joints are the posture the regularisation
+            pulls towards.
+        gait: The trot or crawl plan, in the world frame of the start.
+        planner: A :class:`~zmpwalk.planner.RhcPlanner` (or the preview baseline).
+        control_period: Period of :meth:`update` calls [s].
+        ground: Ground height [m] (flat).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        stance_qpos: NDArray,
+        gait: TrotGait,
+        planner,
+        *,
+        control_period: float,
+        ground: float = 0.0,
+        gains: QuadrupedGains = QuadrupedGains(),
+    ):
+        self.robot = robot
+        self.gait = gait
+        self.planner = planner
+        self.gains = gains
+        self.period = float(control_period)
+        self.ground = float(ground)
+        model = robot.model
+        idx = robot.index
+        self._data = mujoco.MjData(model)
+        self._q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
+        self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
+        self.mass = robot.total_mass()
+        self.gravity = float(np.linalg.norm(model.opt.gravity))
+        self._foot = {name: robot.foot_names.index(f"{name}_foot") for name in QUADRUPED_FEET}
+        self._name = {k: name for name, k in self._foot.items()}
+        nv, nf = model.nv, idx.nfeet
+        self._mass = np.zeros((nv, nv))
+        self._jcom = np.zeros((3, nv))
+        self._jac = np.zeros((3 * nf, nv))
+        self._jac_dot = np.zeros((3 * nf, nv))
+        self._trunk_jr = np.zeros((3, nv))
+        self._trunk_jrd = np.zeros((3, nv))
+        self._radius = model.geom_size[list(idx.contact_geoms), 0].copy()
+        self._is_ground = np.zeros(model.ngeom, dtype=bool)
+        self._is_ground[list(idx.ground_geoms)] = True
+        self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
+        self._held: set[int] = set(range(nf))
+        self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
+        self._low, self._high = idx.ctrl_low, idx.ctrl_high
+        self._ridge: dict[int, NDArray[np.float64]] = {}
+        self.last_plan = None
+
+    @property
+    def stance_qpos(self) -> NDArray[np.float64]:
+        """(nq,) the starting posture."""
+        return self._stance_qpos.copy()
+
+    # ------------------------------------------------------------------ helpers
+
+    def _kinematics(self) -> None:
+        """Poses, CoMs, M, the contact list, velocities and the bias h (as the biped's)."""
+        model, data = self.robot.model, self._data
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_makeM(model, data)
+        mujoco.mj_collision(model, data)
+        mujoco.mj_comVel(model, data)
+        mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+
+    def _points(self) -> NDArray[np.float64]:
+        """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
+        at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv) and the trunk's rotational
+        ones into ``_trunk_jr`` / ``_trunk_jrd``."""
+        model, data, idx = self.robot.model, self._data, self.robot.index
+        points = data.geom_xpos[list(idx.contact_geoms)].copy()
+        points[:, 2] -= self._radius
+        for k in range(idx.nfeet):
+            rows = slice(3 * k, 3 * k + 3)
+            mujoco.mj_jac(model, data, self._jac[rows], None, points[k], idx.foot_bodies[k])
+            mujoco.mj_jacDot(model, data, self._jac_dot[rows], None, points[k],
+                             idx.foot_bodies[k])  # fmt: skip
+        trunk = idx.trunk_body
+        mujoco.mj_jac(model, data, None, self._trunk_jr, data.xpos[trunk], trunk)
+        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, data.xpos[trunk], trunk)
+        return points
+
+    def _in_contact(self) -> set[int]:
+        contact = self._data.contact
+        feet = contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
+                            self.robot.index.nfeet)  # fmt: skip
+        return {k for k in range(len(feet)) if feet[k]}
+
+    def _swing_target(self, k: int, name: str, i: int, t: float, point: NDArray):
+        """Position, velocity, acceleration (3,) of foot k's swing path in phase i at t."""
+        phase = self.gait.phases[i]
+        if k not in self._swing_start or self._swing_start[k][1] != phase.start:
+            self._swing_start[k] = (point.copy(), phase.start)
+        p0 = self._swing_start[k][0]
+        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
+        target = np.array([*nxt.foot(name), self.ground])
+        dur = phase.duration
+        s = (t - phase.start) / dur
+        b, db, ddb = _blend(s)
+        d = target - p0
+        pos, vel, acc = p0 + b * d, db / dur * d, ddb / dur**2 * d
+        sc = min(max(s, 0.0), 1.0)
+        w = math.pi / dur
+        h = self.gait.swing_height
+        pos[2] += h * math.sin(math.pi * sc) ** 2
+        vel[2] += h * w * math.sin(2 * math.pi * sc)
+        acc[2] += 2 * h * w * w * math.cos(2 * math.pi * sc)
+        return pos, vel, acc
+
+    def _heading(self, i: int, t: float) -> float:
+        """The trunk's yaw: the phase's heading, blended to the next phase's over the phase."""
+        phase: TrotPhase = self.gait.phases[i]
+        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
+        b = _blend((t - phase.start) / phase.duration)[0]
+        return phase.heading + b * (nxt.heading - phase.heading)
+
+    # ------------------------------------------------------------------ update
+
+    def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
+        """Motor commands at time t from the measured qpos and qvel."""
+        model, data, idx, g = self.robot.model, self._data, self.robot.index, self.gains
+        data.qpos[:] = state.qpos
+        data.qvel[:] = state.qvel
+        qpos, qvel = data.qpos, data.qvel
+        self._kinematics()
+        mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
+        com = data.subtree_com[idx.base_body].copy()
+        com_vel = self._jcom @ qvel
+        plan = self.planner.update(t, com, com_vel)
+        self.last_plan = plan
+        acc_des = plan.com_acc.copy()
+        if plan.feedback:
+            wc = g.com_omega
+            acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
+
+        i = self.gait.phase_index(t)
+        phase = self.gait.phases[i]
+        contact = self._in_contact()
+        planned = [self._foot[n] for n in phase.stance]
+        held = [k for k in planned if k in self._held or k in contact] or planned
+        self._held = set(held)
+        mujoco.mj_fullM(model, data, self._mass)
+        points = self._points()
+
+        nv, nh, nu = model.nv, len(held), model.nu
+        free = [k for k in range(idx.nfeet) if k not in self._held]
+        n = nv + 3 * nh
+        rows = 6 + 3 * nh + 2 + 3 + 2 * nh + 3 * nh + 3 * len(free) + 3 + nu
+        a = np.zeros((rows, n))
+        b = np.zeros(rows)
+        m, grav = self.mass, self.gravity
+        bias = data.qfrc_bias
+        passive = -model.dof_damping * qvel
+        jc = np.concatenate([self._jac[3 * k : 3 * k + 3] for k in held])  # (3 nh, nv)
+        jcd = np.concatenate([self._jac_dot[3 * k : 3 * k + 3] for k in held]) @ qvel
+        r = 0
+        base = slice(idx.base_dof, idx.base_dof + 6)
+        # floating base: M_b q̈ − J_c,bᵀ f = −(h_b − passive_b)
+        a[r : r + 6, :nv] = g.w_hard * self._mass[base]
+        a[r : r + 6, nv:] = -g.w_hard * jc[:, base].T
+        b[r : r + 6] = -g.w_hard * (bias[base] - passive[base])
+        r += 6
+        # stance contact points still
+        a[r : r + 3 * nh, :nv] = g.w_hard * jc
+        b[r : r + 3 * nh] = g.w_hard * (-jcd - g.stance_damping * (jc @ qvel))
+        r += 3 * nh
+        # the CoP of the forces at the reference ZMP (projected onto the support):
+        # Σ f_z,j (p_j − zmp) = 0
+        zmp_ref = plan.zmp
+        support = points[held, :2]
+        zmp = _project_into(np.asarray(zmp_ref, dtype=float), support)
+        w = g.w_cop / (m * grav)
+        for j, k in enumerate(held):
+            a[r, nv + 3 * j + 2] = w * (points[k, 0] - zmp[0])
+            a[r + 1, nv + 3 * j + 2] = w * (points[k, 1] - zmp[1])
+        r += 2
+        # the ground force: m c̈_des horizontally, m (c̈_z + g) vertically (never below 5 %)
+        w = g.w_force / m
+        for j in range(nh):
+            a[r : r + 3, nv + 3 * j : nv + 3 * j + 3] = w * np.eye(3)
+        fz = m * max(acc_des[2] + grav, 0.05 * grav)
+        b[r : r + 3] = w * np.array([m * acc_des[0], m * acc_des[1], fz])
+        a[r : r + 2] *= g.w_force_xy / g.w_force
+        b[r : r + 2] *= g.w_force_xy / g.w_force
+        r += 3
+        # each foot's horizontal force its share of the total: f_xy,j − (F_xy / F_z) f_z,j = 0
+        w = g.w_tangent / m
+        ratio = m * np.asarray(acc_des[:2]) / fz
+        for j in range(nh):
+            c0 = nv + 3 * j
+            a[r, c0], a[r, c0 + 2] = w, -w * ratio[0]
+            a[r + 1, c0 + 1], a[r + 1, c0 + 2] = w, -w * ratio[1]
+            r += 2
+        # small forces
+        a[r : r + 3 * nh, nv:] = g.w_force_reg * np.eye(3 * nh)
+        r += 3 * nh
+        # swing feet on their paths; planned stance feet not landed yet: descend
+        ws = g.swing_omega
+        for k in free:
+            jk = self._jac[3 * k : 3 * k + 3]
+            v = jk @ qvel
+            name = self._name[k]
+            if name in phase.swing:
+                pos, vel, acc = self._swing_target(k, name, i, t, points[k])
+                target = acc + ws * ws * (pos - points[k]) + 2 * ws * (vel - v)
+            else:
+                target = -2 * ws * v
+                target[2] += ws * ws * (self.ground - 0.01 - points[k, 2])
+            a[r : r + 3, :nv] = g.w_swing * jk
+            b[r : r + 3] = g.w_swing * (target - self._jac_dot[3 * k : 3 * k + 3] @ qvel)
+            r += 3
+        # trunk level with the gait's heading
+        wt = g.trunk_omega
+        trunk = idx.trunk_body
+        c, s = math.cos(self._heading(i, t)), math.sin(self._heading(i, t))
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        ang = _rot_error(data.xmat[trunk].reshape(3, 3), rz)
+        omega = self._trunk_jr @ qvel
+        a[r : r + 3, :nv] = g.w_trunk * self._trunk_jr
+        b[r : r + 3] = g.w_trunk * (-wt * wt * ang - 2 * wt * omega - self._trunk_jrd @ qvel)
+        r += 3
+        # joint posture (light)
+        wp = g.posture_omega
+        dof = idx.actuator_dof
+        a[r + np.arange(nu), dof] = g.w_posture
+        b[r : r + nu] = g.w_posture * (
+            wp * wp * (self._q_nom - qpos[idx.actuator_qpos]) - 2 * wp * qvel[dof]
+        )
+        reg = self._ridge.get(n)
+        if reg is None:
+            reg = self._ridge[n] = 1e-9 * np.eye(n)
+        y = np.linalg.solve(a.T @ a + reg, a.T @ b)
+        ctrl, saturated, qacc = torques(
+            self._mass, bias, qvel, model.dof_damping, jc, y, dof, idx.actuator_gear,
+            self._low, self._high,
+        )  # fmt: skip
+        ref = PostureReference(
+            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
+            zmp=np.asarray(zmp_ref, dtype=float).copy(),
+        )  # fmt: skip
+        return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)
+
+
+def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedController:
+    """The trot or crawl of a scenario: the gait from the feet where they stand, the RHC (or
+    the preview baseline) and the controller.
+
+    Raises:
+        ScenarioError: The gait does not fit the scenario (too few steps, bad durations).
+    """
+    from zmpwalk.errors import ScenarioError
+    from zmpwalk.gait import plan_crawl, plan_trot
+    from zmpwalk.planner import HeightProfile, PreviewPlanner, ZmpTrack
+    from zmpwalk.tracking import PostureController
+
+    period = scenario.sim.control_period
+    q0 = PostureController(robot, stance, control_period=period).stance_qpos
+    data = mujoco.MjData(robot.model)
+    data.qpos[:] = q0
+    mujoco.mj_forward(robot.model, data)
+    feet = {n: robot.foot_pose(data, f"{n}_foot").position for n in QUADRUPED_FEET}
+    ground = float(np.mean([p[2] for p in feet.values()]))
+    centre = np.mean([p[:2] for p in feet.values()], axis=0)
+    g = scenario.gait
+    common = dict(
+        n_steps=g.n_steps, step_length=g.step_length, start_delay=g.start_delay,
+        lateral_step=g.lateral_step, turn_deg=g.turn, swing_height=g.swing_height,
+        start=(float(centre[0]), float(centre[1]), 0.0),
+        start_feet={n: p[:2] for n, p in feet.items()},
+    )  # fmt: skip
+    try:
+        if g.kind == "trot":
+            gait = plan_trot(step_duration=g.single_support, four_foot=g.double_support,
+                             **common)  # fmt: skip
+        else:
+            gait = plan_crawl(swing_duration=g.single_support, shift_duration=g.double_support,
+                              **common)  # fmt: skip
+    except ScenarioError as err:
+        raise ScenarioError(str(err), path=scenario.source, key="gait.n_steps") from None
+    p = scenario.planner
+    if p.kind == "rhc" and p.solver != "cgmres":
+        raise ScenarioError(
+            f'{p.solver!r} is not available in the closed loop yet: use "cgmres"',
+            path=scenario.source,
+            key="planner.solver",
+        )
+    com = robot.com_position(data)
+    height = float(com[2] - ground)
+    profile = HeightProfile(stand=height, walk=height, ramp_end=0.0)
+    track = ZmpTrack(gait)
+    if p.kind == "rhc":
+        planner = LinePlanner(
+            track, gait, along=LINE_ALONG, across=LINE_ACROSS, height=profile, dt=period,
+            horizon=p.horizon, n_div=p.n_div, zeta=p.zeta, gmres_iterations=p.gmres_iterations,
+            ground=ground,
+        )  # fmt: skip
+    else:
+        planner = PreviewPlanner(track, com[:2], height=profile, ground=ground, dt=period)
+    planner.warm_up(com, np.zeros(3))
+    return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground)
