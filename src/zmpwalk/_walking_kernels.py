@@ -78,6 +78,36 @@ def _rot_error(rot, yaw):
         m[3 * i] = r0 * c - r1 * s
         m[3 * i + 1] = r0 * s + r1 * c
         m[3 * i + 2] = r2
+    return _rotvec(m)
+
+
+@numba.njit(cache=True)
+def _sole_target(pitch, yaw):
+    """(9,) R_y(pitch) R_z(yaw), row-major: a sole lying on a slope with heading yaw."""
+    cp, sp, c, s = math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    out = np.empty(9)
+    out[0], out[1], out[2] = cp * c, -cp * s, sp
+    out[3], out[4], out[5] = s, c, 0.0
+    out[6], out[7], out[8] = -sp * c, sp * s, cp
+    return out
+
+
+@numba.njit(cache=True)
+def _rot_error_to(rot, target):
+    """(3,) world-frame rotation vector from target (9,) to rot (9,), both row-major: the
+    general form of :func:`_rot_error` (whose target is R_z(yaw))."""
+    m = np.empty(9)
+    for i in range(3):
+        for j in range(3):
+            m[3 * i + j] = (rot[3 * i] * target[3 * j] + rot[3 * i + 1] * target[3 * j + 1]
+                            + rot[3 * i + 2] * target[3 * j + 2])  # fmt: skip
+    return _rotvec(m)
+
+
+@numba.njit(cache=True)
+def _rotvec(m):
+    """(3,) the rotation vector of the rotation matrix m (9,), row-major (MuJoCo's
+    mju_mat2Quat, then mju_quat2Vel with dt = 1)."""
     q = np.empty(4)
     if m[0] + m[4] + m[8] > 0:
         q[0] = 0.5 * math.sqrt(1 + m[0] + m[4] + m[8])
@@ -176,8 +206,8 @@ def _foot_task(a, b, row, nv, jac, jac_dot, qvel, k, target, w):
 def assemble(
     mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
     jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
-    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, heading, ground, mass,
-    gravity, gains,
+    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
+    ground, pitch, mass, gravity, gains,
 ):  # fmt: skip
     """The tick's weighted least-squares problem min ‖A y − b‖² in y = (q̈, λ).
 
@@ -196,7 +226,9 @@ def assemble(
         half: (2,) the sole's half sizes less the CoP margin [m]. zmp: (2,) the reference
             ZMP [m]. acc_des: (3,) c̈_des [m/s²]; fz: the vertical ground force [N].
         swing_pos, swing_vel, swing_acc: (3,) the swing path at t; swing_yaw: its heading
-            [rad]. heading: the trunk's [rad]. ground: ground height [m].
+            [rad], swing_pitch: the sole's pitch about y there [rad] (0: flat). heading: the
+            trunk's [rad]. ground: (nfeet,) ground height under each foot's planned footstep
+            [m]; pitch: (nfeet,) the sole's pitch there [rad] (the ground's slope).
         mass [kg], gravity [m/s²]; gains: the WalkingGains fields in GAIN_FIELDS order.
 
     Returns:
@@ -272,7 +304,10 @@ def assemble(
     if swing >= 0:  # swing foot: the path by PD
         v = jac[6 * swing : 6 * swing + 6] @ qvel
         p = points[swing]
-        ang = _rot_error(foot_rot[swing], swing_yaw)
+        if swing_pitch == 0.0:
+            ang = _rot_error(foot_rot[swing], swing_yaw)
+        else:
+            ang = _rot_error_to(foot_rot[swing], _sole_target(swing_pitch, swing_yaw))
         for i in range(3):
             target[i] = (swing_acc[i] + ws * ws * (swing_pos[i] - p[i])
                          + 2 * ws * (swing_vel[i] - v[i]))  # fmt: skip
@@ -284,11 +319,14 @@ def assemble(
             continue
         v = jac[6 * k : 6 * k + 6] @ qvel
         rot = foot_rot[k]
-        # to 1 cm below the ground, no horizontal motion, flat with the heading it has
-        ang = _rot_error(rot, math.atan2(rot[3], rot[0]))
+        # to 1 cm below the ground, no horizontal motion, on the ground with the heading it has
+        if pitch[k] == 0.0:
+            ang = _rot_error(rot, math.atan2(rot[3], rot[0]))
+        else:
+            ang = _rot_error_to(rot, _sole_target(pitch[k], math.atan2(rot[3], rot[0])))
         target[0] = -2 * ws * v[0]
         target[1] = -2 * ws * v[1]
-        target[2] = ws * ws * (ground - 0.01 - points[k, 2]) - 2 * ws * v[2]
+        target[2] = ws * ws * (ground[k] - 0.01 - points[k, 2]) - 2 * ws * v[2]
         for i in range(3):
             target[3 + i] = -ws * ws * ang[i] - 2 * ws * v[3 + i]
         _foot_task(a, b, r, nv, jac, jac_dot, qvel, k, target, w_swing)

@@ -64,7 +64,7 @@ class ZmpTrack:
     boundaries (and the start/end rest), so the table reproduces it exactly there.
     """
 
-    def __init__(self, gait: BipedGait, resolution: float = 1e-3, offset=None):
+    def __init__(self, gait: BipedGait, resolution: float = 1e-3, offset=None, terrain=None):
         knots = [p.start for p in gait.phases] + [gait.duration]
         knots += [gait.phases[0].start + gait.start_delay, gait.duration - gait.start_delay]
         grid = np.arange(0.0, gait.duration + resolution, resolution)
@@ -79,6 +79,36 @@ class ZmpTrack:
         # contiguous columns: np.interp would copy a strided column of the table every call
         self._x, self._y = (np.ascontiguousarray(c) for c in self.xy.T)
         self._ox, self._oy = (np.ascontiguousarray(c) for c in self.offset.T)
+        # the ZMP plane's height along the walk (None: flat ground, the planner's constant)
+        self.terrain = terrain
+        self.ground = None if terrain is None else self._ground(gait, terrain, t)
+
+    @staticmethod
+    def _knots(gait: BipedGait) -> NDArray[np.float64]:
+        knots = [p.start for p in gait.phases] + [gait.duration]
+        knots += [gait.phases[0].start + gait.start_delay, gait.duration - gait.start_delay]
+        return np.unique(np.clip(knots, 0.0, gait.duration))
+
+    @classmethod
+    def _ground(cls, gait: BipedGait, terrain, times) -> NDArray[np.float64]:
+        """(K,) the ZMP plane's height at times: the stance footstep's ground in single
+        support, blended linearly between the feet's grounds as the target moves from foot to
+        foot (so a step's edge between two footsteps is no jump)."""
+        knots = cls._knots(gait)
+        values = np.empty(len(knots))
+        for k, tk in enumerate(knots):
+            phase = gait.phase_at(float(tk) - 1e-9 if tk > 0 else float(tk))
+            target = gait.zmp_target(float(tk))
+            a, b = np.array(phase.left.position), np.array(phase.right.position)
+            ha, hb = float(terrain.height(a[0], a[1])), float(terrain.height(b[0], b[1]))
+            d = b - a
+            s = float(np.clip((target - a) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+            values[k] = (1.0 - s) * ha + s * hb
+        return np.interp(times, knots, values)
+
+    def ground_at(self, times) -> NDArray[np.float64]:
+        """The ZMP plane's height [m] at times (terrain only)."""
+        return np.interp(times, self.t, self.ground)
 
     def retarget(self, gait: BipedGait, after: float) -> None:
         """Take the targets of an adjusted gait from ``after`` [s] on (in place; the table's
@@ -86,15 +116,15 @@ class ZmpTrack:
         boundaries and the start and end rests), so evaluating the gait there and
         interpolating onto the table is exact and costs a few dozen evaluations, not one per
         row."""
-        knots = [p.start for p in gait.phases] + [gait.duration]
-        knots += [gait.phases[0].start + gait.start_delay, gait.duration - gait.start_delay]
-        knots = np.unique(np.clip(knots, 0.0, gait.duration))
+        knots = self._knots(gait)
         values = gait.zmp_target(knots)  # (M, 2)
         rows = self.t >= after
         for i in range(2):
             self.target[rows, i] = np.interp(self.t[rows], knots, values[:, i])
         self.xy = self.target - self.offset
         self._x, self._y = (np.ascontiguousarray(c) for c in self.xy.T)
+        if self.terrain is not None:
+            self.ground[rows] = self._ground(gait, self.terrain, self.t[rows])
 
     def offset_at(self, t: float) -> NDArray[np.float64]:
         """(2,) the multibody ZMP offset expected at t (what the point mass does not see)."""
@@ -151,7 +181,9 @@ class RhcPlanner:
         height: Nominal CoM height above the ground [m] (the CoG target z_f).
         dt: Control period [s]. horizon: T [s]. n_div: N. zeta: ζ [1/s].
         gmres_iterations: Krylov size per update.
-        ground: Ground height under the robot [m] (flat ground).
+        ground: Ground height under the robot [m] (flat ground); on terrain (the track's
+            ``ground``) the point mass's height is above the ZMP plane of the tick instead,
+            and the CoG target along the horizon follows the plane's height there.
     """
 
     def __init__(
@@ -200,13 +232,14 @@ class RhcPlanner:
             params=self._params,
         )
         self._state = np.zeros(6)
+        self._plane = self.ground  # the tick's ZMP plane height [m]
 
     def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The plan over the horizon from the last update's state: CoM (N+1, 3) in the world
         frame [m] and the robot's expected ZMP (N, 2) [m] (the point mass's plus the offset)."""
         states, inputs = self.solver.predicted(t, self._state)
         com = states[:, :3].copy()
-        com[:, 2] += self.ground
+        com[:, 2] += self._plane
         n = inputs.shape[0]
         times = t + np.arange(n) * (self.solver.horizon(t) / n)
         offsets = np.stack(
@@ -228,13 +261,17 @@ class RhcPlanner:
         p[:, a] = p[:, c] = zmp[:, 0]
         p[:, b] = p[:, d] = zmp[:, 1]
         p[:, self._iz] = self.height(times)
+        if self.track.ground is not None:
+            p[:, self._iz] += self.track.ground_at(times) - self._plane
         return p
 
     def update(self, t: float, com, com_vel) -> Plan:
         """Re-plan from the measured CoM position and velocity (world frame) at time t."""
         s = self._state
         s[:3] = com
-        s[2] -= self.ground
+        if self.track.ground is not None:
+            self._plane = float(self.track.ground_at(t))
+        s[2] -= self._plane
         s[3:] = com_vel
         start = time.perf_counter()
         u = self.solver.update(t, s)

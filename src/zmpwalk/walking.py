@@ -51,6 +51,7 @@ from zmpwalk._walking_kernels import (
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.robot import Robot
+from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
 
 __all__ = [
@@ -90,6 +91,10 @@ class WalkingGains:
     w_posture: float = 0.3
     w_wrench: float = 1e-3
     cop_margin: float = 0.01
+
+
+STEP_LIFT = 0.25
+"""Fraction of a swing over a step's edge the foot rises before it moves (see swing_path)."""
 
 
 @dataclass(frozen=True)
@@ -181,22 +186,35 @@ def _blend(s: float) -> tuple[float, float, float]:
     )
 
 
-def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float):
+def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, lift: float = 0.0):
     """The swing foot's path in a single-support phase: position, velocity, acceleration (3,)
-    and yaw at t, from p0 (lift-off, world) to the phase's footstep on the ground.
+    and yaw at t, from p0 (lift-off, world) to the phase's footstep on the ground, at height
+    ``ground`` [m] there (the terrain's under the footstep).
 
-    Horizontal: minimum-jerk blend; height: height · sin²(π s); zero velocity at both ends.
+    Horizontal: minimum-jerk blend; height: the same blend from p0's height to ``ground``,
+    plus height · sin²(π s); zero velocity at both ends. Over a step's edge (``lift`` > 0, a
+    fraction of the swing) the foot rises before it moves: the horizontal blend starts at
+    s = lift and the height's blend ends at s = 1 − lift, so a toe near the edge clears it.
     """
     target = phase.swing_to
     dur = phase.duration
     s = (t - phase.start) / dur
-    b, db, ddb = _blend(s)
     # in floats, per axis: called every tick, and numpy's per-call cost would dominate
     p0 = [float(x) for x in p0]
     d = [target.position[0] - p0[0], target.position[1] - p0[1], ground - p0[2]]
-    pos = [x0 + b * dx for x0, dx in zip(p0, d, strict=True)]
-    vel = [db / dur * dx for dx in d]
-    acc = [ddb / dur**2 * dx for dx in d]
+    if lift == 0.0:
+        b, db, ddb = _blend(s)
+        pos = [x0 + b * dx for x0, dx in zip(p0, d, strict=True)]
+        vel = [db / dur * dx for dx in d]
+        acc = [ddb / dur**2 * dx for dx in d]
+    else:
+        span = (1.0 - lift) * dur  # each blend's duration [s]
+        b, db, ddb = _blend((s - lift) / (1.0 - lift))
+        bz, dbz, ddbz = _blend(s / (1.0 - lift))
+        blends = ((b, db, ddb), (b, db, ddb), (bz, dbz, ddbz))
+        pos = [x0 + bb[0] * dx for x0, dx, bb in zip(p0, d, blends, strict=True)]
+        vel = [bb[1] / span * dx for dx, bb in zip(d, blends, strict=True)]
+        acc = [bb[2] / span**2 * dx for dx, bb in zip(d, blends, strict=True)]
     sc = min(max(s, 0.0), 1.0)
     w = math.pi / dur
     pos[2] += height * math.sin(math.pi * sc) ** 2
@@ -230,7 +248,14 @@ def walking_height(robot: Robot, stance_qpos, step_length: float, *, extension: 
 
 
 def multibody_zmp_offset(
-    robot: Robot, stance_qpos, gait: BipedGait, *, ground: float, height, sample: float = 0.01
+    robot: Robot,
+    stance_qpos,
+    gait: BipedGait,
+    *,
+    ground: float,
+    height,
+    sample: float = 0.01,
+    terrain: Terrain | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The ZMP the point mass does not see, along a walk: times (K,) and offsets (K, 2) [m].
 
@@ -240,7 +265,9 @@ def multibody_zmp_offset(
     every ``sample`` gives the whole-body motion, whose centroidal angular momentum L
     changes at L̇. The ground wrench (p − c) × F = L̇ then puts the ZMP at the point mass's plus
     (−L̇_y, L̇_x) / F_z. The planner aims its point mass at the gait's target less this
-    offset, so that the robot's ZMP lands on the target.
+    offset, so that the robot's ZMP lands on the target. On ``terrain`` the feet stand on
+    the ground under their footsteps, soles on the slope, and the CoM's height is above the
+    ZMP plane (:class:`~zmpwalk.planner.ZmpTrack` ``ground``); else on flat ``ground``.
 
     Raises:
         ScenarioError: A posture along the walk is out of the legs' reach.
@@ -256,7 +283,13 @@ def multibody_zmp_offset(
     mujoco.mj_forward(model, data)
     com0 = robot.com_position(data)
     dt = 0.002
-    track = ZmpTrack(gait)
+    track = ZmpTrack(gait, terrain=terrain)
+    if terrain is None:
+        terrain = Terrain(base=ground)
+
+    def foot(step, z=None):
+        return np.array([*step.position, terrain.height(*step.position) if z is None else z])
+
     gains = preview_gains(dt, height.walk)
     pattern = PreviewController(gains, com0[:2])
     offsets = np.arange(gains.n_preview + 1) * dt
@@ -278,15 +311,17 @@ def multibody_zmp_offset(
         phase = gait.phase_at(t)
         targets: list = [None, None]
         for name, step in (("left", phase.left), ("right", phase.right)):
-            targets[side[name]] = (np.array([*step.position, ground]), _rz(step.yaw))
+            targets[side[name]] = (foot(step), terrain.sole_rotation(step.yaw))
         if phase.swing_to is not None:
             f = phase.swing_from
-            pos, _, _, yaw = swing_path(phase, t, [*f.position, ground], f.yaw, ground,
-                                        gait.swing_height)  # fmt: skip
-            targets[side[phase.swing_to.side.value]] = (pos, _rz(yaw))
+            z = float(foot(phase.swing_to)[2])
+            lift = STEP_LIFT if terrain.crosses_step(f.position[0], phase.swing_to) else 0.0
+            pos, _, _, yaw = swing_path(phase, t, foot(f), f.yaw, z, gait.swing_height, lift)
+            targets[side[phase.swing_to.side.value]] = (pos, terrain.sole_rotation(yaw))
         heading = 0.5 * (phase.left.yaw + phase.right.yaw)
+        plane = ground if track.ground is None else float(track.ground_at(t))
         try:
-            com = np.array([c[0], c[1], ground + float(height(t))])
+            com = np.array([c[0], c[1], plane + float(height(t))])
             q = solve_stance_ik(robot, q, targets, _rz(heading), com, tol=1e-9, max_iter=30)
         except ModelError as e:
             raise ScenarioError(
@@ -322,6 +357,9 @@ class WalkingController:
             :class:`~zmpwalk.planner.PreviewPlanner`.
         control_period: Period of :meth:`update` calls [s].
         ground: Ground height [m] (flat).
+        terrain: The ground's shape (height and slope under each footstep); None: flat at
+            ``ground``. The planner's track should carry the same terrain (its ``ground``).
+        adjustment: Footstep adjustment settings (:class:`StepAdjustment`).
     """
 
     def __init__(
@@ -335,6 +373,7 @@ class WalkingController:
         ground: float = 0.0,
         gains: WalkingGains = WalkingGains(),
         adjustment: StepAdjustment = StepAdjustment(),
+        terrain: Terrain | None = None,
     ):
         self.robot = robot
         self.gait = gait
@@ -342,6 +381,7 @@ class WalkingController:
         self.gains = gains
         self.period = float(control_period)
         self.ground = float(ground)
+        self.terrain = None if terrain is None or terrain.flat else terrain
         model = robot.model
         idx = robot.index
         self._data = mujoco.MjData(model)
@@ -399,6 +439,10 @@ class WalkingController:
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self.last_plan = None
         self.last_zmp_command = np.zeros(2)
+        # ground height and sole pitch under each foot's planned footstep, filled per tick
+        self._foot_ground = np.full(nf, self.ground)
+        self._foot_pitch = np.zeros(nf)
+        self._pitch = 0.0 if self.terrain is None else self.terrain.pitch
         # footstep adjustment (StepAdjustment): ω of the planner's walking height, the
         # weights of the ξ_ref integral (trapezoid, the tail folded into the last one,
         # normalised: a constant ZMP is its own ξ), the changes made
@@ -488,7 +532,17 @@ class WalkingController:
             yaw0 = math.atan2(rotation[1, 0], rotation[0, 0])
             self._swing_start[foot] = (np.array(position), yaw0, phase.start)
         p0, yaw0, _ = self._swing_start[foot]
-        return swing_path(phase, t, p0, yaw0, self.ground, self.gait.swing_height)
+        lift = 0.0
+        if self.terrain is not None and self.terrain.crosses_step(p0[0], phase.swing_to):
+            lift = STEP_LIFT
+        return swing_path(phase, t, p0, yaw0, self._ground_under(phase.swing_to),
+                          self.gait.swing_height, lift)  # fmt: skip
+
+    def _ground_under(self, step: Footstep) -> float:
+        """Ground height [m] under a footstep."""
+        if self.terrain is None:
+            return self.ground
+        return float(self.terrain.height(*step.position))
 
     def _adjust_step(self, t: float, com, com_vel) -> None:
         """Move the swing foot's footstep (and the later ones) by what the capture point's
@@ -589,6 +643,11 @@ class WalkingController:
         fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
         zmp_ref = plan.zmp + self._zmp_offset(t)
         zmp = zmp_ref
+        if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
+            phase = self._phase
+            for side, step in ((Side.LEFT, phase.left), (Side.RIGHT, phase.right)):
+                self._foot_ground[self._side[side]] = self._ground_under(step)
+            self._foot_pitch[:] = self._pitch
         if plan.feedback:  # the preview: the ZMP of the commanded CoM acceleration
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
@@ -604,8 +663,8 @@ class WalkingController:
             idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
             self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held_ids,
             -1 if swing is None else swing, self._half, np.asarray(zmp, dtype=float), acc_des,
-            fz, pos, vel, acc, yaw, self._heading(t), self.ground, self.mass, self.gravity,
-            self._gains,
+            fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, self._heading(t),
+            self._foot_ground, self._foot_pitch, self.mass, self.gravity, self._gains,
         )  # fmt: skip
         # the normal equations in numpy, as assembled: see the module docstring of
         # _walking_kernels for why this solve is not compiled
