@@ -222,6 +222,12 @@ class GaitConfig:
     sway_period: float = _key(
         "float", "period of the sway gait", 2.0, unit="s", low=0.0, high=30.0, low_open=True
     )
+    adjust_steps: bool = _key(
+        "bool",
+        "biped walk: move the next footsteps where a push exceeds what the ZMP inside the "
+        "sole absorbs (capture point)",
+        True,
+    )
     start_delay: float = _key(
         "float",
         "standing time before the first step or sway",
@@ -369,6 +375,15 @@ class Disturbance:
     start: float = _key("float", "when the push starts", unit="s", low=0.0)
     duration: float = _key(
         "float", "how long the push lasts", unit="s", low=0.0, high=60.0, low_open=True
+    )
+    magnitude: float | None = _key(
+        "float",
+        "the force's norm: force is scaled to it and gives only the direction (a scalar to "
+        "sweep, e.g. bisect); absent keeps force as written",
+        unit="N",
+        low=0.0,
+        high=2000.0,
+        optional=True,
     )
 
 
@@ -613,6 +628,24 @@ def _resolve_robot(robot: str, checker: _Checker) -> str:
     return str(path.resolve())
 
 
+def _scaled_push(d: Disturbance, key: str, checker: _Checker) -> Disturbance:
+    """The push with its force scaled to ``magnitude`` (when given): force keeps the direction."""
+    if d.magnitude is None:
+        return d
+    norm = math.sqrt(sum(f * f for f in d.force))
+    if norm == 0.0:
+        raise checker.fail(
+            f"{key}.magnitude",
+            "a magnitude needs a direction: expected a nonzero force (its direction is kept)",
+        )
+    force = tuple(f * (d.magnitude / norm) for f in d.force)
+    if max(abs(f) for f in force) > 2000.0:
+        raise checker.fail(
+            f"{key}.magnitude", f"{d.magnitude:g} N gives a force component beyond ±2000 N"
+        )
+    return dataclasses.replace(d, force=force)
+
+
 def scenario_from_dict(
     data: Mapping[str, Any], source: str | os.PathLike | None = None
 ) -> Scenario:
@@ -634,6 +667,11 @@ def scenario_from_dict(
     if "/" in name or "\\" in name or name in (".", ".."):
         raise checker.fail("name", f"name {name!r} must not contain path separators")
     kwargs["name"] = name
+    if "disturbances" in kwargs:
+        kwargs["disturbances"] = tuple(
+            _scaled_push(d, f"disturbances.{i}", checker)
+            for i, d in enumerate(kwargs["disturbances"])
+        )
     sim: SimConfig = kwargs.get("sim", SimConfig())
     ratio = sim.control_period / sim.timestep
     n = round(ratio)
