@@ -42,6 +42,8 @@ class SolverStatus(enum.IntEnum):
     NOT_CONVERGED = 1  # finite, but the residual is above tolerance (iteration cap reached)
     DIVERGED = 2  # non-finite values: the solution cannot be used
     NOT_STARTED = 3  # no update yet
+    FALLBACK = 4  # the update's own solution was unusable (non-finite, or a residual above the
+    # solver's bound): the input comes from the previous solution shifted or a re-initialisation
 
 
 @dataclass(frozen=True)

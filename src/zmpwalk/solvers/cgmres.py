@@ -26,6 +26,17 @@ cannot track the solution. GMRES is then right-preconditioned by M ≈ F_U, the 
 Hessian of the cost (L_xx, L_uu, φ_xx on the stage maps linearised over the held sub-steps)
 divided by Δτ, applied by a Riccati recursion in O(N) and factored once per update. The
 continuation, the forward-difference products and the residual are unchanged.
+
+**Fallback (closed loop, ``fallback=True`` or :meth:`CGMRES.enable_fallback`).** An update whose
+residual is non-finite, or above ``max_residual``, has no usable solution. The solver then
+falls back, in this order, to (1) the last accepted solution shifted by the stages elapsed since
+it (the last stage repeated), as long as the last update that solved (or re-initialised) is
+less than one horizon T old (past that, the shifted plan would be all padding), (2) a
+re-initialisation from the current state (zero horizon, then Newton–GMRES if T > 0), taking
+the first whose residual is finite and within the bound; the
+status is ``FALLBACK`` and :attr:`CGMRES.fallbacks` counts such updates. If neither is usable
+the status is ``DIVERGED``. Off by default: the model-only reproductions show what the plain
+method does, divergence included.
 """
 
 from __future__ import annotations
@@ -420,6 +431,14 @@ class CGMRES(RecedingHorizonSolver):
             module docstring); unconstrained problems with second-order kernels only.
         init_continuation_steps: Horizon continuation of the initialisation: Newton–GMRES on
             T(t0)·k/n for k = 1..n (same N), each from the previous solution (default 1).
+        fallback: Fall back when an update's solution is unusable (see the module docstring;
+            default False: report ``DIVERGED`` / ``NOT_CONVERGED`` and go on, as published).
+        max_residual: Residual above which an update's solution is unusable when ``fallback``
+            is on (default inf: only non-finite values are).
+
+    Attributes:
+        fallbacks: Updates that fell back (shifted previous solution or re-initialisation).
+        reinitialisations: Those of them that needed a re-initialisation.
     """
 
     name = "cgmres"
@@ -441,6 +460,8 @@ class CGMRES(RecedingHorizonSolver):
         init_gmres_iterations: int | None = None,
         preconditioner: str = "none",
         init_continuation_steps: int = 1,
+        fallback: bool = False,
+        max_residual: float = math.inf,
     ):
         if n_div < 1 or gmres_iterations < 1:
             raise SolverError("n_div and gmres_iterations must be ≥ 1")
@@ -492,12 +513,38 @@ class CGMRES(RecedingHorizonSolver):
         self._work = np.zeros((5 + max(self.kmax, self.init_gmres_iterations) + 1, n))
         self._u = np.zeros(ocp.nu)  # first input of U(t) of the last update
         self._initialised = False
+        # fallback: U(t) before this update's step, and the last accepted U with its time
+        self._before = np.zeros(n)
+        self._good = np.zeros(n)
+        self._good_t = math.nan
+        self._solved_t = math.nan  # the last update that solved, or re-initialised
+        self.fallback = False
+        self.max_residual = math.inf
+        self.fallbacks = 0
+        self.reinitialisations = 0
+        if fallback:
+            self.enable_fallback(max_residual)
         self._start_report(math.nan)
+
+    def enable_fallback(self, max_residual: float = math.inf) -> None:
+        """Fall back when an update is unusable (module docstring), from the next update on.
+
+        Args:
+            max_residual: Residual (RMS of F over the stages) above which a solution is
+                unusable (> 0; inf: only non-finite values are). A bound far above the
+                residuals of normal operation: it catches a solution that has left the problem,
+                not one that is merely not converged.
+        """
+        if not max_residual > 0:
+            raise SolverError(f"max_residual must be positive, got {max_residual!r}")
+        self.fallback = True
+        self.max_residual = float(max_residual)
 
     def reset(self) -> None:
         """Forget the solution: the next update re-initialises from the zero horizon."""
         self._initialised = False
         self.Udot[:] = 0.0
+        self._good_t = self._solved_t = math.nan
         self.status = SolverStatus.NOT_STARTED
 
     def initialise(self, t: float, x) -> None:
@@ -548,6 +595,8 @@ class CGMRES(RecedingHorizonSolver):
             if self._params.provider is None
             else self._params.at(t + self.h, hz(t + self.h), self.n_div)
         )
+        if self.fallback:
+            self._before[:] = self.U
         try:
             err, iters = self._step(
                 self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
@@ -556,8 +605,66 @@ class CGMRES(RecedingHorizonSolver):
             )  # fmt: skip
         except np.linalg.LinAlgError:  # a non-finite or singular preconditioner factorisation
             err, iters = math.inf, 0
-        self._report(t, T0, err, iters, self.tol)
+        if not self.fallback:
+            self._report(t, T0, err, iters, self.tol)
+        elif self._usable(err, self._u):
+            self._report(t, T0, err, iters, self.tol)
+            self._before, self._good = self._good, self._before  # U(t) is the last accepted
+            self._good_t = self._solved_t = t
+        else:
+            self._fall_back(t, x, T0, P0)
         return self._u.copy()
+
+    def _usable(self, err: float, u: np.ndarray) -> bool:
+        return math.isfinite(err) and err <= self.max_residual and bool(np.isfinite(u).all())
+
+    def _rms_residual(self, U: np.ndarray, x: np.ndarray, T: float, P: np.ndarray) -> float:
+        out = self._work[0, : U.size]
+        self._residual(U, x, T, P, self.n_div, self._X, self._L, self._dx, out)
+        return math.sqrt(float(out @ out) / self.n_div)
+
+    def _fall_back(self, t: float, x: np.ndarray, T: float, P: np.ndarray) -> None:
+        """This update's U(t) is unusable: the last accepted U shifted, else re-initialise."""
+        self.fallbacks += 1
+        N, nb, nu = self.n_div, self.ocp.nu + self.ocp.nc, self.ocp.nu
+        self.Udot[:] = 0.0  # the continuation restarts from the fallback solution
+        if math.isfinite(self._good_t) and t - self._solved_t < T:
+            stages = self._good.reshape(N, nb)
+            dtau = T / N
+            shift = min(N, max(0, round((t - self._good_t) / dtau))) if dtau > 0 else 0
+            shifted = np.concatenate([stages[shift:], np.repeat(stages[-1:], shift, axis=0)])
+            candidate = shifted.reshape(-1)
+            err = self._rms_residual(candidate, x, T, P)
+            if self._usable(err, candidate[:nu]):  # aligned with t up to half a stage
+                self._accept_fallback(t, T, err, candidate, self._good_t + shift * dtau)
+                return
+        self.reinitialisations += 1
+        self._initialised = False
+        try:
+            self.initialise(t, x)
+            err = self._rms_residual(self.U, x, T, P)
+        except (SolverError, np.linalg.LinAlgError):  # no zero-horizon solution (NaN state)
+            err = math.inf
+        if self._usable(err, self.U[:nu]):
+            self._accept_fallback(t, T, err, self.U.copy(), t)
+            self._solved_t = t
+            return
+        self._u[:] = self.U[:nu]
+        self._initialised = True  # the next update tries again (and falls back again)
+        self._report(t, T, err, 0, self.tol)
+        self.status = SolverStatus.DIVERGED  # also when finite: above the bound
+
+    def _accept_fallback(
+        self, t: float, T: float, err: float, U: np.ndarray, aligned: float
+    ) -> None:
+        """Use U from now on; ``aligned``: the time its first stage starts at (for shifts)."""
+        self.U[:] = U
+        self._u[:] = U[: self.ocp.nu]
+        self._good[:] = U
+        self._good_t = aligned
+        self._initialised = True
+        self._report(t, T, err, 0, self.tol)
+        self.status = SolverStatus.FALLBACK
 
     def predicted(self, t: float, x) -> tuple[np.ndarray, np.ndarray]:
         """States (N+1, nx) and inputs (N, nu) predicted over the horizon by the current U."""
