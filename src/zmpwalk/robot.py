@@ -138,12 +138,142 @@ def _robot_path(robot: str | os.PathLike) -> Path:
 def load_spec(robot: str | os.PathLike) -> tuple[mujoco.MjSpec, Path]:
     """Parse a robot's MJCF into an MjSpec (bundled name such as ``"biped"`` or a path).
 
+    The file is untrusted: before MuJoCo's parser sees it, it (and every ``<include>``d file)
+    must be a readable regular text file of at most 8 MiB, well-formed XML with a ``<mujoco>``
+    root and no DTD or entities, without NaN or infinite numbers, whose ``<replicate>`` counts
+    expand to at most 100 000 elements, with a ``<size memory>`` of at most 1 GiB, and whose
+    asset files (meshes, textures, height fields) are regular files of at most 256 MiB. These
+    are the inputs that would otherwise hang, exhaust memory or read a device.
+
     Raises:
-        ModelError: The file is missing or is not valid MJCF.
+        ModelError: The file is missing, unreadable, not valid MJCF, or beyond those limits.
     """
+    import xml.etree.ElementTree as ET
+
+    max_text = 8 << 20  # [bytes] an MJCF is text: the bundled biped is 6 KiB
+    max_asset = 256 << 20  # [bytes] meshes and textures
+    max_elements = 100_000  # after <replicate> expansion (the bundled biped has ~100)
+    max_memory = 1 << 30  # [bytes] <size memory>: MuJoCo allocates it for every MjData
+    max_depth = 8  # nested <include>s
+    units = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40, "P": 1 << 50}
+
+    def read_text(file: Path, what: str) -> str:
+        if file.is_dir():
+            raise ModelError(f"{what} {str(file)!r} is a directory, not an MJCF file")
+        if not file.exists():
+            raise ModelError(f"{what} {str(file)!r} does not exist")
+        if not file.is_file():
+            raise ModelError(f"{what} {str(file)!r} is not a regular file (a device or pipe?)")
+        try:
+            size = file.stat().st_size
+            if size > max_text:
+                raise ModelError(
+                    f"{what} {str(file)!r} has {size} bytes: an MJCF file has at most {max_text}"
+                )
+            with file.open("rb") as fh:
+                data = fh.read(max_text + 1)
+        except OSError as exc:
+            raise ModelError(
+                f"{what} {str(file)!r} cannot be read: {exc.strerror or exc}"
+            ) from None
+        if b"\0" in data:
+            raise ModelError(f"{file}: a binary file, not an MJCF (XML text) file")
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ModelError(f"{file}: not UTF-8 text: an MJCF file is XML text") from None
+
+    def non_finite(value: str) -> bool:
+        return any(
+            token.lower().lstrip("+-") in ("nan", "inf", "infinity") for token in value.split()
+        )
+
+    def memory_bytes(value: str) -> float:
+        text = value.strip().upper()
+        unit = text[-1:] if text[-1:] in units and text[-1:] else ""
+        number = text[: len(text) - len(unit)] if unit else text
+        try:
+            return float(number) * units[unit]
+        except ValueError:
+            return math.nan
+
+    def scan(file: Path, what: str, depth: int, asset_dirs: list[Path]) -> int:
+        """Checks one file (and its includes); returns its element count after expansion."""
+        text = read_text(file, what)
+        if "<!DOCTYPE" in text or "<!ENTITY" in text:
+            raise ModelError(f"{file}: DTDs and entities are not allowed in an MJCF file")
+        try:
+            root = ET.fromstring(text)
+        except ET.ParseError as exc:
+            raise ModelError(f"{file}: cannot parse the MJCF: not well-formed XML: {exc}") from None
+        if root.tag != "mujoco":
+            raise ModelError(f"{file}: the root element is <{root.tag}>: expected <mujoco>")
+        for compiler in root.iter("compiler"):
+            for key in ("assetdir", "meshdir", "texturedir"):
+                if compiler.get(key):
+                    asset_dirs.append(file.parent / compiler.get(key, ""))
+
+        def walk(element: ET.Element, multiplicity: int) -> int:
+            count = multiplicity
+            tag = element.tag if isinstance(element.tag, str) else "?"
+            for key, value in element.attrib.items():
+                if non_finite(value):
+                    raise ModelError(
+                        f"{file}: <{tag} {key}={value!r}>: NaN and infinite numbers are not allowed"
+                    )
+            if tag == "replicate":
+                try:
+                    n = int(element.get("count", "1"))
+                except ValueError:
+                    raise ModelError(
+                        f"{file}: <replicate count={element.get('count')!r}>: expected an integer"
+                    ) from None
+                multiplicity *= max(n, 1)
+                if multiplicity > max_elements:
+                    raise ModelError(
+                        f"{file}: <replicate> counts expand to more than {max_elements} "
+                        "elements: not a robot model"
+                    )
+            if tag == "size" and element.get("memory") is not None:
+                memory = memory_bytes(element.get("memory", ""))
+                if not memory <= max_memory:
+                    raise ModelError(
+                        f"{file}: <size memory={element.get('memory')!r}>: at most 1G "
+                        "(MuJoCo allocates it for every simulation)"
+                    )
+            if tag == "include":
+                if depth >= max_depth:
+                    raise ModelError(f"{file}: <include>s nested deeper than {max_depth}")
+                target = file.parent / element.get("file", "")
+                included = scan(target, f"{file}: <include>d file", depth + 1, asset_dirs)
+                count += multiplicity * included
+            elif element.get("file") is not None:  # mesh, texture, hfield, skin
+                name = element.get("file", "")
+                for base in [file.parent, *asset_dirs]:
+                    candidate = base / name
+                    if not candidate.exists():
+                        continue
+                    if not candidate.is_file():
+                        raise ModelError(
+                            f"{file}: <{tag} file={name!r}>: not a regular file (a directory, "
+                            "device or pipe?)"
+                        )
+                    if candidate.stat().st_size > max_asset:
+                        raise ModelError(
+                            f"{file}: <{tag} file={name!r}>: larger than {max_asset >> 20} MiB"
+                        )
+            for child in element:
+                count += walk(child, multiplicity)
+                if count > max_elements:
+                    raise ModelError(
+                        f"{file}: more than {max_elements} elements: not a robot model"
+                    )
+            return count
+
+        return walk(root, 1)
+
     path = _robot_path(robot)
-    if not path.is_file():
-        raise ModelError(f"robot model {str(path)!r} does not exist")
+    scan(path, "robot model", 0, [])
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:  # MuJoCo's parser raises ValueError with the XML error
@@ -245,8 +375,63 @@ def _validate_model(model: mujoco.MjModel, where: str) -> None:
     g = model.opt.gravity
     if not (g[2] < 0.0 and abs(g[0]) < 1e-12 and abs(g[1]) < 1e-12):
         raise ModelError(f"{where}: gravity must point along −z, got {tuple(g)}")
-    if model.opt.timestep > 0.001:
-        raise ModelError(f"{where}: timestep {model.opt.timestep:g} s: must be ≤ 1 ms")
+    if not -100.0 <= g[2]:
+        raise ModelError(f"{where}: gravity {g[2]:g} m/s²: at most 100 m/s² (Earth: 9.81)")
+    if not 0.0 < model.opt.timestep <= 0.001:
+        raise ModelError(f"{where}: timestep {model.opt.timestep:g} s: must be in (0, 1 ms]")
+    # Absurd numbers compile but make the physics meaningless or blow it up: bound what a
+    # legged robot on the ground can have (the bundled ones are far inside every bound).
+    if not (model.opt.iterations <= 1000 and model.opt.ls_iterations <= 1000):
+        raise ModelError(f"{where}: solver iterations above 1000: the loop would stall")
+    ids = {
+        "body": mujoco.mjtObj.mjOBJ_BODY,
+        "geom": mujoco.mjtObj.mjOBJ_GEOM,
+        "joint": mujoco.mjtObj.mjOBJ_JOINT,
+        "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
+    }
+
+    def bounded(kind: str, values: np.ndarray, limit: float, what: str, low: float = -math.inf):
+        rows = np.asarray(values, dtype=float).reshape(len(values), -1)
+        bad = ~(np.isfinite(rows) & (rows <= limit) & (rows >= low)).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            name = mujoco.mj_id2name(model, ids[kind], i) or f"#{i}"
+            raise ModelError(
+                f"{where}: {kind} {name!r} has {what} {rows[i].tolist()}: expected finite "
+                f"values in [{low:g}, {limit:g}]"
+            )
+
+    robot_geom = model.body_rootid[model.geom_bodyid] != 0  # geoms of moving bodies
+    world_geom = ~robot_geom
+    bounded("geom", np.where(robot_geom[:, None], model.geom_size, 0.0), 10.0, "size [m]", 0.0)
+    bounded("geom", np.where(world_geom[:, None], model.geom_size, 0.0), 1e4, "size [m]", 0.0)
+    bounded("geom", np.abs(model.geom_pos), 1e4, "position [m]")
+    bounded("geom", model.geom_friction, 10.0, "friction", 0.0)
+    bounded("body", np.abs(model.body_pos), 1e3, "position [m]")
+    bounded("body", model.body_mass, 1e4, "mass [kg]", 0.0)
+    bounded("body", model.body_inertia, 1e4, "inertia [kg·m²]", 0.0)
+    mass = float(model.body_mass[1:].sum())
+    if not 0.1 <= mass <= 1e4:
+        raise ModelError(f"{where}: total mass {mass:g} kg: expected 0.1 kg to 10 t")
+    bounded("joint", np.abs(model.jnt_range), 1e3, "range")
+    dof_joint = model.dof_jntid
+    for field, what in (
+        (model.dof_damping, "damping"),
+        (model.dof_armature, "armature"),
+        (model.dof_frictionloss, "friction loss"),
+    ):
+        rows = np.zeros(model.njnt)
+        np.maximum.at(rows, dof_joint, np.where(np.isfinite(field), field, np.inf))
+        bounded("joint", rows, 1e4, what, 0.0)
+    torque = np.abs(model.actuator_ctrlrange) * model.actuator_gear[:, :1]
+    bounded("actuator", torque, 1e5, "peak torque [N·m]", 0.0)
+    if not np.isfinite(model.qpos0).all() or not np.isfinite(model.key_qpos).all():
+        raise ModelError(f"{where}: non-finite initial or keyframe joint positions")
+    if model.narena > 1 << 30:
+        raise ModelError(
+            f"{where}: MuJoCo would allocate {model.narena >> 20} MiB per simulation (<size "
+            "memory>): at most 1024 MiB"
+        )
 
 
 def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
