@@ -1,8 +1,9 @@
 """The ``zmpwalk`` command line: a thin layer over the Python API.
 
 Exit codes: 0 every criterion passed, 1 a criterion failed (or the robot fell, the solver
-diverged), 2 bad input (scenario errors, unknown case or option), 130 interrupted. User errors
-print one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
+diverged), 2 bad input (scenario errors, malformed robot models, unknown case or option), 130
+interrupted (SIGINT or SIGTERM: a run or a sweep keeps what it computed). User errors print
+one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
 """
 
 from __future__ import annotations
@@ -196,6 +197,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if record:
         written.append(RECORDING_FILE)
     _print_run_summary(result.summary, out_dir, written)
+    if result.summary.get("status") == "interrupted":  # written whole, but not a verdict
+        return EXIT_INTERRUPTED
     return EXIT_PASSED if result.passed else EXIT_FAILED
 
 
@@ -238,7 +241,8 @@ def _scalars(mapping: Any) -> str:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from zmpwalk.errors import ScenarioError
+    from zmpwalk.errors import ModelError, ScenarioError
+    from zmpwalk.robot import load_robot
     from zmpwalk.scenario import is_sweep_file, load_scenario
     from zmpwalk.sweep import load_sweep
 
@@ -246,10 +250,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
     for file in args.files:
         try:
             if is_sweep_file(file):  # a study (sweep file): its variants are checked too
-                load_sweep(file)
+                spec = load_sweep(file)
+                scenario = load_scenario(spec.base, list(spec.common))
             else:
-                load_scenario(file)
-        except ScenarioError as exc:
+                scenario = load_scenario(file)
+            # the robot model is untrusted input too: load, validate and compile it
+            load_robot(scenario.robot, scenario.robot_variation, scenario.terrain)
+        except (ScenarioError, ModelError) as exc:
             ok = False
             print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
         else:
@@ -314,6 +321,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
     print(line)
     print(f"wrote {out}/ (results.csv, summary.json, variants/)")
+    if summary["status"] == "interrupted":
+        done = summary["variants"] - summary["interrupted"] - summary["not_run"]
+        print(
+            f"zmpwalk: interrupted: {done} variants finished, {summary['interrupted']} "
+            f"interrupted, {summary['not_run']} not run; --resume runs the rest",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     return EXIT_PASSED if summary["errors"] == 0 else EXIT_FAILED
 
 

@@ -20,6 +20,13 @@ anything runs (a bad key or value fails the sweep with exit 2, naming it). Outpu
 its parameters, status, passed, error, and the summary metrics), ``summary.json``. A variant that
 raises is recorded with its error and the others finish; ``--resume`` skips variants whose run
 directory already holds their result.
+
+**Interruption.** SIGINT (Ctrl-C) or SIGTERM to the sweep stops it without losing what was
+computed: no further variant starts, each running variant is stopped like an interrupted
+``zmpwalk run`` (its run directory is written with status ``interrupted`` when it got as far
+as the control loop), ``results.csv`` keeps every finished variant (the others say
+``interrupted`` or ``not run``) and ``summary.json`` says ``"status": "interrupted"``.
+``--resume`` then runs the interrupted and the missing variants only.
 """
 
 from __future__ import annotations
@@ -29,7 +36,9 @@ import itertools
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import tomllib
 from collections.abc import Callable, Mapping
@@ -44,6 +53,35 @@ from zmpwalk.errors import ScenarioError
 __all__ = ["SweepSpec", "load_sweep", "run_sweep"]
 
 ROW_FILE = "variant.json"
+INTERRUPTED = "interrupted"
+
+# In a sweep worker process: whether a variant is running, and whether a stop signal came.
+_in_variant = False
+_stopped = False
+
+
+def _worker_stop(signum: int, frame: Any) -> None:
+    """SIGINT/SIGTERM in a worker: stop the running variant once, as Ctrl-C stops a run.
+
+    Later signals are ignored, so that the interrupted variant's run directory is written
+    whole (a terminal's Ctrl-C reaches the workers and the sweep, which forwards it too); a
+    signal between variants only marks the worker stopped (its next variant does not start).
+    """
+    global _stopped
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _stopped = True
+    if _in_variant:
+        raise KeyboardInterrupt
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, _worker_stop)
+    signal.signal(signal.SIGTERM, _worker_stop)
+
+
+class _Interrupted(Exception):
+    """The sweep was stopped by a signal (raised between bisection rounds)."""
 
 
 @dataclass(frozen=True)
@@ -195,8 +233,12 @@ def run_variant(base: str, overrides: list[str], out_dir: str, record: bool) -> 
     from zmpwalk.scenario import load_scenario
     from zmpwalk.simulation import run_scenario
 
+    global _in_variant
     start = time.perf_counter()
     row: dict[str, Any] = {"status": "error", "passed": False, "error": ""}
+    if _stopped:  # this worker was told to stop before the variant started
+        return {**row, "status": INTERRUPTED, "wall_time": 0.0}
+    _in_variant = True
     try:
         scenario = load_scenario(base, overrides)
         recorder = RerunRecorder(Path(out_dir) / RECORDING_FILE) if record else NullRecorder()
@@ -206,8 +248,12 @@ def run_variant(base: str, overrides: list[str], out_dir: str, record: bool) -> 
         row.update(status=result.status.value, passed=bool(result.passed))
         row.update({k: v for k, v in result.summary.get("metrics", {}).items()
                     if isinstance(v, int | float)})  # fmt: skip
+    except KeyboardInterrupt:  # stopped before the loop (or after it): no run directory
+        row["status"] = INTERRUPTED
     except Exception as exc:  # a failed variant must not stop the sweep
         row["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    finally:
+        _in_variant = False
     row["wall_time"] = time.perf_counter() - start
     return row
 
@@ -218,14 +264,47 @@ class _Local:
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn: a clean interpreter per worker (MuJoCo and numba state are not fork-safe)
-        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        self.workers = workers
+        self.pool = ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init
+        )
+        self.signalled = False
 
-    def map(self, jobs: list[tuple], done: Callable[[int, dict], None]) -> None:
-        from concurrent.futures import as_completed
+    def map(
+        self, jobs: list[tuple], done: Callable[[int, dict], None], stop: threading.Event
+    ) -> None:
+        """Run the jobs, at most ``workers`` at a time (none waits in the pool's queue, so a
+        stop leaves every job either finished, interrupted while running, or not started)."""
+        from concurrent.futures import FIRST_COMPLETED, wait
 
-        futures = {self.pool.submit(run_variant, *job[1:]): job[0] for job in jobs}
-        for future in as_completed(futures):
-            done(futures[future], future.result())
+        queue = list(jobs)
+        running: dict[Any, int] = {}
+        while queue or running:
+            while queue and len(running) < self.workers and not stop.is_set():
+                job = queue.pop(0)
+                running[self.pool.submit(run_variant, *job[1:])] = job[0]
+            if not running:
+                break
+            finished, _ = wait(running, timeout=0.2, return_when=FIRST_COMPLETED)
+            if stop.is_set() and not self.signalled:
+                self._stop_workers()
+            for future in finished:
+                i = running.pop(future)
+                try:
+                    row = future.result()
+                except BaseException as exc:  # a worker died (e.g. killed): lost, not raised
+                    status = INTERRUPTED if stop.is_set() else "error"
+                    row = {"status": status, "passed": False, "error": f"{type(exc).__name__}"}
+                done(i, row)
+
+    def _stop_workers(self) -> None:
+        """Forward the stop to every worker (SIGTERM to the sweep reaches it alone)."""
+        self.signalled = True
+        for process in list(getattr(self.pool, "_processes", {}).values()):
+            try:
+                os.kill(process.pid, signal.SIGINT)
+            except (OSError, AttributeError):  # already gone
+                pass
 
     def close(self) -> None:
         self.pool.shutdown(cancel_futures=True)
@@ -246,13 +325,26 @@ class _Ray:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         self.remote = ray.remote(run_variant)
 
-    def map(self, jobs: list[tuple], done: Callable[[int, dict], None]) -> None:
+    def map(
+        self, jobs: list[tuple], done: Callable[[int, dict], None], stop: threading.Event
+    ) -> None:
         refs = {self.remote.remote(*job[1:]): job[0] for job in jobs}
         pending = list(refs)
+        cancelled = False
         while pending:
-            ready, pending = self.ray.wait(pending, num_returns=1)
+            ready, pending = self.ray.wait(pending, num_returns=1, timeout=0.2)
+            if stop.is_set() and not cancelled:  # queued tasks are dropped, running ones
+                cancelled = True  # get a KeyboardInterrupt (they end as interrupted runs)
+                for ref in pending:
+                    self.ray.cancel(ref)
             for ref in ready:
-                done(refs[ref], self.ray.get(ref))
+                try:
+                    row = self.ray.get(ref)
+                except Exception as exc:  # cancelled (or the task's worker died)
+                    if not cancelled:
+                        raise
+                    row = {"status": INTERRUPTED, "passed": False, "error": type(exc).__name__}
+                done(refs[ref], row)
 
     def close(self) -> None:
         self.ray.shutdown()
@@ -270,15 +362,42 @@ def run_sweep(
 ) -> dict[str, Any]:
     """Run every variant; write ``results.csv`` and ``summary.json`` into ``out_dir``.
 
+    SIGINT and SIGTERM stop the sweep (module docstring): the summary's ``status`` is then
+    ``"interrupted"`` (else ``"complete"``); the handlers are installed for the sweep's
+    duration when called from the main thread.
+
     Returns:
         The sweep's summary (also written to ``summary.json``).
     """
     out = Path(out_dir)
     (out / "variants").mkdir(parents=True, exist_ok=True)
+    stop = threading.Event()
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda *_: stop.set())
+    try:
+        return _run_sweep(spec, out, workers, backend, address, resume, progress, stop)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    workers: int,
+    backend: str,
+    address: str | None,
+    resume: bool,
+    progress: Callable[[int, int], None] | None,
+    stop: threading.Event,
+) -> dict[str, Any]:
     engine = _Ray(address, workers) if backend == "ray" else _Local(max(1, workers))
     rows: dict[int, dict[str, Any]] = {}
     params_of: dict[int, dict[str, Any]] = {}
     total = [0]
+    study: dict[str, Any] = {}
     try:
 
         def submit(variants: list[dict[str, Any]]) -> list[int]:
@@ -304,16 +423,19 @@ def run_sweep(
                 if progress is not None:
                     progress(len(rows), total[0])
 
-            engine.map(jobs, done)
+            engine.map(jobs, done, stop)
             if progress is not None:
                 progress(len(rows), total[0])
+            if stop.is_set():
+                raise _Interrupted
             return ids
 
-        study: dict[str, Any] = {}
         if spec.mode == "bisect":
             study = _bisect(spec, submit, rows, workers)
         else:
             submit(list(spec.variants))
+    except _Interrupted:
+        pass
     finally:
         engine.close()
     keys = sorted({k for p in params_of.values() for k in p})
@@ -323,8 +445,13 @@ def run_sweep(
         "base": spec.base,
         "mode": spec.mode,
         "variants": len(params_of),
+        "status": INTERRUPTED if stop.is_set() else "complete",
         "passed": sum(bool(r.get("passed")) for r in rows.values()),
-        "errors": sum(bool(r.get("error")) for r in rows.values()),
+        "errors": sum(
+            bool(r.get("error")) and r.get("status") != INTERRUPTED for r in rows.values()
+        ),
+        "interrupted": sum(r.get("status") == INTERRUPTED for r in rows.values()),
+        "not_run": len(params_of) - len(rows),
         **study,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -339,7 +466,9 @@ def _cached(vdir: Path, overrides: list[str]) -> dict[str, Any] | None:
         row = json.loads(path.read_text())
     except json.JSONDecodeError:
         return None
-    return row if row.get("overrides") == overrides and not row.get("error") else None
+    if row.get("overrides") != overrides or row.get("error") or row.get("status") == INTERRUPTED:
+        return None  # run again: a different variant, an error or an interrupted run
+    return row
 
 
 def _bisect(spec: SweepSpec, submit, rows, workers: int) -> dict[str, Any]:
