@@ -1,9 +1,10 @@
 """The ``zmpwalk`` command line: a thin layer over the Python API.
 
 Exit codes: 0 every criterion passed, 1 a criterion failed (or the robot fell, the solver
-diverged), 2 bad input (scenario errors, malformed robot models, unknown case or option), 130
-interrupted (SIGINT or SIGTERM: a run or a sweep keeps what it computed). User errors print
-one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
+diverged, or the run was interrupted: its run directory says ``interrupted``), 2 bad input
+(scenario errors, malformed robot models, unknown case or option), 130 interrupted before a
+run's loop, or an interrupted sweep (it keeps what it computed; ``--resume`` completes it).
+User errors print one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
 """
 
 from __future__ import annotations
@@ -197,8 +198,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if record:
         written.append(RECORDING_FILE)
     _print_run_summary(result.summary, out_dir, written)
-    if result.summary.get("status") == "interrupted":  # written whole, but not a verdict
-        return EXIT_INTERRUPTED
     return EXIT_PASSED if result.passed else EXIT_FAILED
 
 
