@@ -9,7 +9,10 @@ a nonlinear control part turns them into joint torques (lower block, this module
 2. Contact phase from the gait schedule: the stance foot (single support) or both feet (double
    support). A foot planned to land is held once it touches the ground; until then it keeps
    descending. A swing foot follows a minimum-jerk path from where it lifted off to its planned
-   footstep, with height swing_height · sin²(π s).
+   footstep, with height swing_height · sin²(π s). In single support the footstep may move
+   first: where the capture point's error at touchdown exceeds what the ZMP in the stance
+   sole can take back, the footstep and the later ones move by the rest
+   (:class:`StepAdjustment`).
 3. Floating-base inverse dynamics as one weighted least-squares problem in (q̈, λ), λ the
    stance feet's wrenches (force and moment at each sole centre, world frame):
 
@@ -22,11 +25,15 @@ a nonlinear control part turns them into joint torques (lower block, this module
      held feet (load shares by its position between the soles, fixed in double support), and
      each foot's CoP is drawn to its share's point (soft; a CoP that would leave its sole less
      ``cop_margin`` is pinned to the boundary and the problem solved again);
-   - swing foot: position and orientation (flat, heading blended to the footstep) by PD plus
-     the path's acceleration; trunk upright with the walk's heading; joint posture (light);
-     small yaw moments.
+   - swing foot: position and orientation (flat, or on a slope pitched with it; heading
+     blended to the footstep) by PD plus the path's acceleration; trunk upright with the
+     walk's heading; joint posture (light); small yaw moments.
 
    τ is then the joint rows, M q̈ + h − q_passive − J_cᵀλ, clipped to the motors' limits.
+
+On terrain (:class:`~zmpwalk.terrain.Terrain`) every footstep stands on the ground under it:
+the swing path ends at that height (rising before it moves over a step's edge), a descending
+foot aims 1 cm below it, and the soles lie on the slope.
 
 The controller reads only qpos and qvel of the plant and computes with its own model.
 """
