@@ -144,6 +144,33 @@ _ALL = (
         "largest horizontal travel of a foot during one of its stance phases",
     ),
 )
+# the quadruped's (zmpwalk.quadruped.gait_metrics)
+_ALL += (
+    Criterion(
+        "min_on_time_touchdown_fraction",
+        "min",
+        "fraction",
+        "swings whose foot touched down no earlier than 30 ms before its schedule",
+    ),
+    Criterion(
+        "min_diagonal_ref_on_segment_fraction",
+        "min",
+        "fraction",
+        "diagonal-support ticks with the reference ZMP within 1 cm of the measured segment",
+    ),
+    Criterion(
+        "max_diagonal_zmp_tracking_rms",
+        "max",
+        "m",
+        "RMS(measured − reference ZMP) over diagonal-support ticks",
+    ),
+    Criterion(
+        "min_3foot_zmp_margin_p1",
+        "min",
+        "m",
+        "measured-ZMP margin in three-foot support, 1st percentile",
+    ),
+)
 
 CRITERIA: Mapping[str, Criterion] = MappingProxyType({c.name: c for c in _ALL})
 """Every criterion a scenario may name, by name."""

@@ -33,6 +33,7 @@ plant and computes with its own model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -43,9 +44,9 @@ from numpy.typing import NDArray
 from zmpwalk._walking_kernels import contact_feet, torques
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
-from zmpwalk.models.point_mass import SPATIAL_PARAMS_COUPLED, point_mass_3d
+from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
-from zmpwalk.planner import RhcPlanner
+from zmpwalk.planner import Plan, RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
 from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
@@ -55,7 +56,6 @@ __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_co
 
 
 LINE_ALONG = 3000.0  # [1/m²] the ZMP's weight along a diagonal (the biped's isotropic one)
-LINE_ACROSS = 2e4  # [1/m²] and across it
 
 
 @dataclass(frozen=True)
@@ -99,52 +99,108 @@ class LinePlanner(RhcPlanner):
     """The RHC of :class:`~zmpwalk.planner.RhcPlanner` with the ZMP held to the support line.
 
     On a diagonal the ZMP of point feet can only be on the segment between them; a planner that
-    believes it free would plan ZMPs across the line that no force can make, and the CoM would
-    drift where the plan does not expect. Here the ZMP's weight is anisotropic in a diagonal
-    phase: ``across`` perpendicular to the stance diagonal, ``along`` it
-    (R = along d dᵀ + across n nᵀ, the model :func:`point_mass_3d` with ``zmp_coupling``), so
-    the plan corrects the CoM with ZMP motion along the line, and (over the next diagonal, at
-    about 60° to this one) across it. Three- and four-foot phases keep the isotropic weight.
+    believes it free plans ZMPs across the line that no force can make, and the CoM drifts
+    where the plan does not expect. This one solves :func:`point_mass_3d_line`: the ZMP is the
+    gait's target plus s along the stance diagonal (a trot's two-foot phases: nothing across
+    it), or plus (s, e) in the plane (three- and four-foot phases), so the plan corrects the
+    CoM with ZMP motion along the line, and over the next diagonal (about 60° to this one)
+    across it. The line's direction, the freedom across it and the target's corners are
+    blended over one stage around each switch: every switch lies on the stage grid, so a
+    parameter that jumps (or a rate that kinks) when the nodes cross it would jolt the
+    continuation at every crossing.
 
     Args:
         track: The gait's ZMP target; gait: the gait (its phases give the lines).
-        along / across: The ZMP weights along and across a diagonal [1/m²].
+        along: The ZMP's weight along the line [1/m²] (and in the plane off the diagonals: the
+            planner's isotropic one, ``weights.zmp``).
         Others as :class:`~zmpwalk.planner.RhcPlanner`.
     """
 
-    def __init__(self, track, gait: TrotGait, *, along: float, across: float, **kwargs):
+    def __init__(self, track, gait: TrotGait, *, along: float, **kwargs):
         super().__init__(track, **kwargs)
-        definition = point_mass_3d(height=self.height.walk, zmp_coupling=True)
+        definition = point_mass_3d_line(height=self.height.walk)
         self.ocp = compile_ocp(definition)
-        idx = {n: i for i, n in enumerate(SPATIAL_PARAMS_COUPLED)}
-        self._base = np.concatenate([self._base, [0.0]])
-        self._ir = (idx["r_u_zmp_x"], idx["r_u_zmp_y"], idx["r_u_zmp_xy"])
-        iso = self._base[idx["r_u_zmp_x"]]
-        weights = np.empty((len(track.t), 3))
-        for k, tk in enumerate(track.t):
+        idx = {n: i for i, n in enumerate(LINE_PARAMS)}
+        spatial = {n: i for i, n in enumerate(SPATIAL_PARAMS)}
+        base = np.asarray(definition.default_params, dtype=float).copy()
+        for name, i in idx.items():  # the CoG's references and weights as the 3D planner's
+            if name in spatial and not name.endswith(("u_zmp_x", "u_zmp_y")):
+                base[i] = self._base[spatial[name]]
+        base[idx["r_s"]] = along
+        base[idx["r_e"]] = self._base[spatial["r_u_zmp_x"]]
+        self._base = base
+        self._il = tuple(idx[n] for n in ("line_ax", "line_ay", "line_dx", "line_dy", "line_m"))
+        self._ixf = (idx["xf_x"], idx["xf_y"])
+        self._iz = idx["xf_z"]
+        # the tables, every 1 ms: the target, the line's direction (forward along the heading)
+        # and the freedom across it (0 on a diagonal, 1 elsewhere), blended over one stage
+        grid = np.arange(track.t[0], track.t[-1] + 1e-3, 1e-3)
+        line = np.empty((len(grid), 3))
+        for k, tk in enumerate(grid):
             phase = gait.phase_at(float(tk))
-            if len(phase.stance) != 2:
-                weights[k] = (iso, iso, 0.0)
-                continue
-            d = phase.foot(phase.stance[1]) - phase.foot(phase.stance[0])
-            dx, dy = d / np.linalg.norm(d)
-            # along d dᵀ + across n nᵀ with n = (−dy, dx)
-            weights[k] = (along * dx * dx + across * dy * dy,
-                          along * dy * dy + across * dx * dx,
-                          (along - across) * dx * dy)  # fmt: skip
-        self._weights = [np.ascontiguousarray(c) for c in weights.T]
-        old = self.solver  # the same solver settings, on the coupled model
+            heading = np.array([math.cos(phase.heading), math.sin(phase.heading)])
+            if len(phase.stance) == 2:
+                d = phase.foot(phase.stance[0]) - phase.foot(phase.stance[1])
+                d /= np.linalg.norm(d)
+                line[k] = (*(d if d @ heading >= 0 else -d), 0.0)
+            else:
+                line[k] = (*heading, 1.0)
+        width = max(1, round(self.solver.horizon(0.0) / self.solver.n_div / 1e-3)) | 1
+        kernel = np.ones(width) / width
+
+        def smooth(column):
+            padded = np.pad(column, width // 2, mode="edge")
+            return np.ascontiguousarray(np.convolve(padded, kernel, "valid"))
+
+        self._grid = grid
+        self._tables = [smooth(np.interp(grid, track.t, c)) for c in track.xy.T]
+        self._tables += [smooth(c) for c in line.T]
+        old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
             gmres_iterations=old.kmax, params=self._params,
         )  # fmt: skip
 
-    def _params(self, times) -> NDArray[np.float64]:
-        p = super()._params(times)
+    def _line(self, times) -> NDArray[np.float64]:
+        """(K, 5) the line at times: point a (the target), unit direction d, freedom m."""
         ts = np.asarray(times, dtype=float)
-        for i, column in zip(self._ir, self._weights, strict=True):
-            p[:, i] = np.interp(ts, self.track.t, column)
+        out = np.stack([np.interp(ts, self._grid, c) for c in self._tables], axis=-1)
+        norm = np.hypot(out[:, 2], out[:, 3])
+        out[:, 2] /= norm
+        out[:, 3] /= norm
+        return out
+
+    def _params(self, times) -> NDArray[np.float64]:
+        line = self._line(times)
+        p = np.tile(self._base, (len(line), 1))
+        for j, i in enumerate(self._il):
+            p[:, i] = line[:, j]
+        p[:, self._ixf[0]] = line[:, 0]
+        p[:, self._ixf[1]] = line[:, 1]
+        p[:, self._iz] = self.height(times)
         return p
+
+    @staticmethod
+    def _zmp(line: NDArray, s, e) -> NDArray[np.float64]:
+        """(K, 2) the ZMP a + s d + m e n of inputs s, e (K,) on lines (K, 5)."""
+        ax, ay, dx, dy, m = line.T
+        return np.stack([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx], axis=-1)
+
+    def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The plan over the horizon: CoM (N+1, 3) in the world frame and ZMP (N, 2) [m]."""
+        states, inputs = self.solver.predicted(t, self._state)
+        com = states[:, :3].copy()
+        com[:, 2] += self.ground
+        n = inputs.shape[0]
+        times = t + np.arange(n) * (self.solver.horizon(t) / n)
+        return com, self._zmp(self._line(times), inputs[:, 3], inputs[:, 4])
+
+    def update(self, t: float, com, com_vel) -> Plan:
+        """Re-plan from the measured CoM position and velocity (world frame) at time t."""
+        plan = super().update(t, com, com_vel)
+        u = self.solver._u  # the first input of this update (super returned a copy's view)
+        zmp = self._zmp(self._line([t]), u[3:4], u[4:5])[0]
+        return dataclasses.replace(plan, zmp=zmp)
 
 
 def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
@@ -305,13 +361,6 @@ class QuadrupedController:
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = data.subtree_com[idx.base_body].copy()
         com_vel = self._jcom @ qvel
-        plan = self.planner.update(t, com, com_vel)
-        self.last_plan = plan
-        acc_des = plan.com_acc.copy()
-        if plan.feedback:
-            wc = g.com_omega
-            acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
-
         i = self.gait.phase_index(t)
         phase = self.gait.phases[i]
         contact = self._in_contact()
@@ -320,6 +369,12 @@ class QuadrupedController:
         self._held = set(held)
         mujoco.mj_fullM(model, data, self._mass)
         points = self._points()
+        plan = self.planner.update(t, com, com_vel)
+        self.last_plan = plan
+        acc_des = plan.com_acc.copy()
+        if plan.feedback:
+            wc = g.com_omega
+            acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
         nv, nh, nu = model.nv, len(held), model.nu
         free = [k for k in range(idx.nfeet) if k not in self._held]
@@ -469,7 +524,7 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
     track = ZmpTrack(gait)
     if p.kind == "rhc":
         planner = LinePlanner(
-            track, gait, along=LINE_ALONG, across=LINE_ACROSS, height=profile, dt=period,
+            track, gait, along=LINE_ALONG, height=profile, dt=period,
             horizon=p.horizon, n_div=p.n_div, zeta=p.zeta, gmres_iterations=p.gmres_iterations,
             ground=ground,
         )  # fmt: skip
@@ -477,3 +532,83 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
         planner = PreviewPlanner(track, com[:2], height=profile, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
     return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground)
+
+
+EARLY_TOUCHDOWN = 0.03  # [s] a swing foot landing earlier than this before its schedule rolls
+DIAGONAL_TOLERANCE = 0.01  # [m] the reference ZMP this close to the measured diagonal counts
+
+
+def gait_metrics(ts, gait: TrotGait, period: float) -> dict[str, float]:
+    """The quadruped's criterion values from a run's arrays and its gait plan.
+
+    - ``min_on_time_touchdown_fraction``: of the planned swings that ended within the run, the
+      fraction whose foot first touched the ground (raw contact, 2 % of the weight) after
+      lifting off no earlier than ``EARLY_TOUCHDOWN`` before the scheduled touchdown (an early
+      one is the body rolling over the diagonal onto a swing foot);
+    - over diagonal support (exactly two diagonal feet in contact: the contacts debounced over
+      40 ms, each change dated where it began; ticks within 20 ms of a change excluded):
+      ``min_diagonal_ref_on_segment_fraction``, the fraction of ticks whose reference ZMP is
+      within ``DIAGONAL_TOLERANCE`` of the segment between the two measured contact points,
+      and ``max_diagonal_zmp_tracking_rms`` [m], RMS(measured − reference ZMP);
+    - over three-foot support (same exclusions): ``min_3foot_zmp_margin_p1`` [m], the 1st
+      percentile of the measured ZMP's margin in the support triangle.
+    """
+    from zmpwalk import metrics
+    from zmpwalk.geometry import point_segment_distance
+
+    t = np.asarray(ts["t"], dtype=float)
+    out: dict[str, float] = {}
+    raw = np.asarray(ts["foot_contact"], dtype=bool)
+    if len(t) < 2:
+        return out
+    # planned swings: (foot, lift-off, touchdown)
+    on_time, swings = 0, 0
+    for before, phase in zip(gait.phases[:-1], gait.phases[1:], strict=True):
+        for name in set(phase.swing) - set(before.swing):
+            end = next((p.start for p in gait.phases if p.start > phase.start
+                        and name in p.stance), None)  # fmt: skip
+            if end is None or end > t[-1]:
+                continue
+            k = QUADRUPED_FEET.index(name)
+            lift, land = round(phase.start / period), round(end / period)
+            air = np.flatnonzero(~raw[lift : land + 1, k])
+            if air.size == 0:
+                continue  # never left the ground: not a swing (the touchdown count says so)
+            first_air = lift + int(air[0])
+            touch = np.flatnonzero(raw[first_air:, k])
+            swings += 1
+            if touch.size == 0 or (first_air + touch[0]) * period >= end - EARLY_TOUCHDOWN:
+                on_time += 1
+    out["min_on_time_touchdown_fraction"] = on_time / swings if swings else math.nan
+    n = max(1, round(metrics.TOUCHDOWN_DEBOUNCE / period))
+    # debounced over 40 ms, each change dated where it began (the causal debounce flips n
+    # ticks late, which would leave the real contact changes outside the exclusion window)
+    late = metrics.debounce(raw, n)
+    phases = np.concatenate([late[n:], np.repeat(late[-1:], n, axis=0)])
+    change = np.flatnonzero(np.any(phases[1:] != phases[:-1], axis=1)) + 1
+    near = np.zeros(len(phases), dtype=bool)
+    w = round(metrics.CONTACT_CHANGE_EXCLUSION / period)
+    for i in change:
+        near[max(0, i - w) : i + w + 1] = True
+    count = phases.sum(axis=1)
+    diagonal = (count == 2) & ~near & (phases[:, 0] == phases[:, 3])  # FL with RR, FR with RL
+    feet = np.asarray(ts["foot_position"])[:, :, :2]
+    ref = np.asarray(ts["zmp_ref"], dtype=float)
+    zmp = np.asarray(ts["zmp_measured"], dtype=float)
+    rows = np.flatnonzero(diagonal & np.isfinite(zmp).all(axis=1))
+    if rows.size:
+        on = [
+            point_segment_distance(ref[k], *feet[k][phases[k]]) <= DIAGONAL_TOLERANCE for k in rows
+        ]
+        out["min_diagonal_ref_on_segment_fraction"] = float(np.mean(on))
+        err = np.linalg.norm(zmp[rows] - ref[rows], axis=1)
+        out["max_diagonal_zmp_tracking_rms"] = float(np.sqrt(np.mean(err**2)))
+    else:
+        out["min_diagonal_ref_on_segment_fraction"] = math.nan
+        out["max_diagonal_zmp_tracking_rms"] = math.nan
+    margin = np.asarray(ts["zmp_margin"], dtype=float)
+    three = (count == 3) & ~near & np.isfinite(margin)
+    out["min_3foot_zmp_margin_p1"] = (
+        float(np.percentile(margin[three], 1)) if three.any() else math.nan
+    )
+    return out

@@ -43,8 +43,9 @@ import numpy as np
 
 from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
-from zmpwalk.gait import TrotGait, plan_biped_walk
+from zmpwalk.gait import TrotGait, TrotPhase, plan_biped_walk
 from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
+from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
 from zmpwalk.robot import FootKind, Robot, load_robot
@@ -120,8 +121,6 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     if gait.kind == "walk" and robot.family == "biped":
         return _walking_controller(scenario, robot, stance)
     if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
-        from zmpwalk.quadruped import quadruped_controller
-
         return quadruped_controller(scenario, robot, stance)
     if gait.kind not in ("stand", "sway"):
         raise ScenarioError(
@@ -222,7 +221,10 @@ def _heading_drift(ts, model: mujoco.MjModel, trunk: int, controller) -> float:
     rot = data.xmat[trunk].reshape(3, 3)
     yaw = math.atan2(rot[1, 0], rot[0, 0])
     last = controller.gait.phases[-1]
-    planned = 0.5 * (last.left.yaw + last.right.yaw)
+    if isinstance(last, TrotPhase):
+        planned = last.heading
+    else:
+        planned = 0.5 * (last.left.yaw + last.right.yaw)
     return abs(math.degrees(math.remainder(yaw - planned, 2 * math.pi)))
 
 
@@ -488,8 +490,10 @@ def run_scenario(
         ts, mass=robot.total_mass(), gravity=float(np.linalg.norm(gravity))
     )
     values["realtime_factor"] = sim_time / wall if wall > 0 else math.nan
-    if isinstance(controller, WalkingController):
+    if isinstance(controller, WalkingController | QuadrupedController):
         values["max_heading_drift_deg"] = _heading_drift(ts, model, idx.trunk_body, controller)
+    if isinstance(controller, QuadrupedController):
+        values.update(gait_metrics(ts, controller.gait, period))
     extra: dict[str, Any] = {
         "robot": robot.family,
         "robot_mass": robot.total_mass(),
@@ -498,7 +502,7 @@ def run_scenario(
         "ticks": n_done,
         "controller": (
             "walking (planner + floating-base computed torque)"
-            if isinstance(controller, WalkingController)
+            if isinstance(controller, WalkingController | QuadrupedController)
             else "posture (computed torque)"
         ),
         "gait": scenario.gait.kind,

@@ -33,11 +33,12 @@ SUPPORT_POWER = 8  # exponent of the support penalty (even; higher = sharper edg
 
 __all__ = [
     "GRAVITY",
+    "LINE_PARAMS",
     "SAGITTAL_PARAMS",
     "SPATIAL_PARAMS",
-    "SPATIAL_PARAMS_COUPLED",
     "param_index",
     "point_mass_3d",
+    "point_mass_3d_line",
     "point_mass_sagittal",
     "zmp_constraint",
 ]
@@ -78,7 +79,6 @@ SPATIAL_PARAMS = (
     "support_ay",
     "support_w",
 )
-SPATIAL_PARAMS_COUPLED = (*SPATIAL_PARAMS, "r_u_zmp_xy")
 
 
 def param_index(names: tuple[str, ...], name: str) -> int:
@@ -129,24 +129,16 @@ def point_mass_sagittal(*, height: float = 1.0, support: bool = True) -> OcpDefi
     )
 
 
-def point_mass_3d(*, height: float = 1.0, zmp_coupling: bool = False) -> OcpDefinition:
+def point_mass_3d(*, height: float = 1.0) -> OcpDefinition:
     """3D point mass: x = [x, y, z, ẋ, ẏ, ż], u = [u_x, u_y, u_z, u_zmp_x, u_zmp_y].
 
     Two ZMP constraints, u_zmp_x u_z = x u_z − z u_x and u_zmp_y u_z = y u_z − z u_y, the cost
     of :func:`point_mass_sagittal` in both horizontal axes, and a support-box penalty
     w (((u_zmp_x − c_x)/a_x)⁸ + ((u_zmp_y − c_y)/a_y)⁸) (see the module docstring).
-
-    Args:
-        height: The CoG target height of the default parameters [m].
-        zmp_coupling: Add the off-diagonal weight r_u_zmp_xy of the ZMP's cost
-            (+ 2 r_xy (u_zmp_x − u_f,x)(u_zmp_y − u_f,y); parameter layout
-            ``SPATIAL_PARAMS_COUPLED``), so that the ZMP can be held to a line in any direction
-            (a trot's diagonal support segment: heavy across it, light along it).
     """
     x = sp.symbols("x y z dx dy dz")
     u = sp.symbols("u_x u_y u_z u_zmp_x u_zmp_y")
-    names = SPATIAL_PARAMS_COUPLED if zmp_coupling else SPATIAL_PARAMS
-    p = sp.symbols(" ".join(names))
+    p = sp.symbols(" ".join(SPATIAL_PARAMS))
     xf, uf, qw, rw, sf = p[0:6], p[6:11], p[11:17], p[17:22], p[22:28]
     cx, cy, ax, ay, w = p[28:33]
     penalty = w * (((u[3] - cx) / ax) ** SUPPORT_POWER + ((u[4] - cy) / ay) ** SUPPORT_POWER)
@@ -158,17 +150,13 @@ def point_mass_3d(*, height: float = 1.0, zmp_coupling: bool = False) -> OcpDefi
         + (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
         + (0.0, 0.0, 0.11, 0.06, 0.0)  # a 0.22 × 0.12 m sole at the origin, penalty off
     )
-    stage_cost = _quadratic(qw, x, xf) + _quadratic(rw, u, uf) + penalty
-    if zmp_coupling:
-        stage_cost += 2 * p[33] * (u[3] - uf[3]) * (u[4] - uf[4])
-        default += (0.0,)
     return OcpDefinition(
-        name="point_mass_3d" + ("_coupled" if zmp_coupling else ""),
+        name="point_mass_3d",
         x=x,
         u=u,
         p=p,
         f=(x[3], x[4], x[5], u[0], u[1], u[2] - GRAVITY),
-        stage_cost=stage_cost,
+        stage_cost=_quadratic(qw, x, xf) + _quadratic(rw, u, uf) + penalty,
         terminal_cost=_quadratic(sf, x, xf),
         constraints=(
             zmp_constraint(x[0], x[2], u[0], u[2], u[3]),
@@ -177,4 +165,63 @@ def point_mass_3d(*, height: float = 1.0, zmp_coupling: bool = False) -> OcpDefi
         default_params=default,
         state_names=STATES_3D,
         input_names=INPUTS_3D,
+    )
+
+
+INPUTS_LINE = ("u_x", "u_y", "u_z", "s", "e")
+LINE_PARAMS = (
+    *_names("xf", STATES_3D),
+    *_names("uf", INPUTS_LINE),
+    *_names("q", STATES_3D),
+    *_names("r", INPUTS_LINE),
+    *_names("sf", STATES_3D),
+    "line_ax",
+    "line_ay",
+    "line_dx",
+    "line_dy",
+    "line_m",
+)
+
+
+def point_mass_3d_line(*, height: float = 1.0) -> OcpDefinition:
+    """3D point mass whose ZMP is held to a line: u = [u_x, u_y, u_z, s, e].
+
+    The ZMP is p = a + s d + m e n, with a the line's point (the ZMP target), d its unit
+    direction, n = (−d_y, d_x) and m ∈ [0, 1]: with m = 0 the ZMP can only move along the
+    line (a trot's diagonal support segment: point feet make their ZMP nowhere else), with
+    m = 1 it is free in the plane (s and e its coordinates about a). The two ZMP constraints
+    of :func:`point_mass_3d` hold with p in place of u_zmp; the cost is that of
+    :func:`point_mass_3d` with r_s (s − u_f,s)² + r_e (e − u_f,e)² for the ZMP (no support box:
+    the line is the support). Parameter layout ``LINE_PARAMS``.
+    """
+    x = sp.symbols("x y z dx dy dz")
+    u = sp.symbols("u_x u_y u_z s e")
+    p = sp.symbols(" ".join(LINE_PARAMS))
+    xf, uf, qw, rw, sf = p[0:6], p[6:11], p[11:17], p[17:22], p[22:28]
+    ax, ay, dx, dy, m = p[28:33]
+    zmp_x = ax + u[3] * dx - m * u[4] * dy
+    zmp_y = ay + u[3] * dy + m * u[4] * dx
+    default = (
+        (0.0, 0.0, height, 0.0, 0.0, 0.0)
+        + (0.0, 0.0, GRAVITY, 0.0, 0.0)
+        + (1.0,) * 6
+        + (1.0,) * 5
+        + (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
+        + (0.0, 0.0, 1.0, 0.0, 1.0)  # the line through the origin along x, ZMP free
+    )
+    return OcpDefinition(
+        name="point_mass_3d_line",
+        x=x,
+        u=u,
+        p=p,
+        f=(x[3], x[4], x[5], u[0], u[1], u[2] - GRAVITY),
+        stage_cost=_quadratic(qw, x, xf) + _quadratic(rw, u, uf),
+        terminal_cost=_quadratic(sf, x, xf),
+        constraints=(
+            zmp_constraint(x[0], x[2], u[0], u[2], zmp_x),
+            zmp_constraint(x[1], x[2], u[1], u[2], zmp_y),
+        ),
+        default_params=default,
+        state_names=STATES_3D,
+        input_names=INPUTS_LINE,
     )
