@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from zmpwalk.models.elimination import eliminate_inputs
-from zmpwalk.models.point_mass import GRAVITY, point_mass_3d, point_mass_sagittal
+from zmpwalk.models.point_mass import (
+    GRAVITY,
+    LINE_PARAMS,
+    point_mass_3d,
+    point_mass_3d_line,
+    point_mass_sagittal,
+)
 from zmpwalk.models.swing_leg import (
     TABLE_3,
     SwingLeg,
@@ -24,6 +30,7 @@ TROT = (SwingLeg("front", hip_offset=(0.3, 0.0)), SwingLeg("hind", hip_offset=(-
 BUILDERS = {
     "sagittal": point_mass_sagittal,
     "spatial": point_mass_3d,
+    "spatial_line": point_mass_3d_line,
     "leg_linear": lambda: swing_leg_model(nonlinear=False),
     "leg_nonlinear": lambda: swing_leg_model(nonlinear=True),
     "trot_nonlinear": lambda: swing_leg_model(TROT, nonlinear=True),
@@ -113,6 +120,30 @@ def test_zmp_constraint_vanishes_at_the_physical_zmp():
         u3[3] = _zmp_physics(x3[0], x3[2], a3[0], a3[2])
         u3[4] = _zmp_physics(x3[1], x3[2], a3[1], a3[2])
         np.testing.assert_allclose(spa.constraint(x3, u3), 0.0, atol=1e-12)
+
+
+def test_line_model_zmp_is_on_its_line_at_the_physical_zmp():
+    """With m = 0 the constraints vanish exactly where the physical ZMP lies on the line."""
+    ocp = compile_ocp(point_mass_3d_line())
+    idx = {n: i for i, n in enumerate(LINE_PARAMS)}
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        x = np.r_[rng.normal(size=2) * 0.2, 0.8 + 0.1 * rng.random(), rng.normal(size=3)]
+        u_xyz = np.r_[rng.normal(size=2), GRAVITY + rng.normal()]
+        zmp = x[:2] - x[2] * u_xyz[:2] / u_xyz[2]  # the point mass's ZMP
+        d = rng.normal(size=2)
+        d /= np.linalg.norm(d)
+        s0 = rng.normal() * 0.1
+        p = np.asarray(ocp.default_params, dtype=float).copy()
+        p[[idx["line_ax"], idx["line_ay"]]] = zmp - s0 * d
+        p[[idx["line_dx"], idx["line_dy"]]] = d
+        p[idx["line_m"]] = 0.0
+        e = rng.normal()  # off the line's freedom: no effect with m = 0
+        np.testing.assert_allclose(ocp.constraint(x, np.r_[u_xyz, s0, e], p), 0.0, atol=1e-12)
+        # a ZMP off the line cannot satisfy them, whatever s
+        p[idx["line_ax"]] += 0.01 * -d[1]
+        p[idx["line_ay"]] += 0.01 * d[0]
+        assert np.abs(ocp.constraint(x, np.r_[u_xyz, s0, e], p)).max() > 1e-3
 
 
 def test_eliminated_inputs_satisfy_the_constraints():
