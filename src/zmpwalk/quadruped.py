@@ -152,9 +152,10 @@ class LinePlanner(RhcPlanner):
             padded = np.pad(column, width // 2, mode="edge")
             return np.ascontiguousarray(np.convolve(padded, kernel, "valid"))
 
-        self._grid = grid
-        self._tables = [smooth(np.interp(grid, track.t, c)) for c in track.xy.T]
-        self._tables += [smooth(c) for c in line.T]
+        tables = [smooth(np.interp(grid, track.t, c)) for c in track.xy.T]
+        tables += [smooth(c) for c in line.T]
+        self._t0 = float(grid[0])
+        self._table = np.stack(tables, axis=-1)  # (G, 5) on the uniform 1 ms grid
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
@@ -163,8 +164,12 @@ class LinePlanner(RhcPlanner):
 
     def _line(self, times) -> NDArray[np.float64]:
         """(K, 5) the line at times: point a (the target), unit direction d, freedom m."""
-        ts = np.asarray(times, dtype=float)
-        out = np.stack([np.interp(ts, self._grid, c) for c in self._tables], axis=-1)
+        # linear interpolation on the uniform grid (np.interp per column, as many calls)
+        pos = np.clip((np.asarray(times, dtype=float) - self._t0) / 1e-3, 0.0,
+                      len(self._table) - 1.0)  # fmt: skip
+        i = np.minimum(pos.astype(np.int64), len(self._table) - 2)
+        w = (pos - i)[:, None]
+        out = (1.0 - w) * self._table[i] + w * self._table[i + 1]
         norm = np.hypot(out[:, 2], out[:, 3])
         out[:, 2] /= norm
         out[:, 3] /= norm
