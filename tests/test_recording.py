@@ -136,6 +136,28 @@ def test_a_walking_run_records_the_robot_zmps_support_and_layout(tmp_path):
     assert sum("ViewBlueprint:display_name" in c for c in chunks) >= 5
 
 
+def test_a_trot_run_records_the_quadruped_its_footholds_and_plan(tmp_path):
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    path = tmp_path / "trot.rrd"
+    with RerunRecorder(path, recording_name="trot") as rec:
+        result = run_scenario(load_scenario("quadruped_trot", ["duration=0.8"]), recorder=rec)
+    assert result.status.value == "ok"
+    assert rrd("verify", str(path)).returncode == 0
+    chunks = [c for c in rrd("print", "-v", str(path)).stdout.splitlines()
+              if c.startswith("Chunk(")]  # fmt: skip
+    for entity, component in [
+        ("/world/robot/trunk/boxes", "Boxes3D:half_sizes"),
+        ("/world/robot/FL_calf/capsules", "Capsules3D:lengths"),
+        ("/world/robot/RR_foot/spheres", "Ellipsoids3D:half_sizes"),
+        ("/world/support", "LineStrips3D:strips"),
+        ("/world/footsteps", "LineStrips3D:strips"),
+        ("/world/plan/zmp", "LineStrips3D:strips"),
+    ]:
+        assert any(f" - {entity} - " in c and component in c for c in chunks), entity
+
+
 def test_a_run_recording_reads_back_equal_to_the_timeseries(tmp_path):
     """Read the .rrd back with Rerun's own reader: one ZMP sample per tick, equal to the npz."""
     import rerun.chunk

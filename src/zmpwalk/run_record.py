@@ -10,7 +10,8 @@ One batched call per signal, after the loop (the loop itself never waits on the 
 - ``world/support``: the measured support polygon, a closed line strip every tick;
 - ``world/contact_forces``: each foot's ground force as an arrow (1 mm per N) at its sole;
 - ``world/pushes``: external forces while they act (1 mm per N) at the pushed body;
-- ``world/footsteps``: the planned footsteps' sole outlines (static), when there is a plan;
+- ``world/footsteps``: the planned footsteps' sole outlines (point feet: rings), static, when
+  there is a plan;
 - ``world/plan/{com,zmp}``: the RHC's prediction over its horizon, a polyline every 20 ms;
 - time series: ``zmp/{measured,reference,whole_body,margin}``, ``com/{position,reference}``,
   ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual,status}``;
@@ -29,6 +30,8 @@ from zmpwalk.recording import Recorder, Shape, walking_layout
 __all__ = ["FORCE_SCALE", "record_run"]
 
 FORCE_SCALE = 1e-3  # [m per N] arrow length of contact forces and pushes
+FOOTHOLD_RADIUS = 0.025  # [m] ring drawn at a point foot's planned foothold
+_RING = np.linspace(0.0, 2.0 * np.pi, 13)
 
 _KINDS = {
     int(mujoco.mjtGeom.mjGEOM_BOX): "box",
@@ -141,6 +144,10 @@ def record_run(
     if footsteps and sole is not None:
         outlines = [_sole_outline(x, y, yaw, *sole) for x, y, yaw in footsteps]
         recorder.outlines("world/footsteps", outlines)
+    elif footsteps:  # point feet: a ring of the foot sphere's size at each foothold
+        ring = FOOTHOLD_RADIUS * np.stack([np.cos(_RING), np.sin(_RING), 0.0 * _RING], axis=-1)
+        rings = [ring + np.array([x, y, 0.0]) for x, y, _ in footsteps]
+        recorder.outlines("world/footsteps", rings)
     if "horizon_t" in ts:  # the planner's prediction over its horizon (every 20 ms)
         recorder.strips_series("world/plan/com", ts["horizon_t"], ts["horizon_com"])
         recorder.strips_series("world/plan/zmp", ts["horizon_t"], ts["horizon_zmp"])
