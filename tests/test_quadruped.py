@@ -219,7 +219,7 @@ def test_quadruped_trot_swing_feet_land_on_time(trot):
     assert early <= 0.01 * swings
 
 
-@pytest.mark.parametrize("name", ["quadruped_trot_in_place", "quadruped_turn"])
+@pytest.mark.parametrize("name", ["quadruped_trot_in_place", "quadruped_turn", "quadruped_push"])
 def test_quadruped_trot_scenarios_meet_their_criteria(name):
     result = run_scenario(load_scenario(name))
     _passes(result)
@@ -230,6 +230,11 @@ def test_quadruped_trot_scenarios_meet_their_criteria(name):
         w, x, y, z = ts["qpos"][:, 3:7].T
         yaw = np.unwrap(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
         assert (yaw[-1] - yaw[0]) / (ts["t"][-1] - ts["t"][0]) >= 0.3
+    elif name == "quadruped_push":  # each push felt (impulse / mass ≈ 0.12 m/s), then walked on
+        pushes = result.summary["pushes"]
+        assert [p["impulse"] for p in pushes] == pytest.approx([3.0, 3.0])
+        assert all(0.08 <= p["max_com_velocity_change"] <= 0.5 for p in pushes)
+        assert (cog[-1, 0] - cog[0, 0]) / (ts["t"][-1] - ts["t"][0]) >= 0.25
     else:
         assert np.linalg.norm(cog[-1] - cog[0]) <= 0.05
 
