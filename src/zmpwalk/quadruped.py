@@ -117,6 +117,8 @@ class LinePlanner(RhcPlanner):
     """
 
     def __init__(self, track, gait: TrotGait, *, along: float, **kwargs):
+        # the 3D planner's settings and weights; its solver is replaced below (the kernels of
+        # point_mass_3d are compiled once per process and shared)
         super().__init__(track, **kwargs)
         definition = point_mass_3d_line(height=self.height.walk)
         self.ocp = compile_ocp(definition)
@@ -202,10 +204,9 @@ class LinePlanner(RhcPlanner):
 
     def update(self, t: float, com, com_vel) -> Plan:
         """Re-plan from the measured CoM position and velocity (world frame) at time t."""
-        plan = super().update(t, com, com_vel)
-        u = self.solver._u  # the first input of this update (super returned a copy's view)
-        zmp = self._zmp(self._line([t]), u[3:4], u[4:5])[0]
-        return dataclasses.replace(plan, zmp=zmp)
+        plan = super().update(t, com, com_vel)  # its "zmp" is the first input's (s, e)
+        s, e = plan.zmp
+        return dataclasses.replace(plan, zmp=self._zmp(self._line([t]), s, e)[0])
 
 
 def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:

@@ -123,9 +123,10 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
         return quadruped_controller(scenario, robot, stance)
     if gait.kind not in ("stand", "sway"):
+        needs = "a biped" if gait.kind == "walk" else "a quadruped"
         raise ScenarioError(
-            f"gait kind {gait.kind!r} is not available yet: the posture controller runs "
-            '"stand" and "sway"',
+            f"gait kind {gait.kind!r} needs {needs}, and robot is a {robot.family}: use "
+            '"walk" for a biped, "trot" or "crawl" for a quadruped, "stand" or "sway" for either',
             path=scenario.source,
             key="gait.kind",
         )
