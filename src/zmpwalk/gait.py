@@ -386,6 +386,23 @@ def _body_poses(n: int, step_length: float, lateral_step: float, turn: float, st
     return poses
 
 
+def _nominal(half_length: float, half_width: float) -> dict[str, tuple[float, float]]:
+    """Every foot's place in the body frame [m]."""
+    return {
+        "FL": (half_length, half_width),
+        "FR": (half_length, -half_width),
+        "RL": (-half_length, half_width),
+        "RR": (-half_length, -half_width),
+    }
+
+
+def _first_feet(pose, nominal: dict, start_feet: dict | None) -> dict[str, tuple[float, float]]:
+    """Where the feet stand at the start: given, or the nominal places about the first pose."""
+    if start_feet is not None:
+        return {n: _xy(start_feet[n]) for n in QUADRUPED_FEET}
+    return {n: _placed(n, pose, nominal) for n in QUADRUPED_FEET}
+
+
 def _placed(name: str, pose, nominal: dict) -> tuple[float, float]:
     x, y, yaw = pose
     nx, ny = nominal[name]
@@ -440,16 +457,9 @@ def plan_trot(
         raise ScenarioError(
             "trot: need n_steps ≥ 2, step_duration > 0, start_delay ≥ 0 and four_foot ≥ 0"
         )
-    nominal = {
-        "FL": (half_length, half_width),
-        "FR": (half_length, -half_width),
-        "RL": (-half_length, half_width),
-        "RR": (-half_length, -half_width),
-    }
+    nominal = _nominal(half_length, half_width)
     poses = _body_poses(n_steps - 1, step_length, lateral_step, math.radians(turn_deg), start)
-    feet = {n: _placed(n, poses[0], nominal) for n in QUADRUPED_FEET}
-    if start_feet is not None:
-        feet = {n: _xy(start_feet[n]) for n in QUADRUPED_FEET}
+    feet = _first_feet(poses[0], nominal, start_feet)
 
     def now() -> tuple:
         return tuple((n, feet[n]) for n in QUADRUPED_FEET)
@@ -518,17 +528,9 @@ def plan_crawl(
         raise ScenarioError(
             "crawl: need n_steps ≥ 4, swing and shift durations > 0, start_delay ≥ 0"
         )
-    nominal = {
-        "FL": (half_length, half_width),
-        "FR": (half_length, -half_width),
-        "RL": (-half_length, half_width),
-        "RR": (-half_length, -half_width),
-    }
-    poses = _body_poses(max(n_steps - 3, 0), step_length, lateral_step,
-                        math.radians(turn_deg), start)  # fmt: skip
-    feet = {n: _placed(n, poses[0], nominal) for n in QUADRUPED_FEET}
-    if start_feet is not None:
-        feet = {n: _xy(start_feet[n]) for n in QUADRUPED_FEET}
+    nominal = _nominal(half_length, half_width)
+    poses = _body_poses(n_steps - 3, step_length, lateral_step, math.radians(turn_deg), start)
+    feet = _first_feet(poses[0], nominal, start_feet)
 
     def now() -> tuple:
         return tuple((n, feet[n]) for n in QUADRUPED_FEET)
