@@ -131,8 +131,9 @@ class LinePlanner(RhcPlanner):
         base[idx["r_s"]] = along
         base[idx["r_e"]] = self._base[spatial["r_u_zmp_x"]]
         self._base = base
-        self._il = tuple(idx[n] for n in ("line_ax", "line_ay", "line_dx", "line_dy", "line_m"))
-        self._ixf = (idx["xf_x"], idx["xf_y"])
+        self._il = [idx[n] for n in ("line_ax", "line_ay", "line_dx", "line_dy", "line_m")]
+        self._ixf = [idx["xf_x"], idx["xf_y"]]
+        self._blocks: dict[int, NDArray[np.float64]] = {}
         self._iz = idx["xf_z"]
         # the tables, every 1 ms: the target, the line's direction (forward along the heading)
         # and the freedom across it (0 on a diagonal, 1 elsewhere), blended over one stage
@@ -179,11 +180,12 @@ class LinePlanner(RhcPlanner):
 
     def _params(self, times) -> NDArray[np.float64]:
         line = self._line(times)
-        p = np.tile(self._base, (len(line), 1))
-        for j, i in enumerate(self._il):
-            p[:, i] = line[:, j]
-        p[:, self._ixf[0]] = line[:, 0]
-        p[:, self._ixf[1]] = line[:, 1]
+        block = self._blocks.get(len(line))
+        if block is None:  # the constant columns, once per node count
+            block = self._blocks[len(line)] = np.tile(self._base, (len(line), 1))
+        p = block.copy()
+        p[:, self._il] = line
+        p[:, self._ixf] = line[:, :2]
         p[:, self._iz] = self.height(times)
         return p
 
@@ -220,6 +222,8 @@ def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
         s = float(np.clip((point - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
         return a + s * ab
     hull = convex_hull(support)
+    if len(hull) < 3:  # collinear feet: the segment they span
+        return _project_into(point, hull[[0, -1]])
     if signed_margin(point, hull) >= 0.0:
         return np.asarray(point, dtype=float).copy()
     best, dist = None, math.inf
