@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -235,6 +236,110 @@ def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
     return best
 
 
+# order of the gains vector handed to _assemble (the controller builds it once)
+_GAIN_FIELDS = (
+    "w_hard", "w_force", "w_force_xy", "w_cop", "w_tangent", "w_force_reg", "w_swing",
+    "w_trunk", "w_posture", "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
+)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _assemble(
+    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+    trunk_jr, trunk_jrd, points, held, free, descend, swing_pos, swing_vel, swing_acc, zmp,
+    acc_des, fz, ang, ground, mass, gravity, gains,
+):  # fmt: skip
+    """The tick's weighted least-squares problem min ‖A y − b‖² in y = (q̈, f), the rows in
+    the order of the module docstring (compiled: some hundred small blocks, whose numpy
+    per-call overhead was the controller's cost).
+
+    jac, jac_dot: (3 nfeet, nv) at the contact points; held (nh,), free (nfree,) feet, descend
+    (nfree,) whether a free foot is a planned stance foot still descending (else it swings to
+    swing_pos/vel/acc (nfree, 3)); zmp (2,) the reference projected onto the support; ang (3,)
+    the trunk's rotation error. Returns A, b and J_c (3 nh, nv) of the held feet.
+    """
+    w_hard, w_force, w_force_xy, w_cop, w_tangent = gains[0], gains[1], gains[2], gains[3], gains[4]
+    w_reg, w_swing, w_trunk, w_posture = gains[5], gains[6], gains[7], gains[8]
+    ws, wt, wp, kd = gains[9], gains[10], gains[11], gains[12]
+    nv, nh, nf, nu = qvel.shape[0], held.shape[0], free.shape[0], dof.shape[0]
+    n = nv + 3 * nh
+    rows = 6 + 3 * nh + 2 + 3 + 2 * nh + 3 * nh + 3 * nf + 3 + nu
+    a = np.zeros((rows, n))
+    b = np.zeros(rows)
+    jc = np.empty((3 * nh, nv))
+    for j in range(nh):
+        jc[3 * j : 3 * j + 3] = jac[3 * held[j] : 3 * held[j] + 3]
+    r = 0
+    # floating base: M_b q̈ − J_c,bᵀ f = −(h_b − passive_b)
+    for i in range(6):
+        d = base_dof + i
+        a[r + i, :nv] = w_hard * mass_matrix[d]
+        for c in range(3 * nh):
+            a[r + i, nv + c] = -w_hard * jc[c, d]
+        b[r + i] = -w_hard * (bias[d] + damping[d] * qvel[d])
+    r += 6
+    # stance contact points still: J_c q̈ = −J̇_c q̇ − k J_c q̇
+    for j in range(nh):
+        k = held[j]
+        for i in range(3):
+            row = jac[3 * k + i]
+            a[r, :nv] = w_hard * row
+            b[r] = w_hard * (-(jac_dot[3 * k + i] @ qvel) - kd * (row @ qvel))
+            r += 1
+    # Σ f_z,j (p_j − zmp) = 0
+    w = w_cop / (mass * gravity)
+    for j in range(nh):
+        a[r, nv + 3 * j + 2] = w * (points[held[j], 0] - zmp[0])
+        a[r + 1, nv + 3 * j + 2] = w * (points[held[j], 1] - zmp[1])
+    r += 2
+    # the ground force: m c̈_des horizontally (soft), fz vertically
+    for i in range(3):
+        w = (w_force_xy if i < 2 else w_force) / mass
+        for j in range(nh):
+            a[r + i, nv + 3 * j + i] = w
+        b[r + i] = w * (mass * acc_des[i] if i < 2 else fz)
+    r += 3
+    # each foot's horizontal force its share: f_xy,j − (F_xy / F_z) f_z,j = 0
+    w = w_tangent / mass
+    for j in range(nh):
+        c0 = nv + 3 * j
+        for i in range(2):
+            a[r, c0 + i] = w
+            a[r, c0 + 2] = -w * (mass * acc_des[i] / fz)
+            r += 1
+    # small forces
+    for c in range(3 * nh):
+        a[r + c, nv + c] = w_reg
+    r += 3 * nh
+    # swing feet on their paths; planned stance feet not landed yet: descend
+    for f in range(nf):
+        k = free[f]
+        for i in range(3):
+            row = jac[3 * k + i]
+            v = row @ qvel
+            if descend[f]:
+                target = -2 * ws * v
+                if i == 2:
+                    target += ws * ws * (ground - 0.01 - points[k, 2])
+            else:
+                target = (swing_acc[f, i] + ws * ws * (swing_pos[f, i] - points[k, i])
+                          + 2 * ws * (swing_vel[f, i] - v))  # fmt: skip
+            a[r, :nv] = w_swing * row
+            b[r] = w_swing * (target - jac_dot[3 * k + i] @ qvel)
+            r += 1
+    # trunk level with the gait's heading
+    for i in range(3):
+        a[r, :nv] = w_trunk * trunk_jr[i]
+        omega = trunk_jr[i] @ qvel
+        b[r] = w_trunk * (-wt * wt * ang[i] - 2 * wt * omega - trunk_jrd[i] @ qvel)
+        r += 1
+    # joint posture (light)
+    for i in range(nu):
+        a[r + i, dof[i]] = w_posture
+        b[r + i] = w_posture * (wp * wp * (q_nom[i] - qpos[joint_qpos[i]]) - 2 * wp * qvel[dof[i]])
+    return a, b, jc
+
+
 class QuadrupedController:
     """Planner + floating-base computed torque for a point-foot quadruped (module docstring).
 
@@ -289,6 +394,7 @@ class QuadrupedController:
         self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self._ridge: dict[int, NDArray[np.float64]] = {}
+        self._gains = np.array([getattr(gains, f) for f in _GAIN_FIELDS], dtype=float)
         self.last_plan = None
 
     @property
@@ -386,90 +492,33 @@ class QuadrupedController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        nv, nh, nu = model.nv, len(held), model.nu
+        nv, nh = model.nv, len(held)
         free = [k for k in range(idx.nfeet) if k not in self._held]
         n = nv + 3 * nh
-        rows = 6 + 3 * nh + 2 + 3 + 2 * nh + 3 * nh + 3 * len(free) + 3 + nu
-        a = np.zeros((rows, n))
-        b = np.zeros(rows)
-        m, grav = self.mass, self.gravity
-        bias = data.qfrc_bias
-        passive = -model.dof_damping * qvel
-        jc = np.concatenate([self._jac[3 * k : 3 * k + 3] for k in held])  # (3 nh, nv)
-        jcd = np.concatenate([self._jac_dot[3 * k : 3 * k + 3] for k in held]) @ qvel
-        r = 0
-        base = slice(idx.base_dof, idx.base_dof + 6)
-        # floating base: M_b q̈ − J_c,bᵀ f = −(h_b − passive_b)
-        a[r : r + 6, :nv] = g.w_hard * self._mass[base]
-        a[r : r + 6, nv:] = -g.w_hard * jc[:, base].T
-        b[r : r + 6] = -g.w_hard * (bias[base] - passive[base])
-        r += 6
-        # stance contact points still
-        a[r : r + 3 * nh, :nv] = g.w_hard * jc
-        b[r : r + 3 * nh] = g.w_hard * (-jcd - g.stance_damping * (jc @ qvel))
-        r += 3 * nh
-        # the CoP of the forces at the reference ZMP (projected onto the support):
-        # Σ f_z,j (p_j − zmp) = 0
+        fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
         zmp_ref = plan.zmp
-        support = points[held, :2]
-        zmp = _project_into(np.asarray(zmp_ref, dtype=float), support)
-        w = g.w_cop / (m * grav)
-        for j, k in enumerate(held):
-            a[r, nv + 3 * j + 2] = w * (points[k, 0] - zmp[0])
-            a[r + 1, nv + 3 * j + 2] = w * (points[k, 1] - zmp[1])
-        r += 2
-        # the ground force: m c̈_des horizontally, m (c̈_z + g) vertically (never below 5 %)
-        w = g.w_force / m
-        for j in range(nh):
-            a[r : r + 3, nv + 3 * j : nv + 3 * j + 3] = w * np.eye(3)
-        fz = m * max(acc_des[2] + grav, 0.05 * grav)
-        b[r : r + 3] = w * np.array([m * acc_des[0], m * acc_des[1], fz])
-        a[r : r + 2] *= g.w_force_xy / g.w_force
-        b[r : r + 2] *= g.w_force_xy / g.w_force
-        r += 3
-        # each foot's horizontal force its share of the total: f_xy,j − (F_xy / F_z) f_z,j = 0
-        w = g.w_tangent / m
-        ratio = m * np.asarray(acc_des[:2]) / fz
-        for j in range(nh):
-            c0 = nv + 3 * j
-            a[r, c0], a[r, c0 + 2] = w, -w * ratio[0]
-            a[r + 1, c0 + 1], a[r + 1, c0 + 2] = w, -w * ratio[1]
-            r += 2
-        # small forces
-        a[r : r + 3 * nh, nv:] = g.w_force_reg * np.eye(3 * nh)
-        r += 3 * nh
-        # swing feet on their paths; planned stance feet not landed yet: descend
-        ws = g.swing_omega
-        for k in free:
-            jk = self._jac[3 * k : 3 * k + 3]
-            v = jk @ qvel
+        zmp = _project_into(np.asarray(zmp_ref, dtype=float), points[held, :2])
+        nfree = len(free)
+        descend = np.ones(nfree, dtype=np.bool_)
+        swing = np.zeros((3, nfree, 3))  # position, velocity, acceleration of each path
+        for f, k in enumerate(free):
             name = self._name[k]
             if name in phase.swing:
-                pos, vel, acc = self._swing_target(k, name, i, t, points[k])
-                target = acc + ws * ws * (pos - points[k]) + 2 * ws * (vel - v)
-            else:
-                target = -2 * ws * v
-                target[2] += ws * ws * (self.ground - 0.01 - points[k, 2])
-            a[r : r + 3, :nv] = g.w_swing * jk
-            b[r : r + 3] = g.w_swing * (target - self._jac_dot[3 * k : 3 * k + 3] @ qvel)
-            r += 3
-        # trunk level with the gait's heading
-        wt = g.trunk_omega
-        trunk = idx.trunk_body
-        c, s = math.cos(self._heading(i, t)), math.sin(self._heading(i, t))
+                descend[f] = False
+                swing[:, f] = self._swing_target(k, name, i, t, points[k])
+        heading = self._heading(i, t)
+        c, s = math.cos(heading), math.sin(heading)
         rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        ang = _rot_error(data.xmat[trunk].reshape(3, 3), rz)
-        omega = self._trunk_jr @ qvel
-        a[r : r + 3, :nv] = g.w_trunk * self._trunk_jr
-        b[r : r + 3] = g.w_trunk * (-wt * wt * ang - 2 * wt * omega - self._trunk_jrd @ qvel)
-        r += 3
-        # joint posture (light)
-        wp = g.posture_omega
+        ang = _rot_error(data.xmat[idx.trunk_body].reshape(3, 3), rz)
+        bias = data.qfrc_bias
         dof = idx.actuator_dof
-        a[r + np.arange(nu), dof] = g.w_posture
-        b[r : r + nu] = g.w_posture * (
-            wp * wp * (self._q_nom - qpos[idx.actuator_qpos]) - 2 * wp * qvel[dof]
-        )
+        a, b, jc = _assemble(
+            self._mass, bias, model.dof_damping, qvel, qpos, idx.base_dof, dof,
+            idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot, self._trunk_jr,
+            self._trunk_jrd, points, np.array(held, dtype=np.int64),
+            np.array(free, dtype=np.int64), descend, swing[0], swing[1], swing[2], zmp,
+            acc_des, fz, ang, self.ground, self.mass, self.gravity, self._gains,
+        )  # fmt: skip
         reg = self._ridge.get(n)
         if reg is None:
             reg = self._ridge[n] = 1e-9 * np.eye(n)
