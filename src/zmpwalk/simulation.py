@@ -48,11 +48,17 @@ from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
-from zmpwalk.robot import FootKind, Robot, load_robot
+from zmpwalk.robot import BIPED_FEET, FootKind, Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.solvers import CGMRES, SolverStatus
+from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureController, SwayProfile
-from zmpwalk.walking import WalkingController, multibody_zmp_offset, walking_height
+from zmpwalk.walking import (
+    StepAdjustment,
+    WalkingController,
+    multibody_zmp_offset,
+    walking_height,
+)
 from zmpwalk.zmp import GroundPlane, ZmpMeter, ground_plane, zmp_from_dynamics
 
 __all__ = ["POLYGON_SIZE", "initial_state", "run_scenario"]
@@ -167,13 +173,26 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         double_support=g.double_support, start_delay=g.start_delay, swing_height=g.swing_height,
         start=(float(mid[0]), float(mid[1])), start_yaw=yaw,
     )  # fmt: skip
+    terrain = Terrain.from_config(scenario.terrain)
+    if terrain.flat:
+        terrain = None  # the feet's own height is the ground (bit-identical flat walks)
+    elif scenario.planner.kind != "rhc":
+        raise ScenarioError(
+            "the preview baseline plans at one constant height on flat ground: walk on "
+            'terrain (terrain.slope, terrain.step_height) with planner.kind = "rhc"',
+            path=scenario.source,
+            key="planner.kind",
+        )
+    else:
+        q0 = _stance_on_terrain(robot, q0, data, terrain)
     com = robot.com_position(data)
-    ground = float(mid[2])
+    ground = float(mid[2]) if terrain is None else float(terrain.height(mid[0], mid[1]))
     stand = float(com[2] - ground)
     drop = walking_height(robot, q0, g.step_length)
     height = HeightProfile(stand=stand, walk=stand - drop, ramp_end=g.start_delay)
-    offset = multibody_zmp_offset(robot, q0, gait, ground=ground, height=height)
-    track = ZmpTrack(gait, offset=offset)
+    offset = multibody_zmp_offset(robot, q0, gait, ground=ground, height=height,
+                                  terrain=terrain)  # fmt: skip
+    track = ZmpTrack(gait, offset=offset, terrain=terrain)
     period = scenario.sim.control_period
     p = scenario.planner
     if p.kind == "rhc":
@@ -184,7 +203,32 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     else:
         planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
-    return WalkingController(robot, q0, gait, planner, control_period=period, ground=ground)
+    adjustment = StepAdjustment(enabled=g.adjust_steps)
+    return WalkingController(
+        robot, q0, gait, planner, control_period=period, ground=ground, adjustment=adjustment,
+        terrain=terrain,
+    )  # fmt: skip
+
+
+def _stance_on_terrain(robot: Robot, q0: np.ndarray, data: mujoco.MjData, terrain) -> np.ndarray:
+    """The stance q0 with each sole on the terrain under its centre (pitched with the slope),
+    the trunk and the CoM where they are; ``data`` is left at the new stance's kinematics."""
+    from zmpwalk.tracking import solve_stance_ik
+
+    targets = []
+    for name in robot.foot_names:
+        pose = robot.foot_pose(data, name)
+        p = pose.position
+        rot = np.asarray(pose.rotation).reshape(3, 3)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        z = float(terrain.height(p[0], p[1]))
+        targets.append((np.array([p[0], p[1], z]), terrain.sole_rotation(yaw)))
+    trunk = data.xmat[robot.index.trunk_body].reshape(3, 3).copy()
+    com = robot.com_position(data)
+    q = solve_stance_ik(robot, q0, targets, trunk, com)
+    data.qpos[:] = q
+    mujoco.mj_forward(robot.model, data)
+    return q
 
 
 def _push_responses(scenario: Scenario, ts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
@@ -210,8 +254,29 @@ def _push_responses(scenario: Scenario, ts: dict[str, np.ndarray]) -> list[dict[
             entry["min_zmp_margin"] = (
                 float(np.nanmin(margin)) if np.isfinite(margin).any() else None
             )
+        step = _step_after(ts, d.start)
+        if step is not None:
+            entry["step_after"] = step
         out.append(entry)
     return out
+
+
+def _step_after(ts: dict[str, np.ndarray], start: float) -> dict[str, Any] | None:
+    """The first biped touchdown (debounced phase) after ``start``: when, which foot, and
+    where it landed relative to the other foot [m] (world x, y), as measured; a footstep
+    the controller moved to catch a push shows here against the plan's step."""
+    phase = ts.get("foot_phase")
+    if phase is None or phase.shape[1] != 2:
+        return None
+    rows, feet = np.nonzero(phase[1:] & ~phase[:-1] & (ts["t"][1:, None] >= start))
+    if not rows.size:
+        return None
+    # np.nonzero is row-major: the earliest touchdown comes first
+    k, foot = int(rows[0]) + 1, int(feet[0])
+    pos = ts["foot_position"][k]
+    rel = pos[foot, :2] - pos[1 - foot, :2]
+    return {"time": float(ts["t"][k]), "foot": BIPED_FEET[foot].removesuffix("_foot"),
+            "relative_position": [float(rel[0]), float(rel[1])]}  # fmt: skip
 
 
 def _heading_drift(ts, model: mujoco.MjModel, trunk: int, controller) -> float:
