@@ -349,7 +349,16 @@ def run_scenario(
     recorder: Recorder = NullRecorder(),  # noqa: B008 (stateless)
     progress: Callable[[float, float], None] | None = None,
 ) -> RunResult:
-    """Run one closed-loop scenario (stand or sway under the posture controller).
+    """Run one closed-loop scenario.
+
+    Faults end the run instead of being hidden (status ``diverged``, ``reason`` and
+    ``stopped_at_tick`` in the summary): a MuJoCo warning or a non-finite acceleration during
+    the tick's physics steps; a controller whose torques are non-finite for 10 ms in a row
+    (such torques are never sent: the motors hold the previous tick's torques, each such tick
+    counted in ``ctrl_rejected``); an RHC solver whose fallback failed too. The RHC solver
+    falls back on an unusable update (non-finite, or residual above 1e3: over 40× the largest of
+    the bundled walks, 22 in biped_push) to its previous solution shifted, else a re-initialisation
+    (:class:`~zmpwalk.solvers.CGMRES`); ``solver_fallbacks`` counts those updates.
 
     Args:
         scenario: The validated scenario.
@@ -382,6 +391,9 @@ def run_scenario(
     known = SimpleNamespace(sole_length=variation.sole_length, sole_width=variation.sole_width)
     nominal = load_robot(scenario.robot, known, scenario.terrain)
     controller = _controller(scenario, nominal, data.qpos.copy())
+    solver = getattr(getattr(controller, "planner", None), "solver", None)
+    if isinstance(solver, CGMRES):
+        solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of bundled walks
     # start in that stance (the perturbed posture projected onto flat feet and an upright
     # trunk), so the start is consistent with the ground; the perturbation survives in the
     # foot placement, the heading and the posture's CoM
@@ -428,6 +440,9 @@ def run_scenario(
     # logged per tick, turned into the trunk_tilt and saturation columns after the loop
     trunk_z = np.zeros(n_ticks)  # vertical component of the trunk's z axis
     saturated = np.zeros((n_ticks, nu), dtype=bool)
+    for log in (*ts.values(), trunk_z, saturated):  # each is uniform: refill with its value
+        if log.size:  # commits np.zeros' lazily mapped pages: the loop's memory stays flat
+            log.fill(log.flat[0])
     upright = math.cos(FALL_TILT) + 1e-9  # a trunk z above this is tilted < 45° for certain
     status = RunStatus.OK
     reason = ""
@@ -436,10 +451,16 @@ def run_scenario(
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
+    # (preallocated at the first prediction, like the other logs: a long run's memory is flat)
     predictor = getattr(getattr(controller, "planner", None), "predict", None)
-    horizon_t: list[float] = []
-    horizon_com: list[np.ndarray] = []
-    horizon_zmp: list[np.ndarray] = []
+    n_horizon = 0
+    horizon_t = np.full((n_ticks + HORIZON_EVERY - 1) // HORIZON_EVERY, np.nan)
+    horizon_com: np.ndarray | None = None  # (len(horizon_t), N+1, 3)
+    horizon_zmp: np.ndarray | None = None  # (len(horizon_t), N, 2)
+    # non-finite torques are never sent: hold the previous ones; 10 ms in a row ends the run
+    ctrl_rejected = 0
+    ctrl_streak = 0
+    ctrl_fault_limit = max(1, round(0.01 / period))
     clock = time.perf_counter
     stage = [0.0, 0.0, 0.0, 0.0]  # planner, tracking, physics, measurement and logging [s]
     try:
@@ -452,7 +473,12 @@ def run_scenario(
             c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             c1 = clock()
-            data.ctrl[:] = out.ctrl
+            if np.isfinite(out.ctrl).all():
+                data.ctrl[:] = out.ctrl
+                ctrl_streak = 0
+            else:  # data.ctrl keeps the previous tick's torques (zero before the first)
+                ctrl_rejected += 1
+                ctrl_streak += 1
             mujoco.mj_forward(model, data)
             margin, other = meter(
                 ts["zmp_measured"][k], ts["contact_force_total"][k], ts["foot_force"][k],
@@ -473,9 +499,13 @@ def run_scenario(
                 ts["solver_status"][k] = plan.status
             if predictor is not None and k % HORIZON_EVERY == 0:
                 hc, hz = predictor(t)
-                horizon_t.append(t)
-                horizon_com.append(hc)
-                horizon_zmp.append(hz)
+                if horizon_com is None or horizon_zmp is None:
+                    horizon_com = np.full((len(horizon_t), *np.shape(hc)), np.nan)
+                    horizon_zmp = np.full((len(horizon_t), *np.shape(hz)), np.nan)
+                horizon_t[n_horizon] = t
+                horizon_com[n_horizon] = hc
+                horizon_zmp[n_horizon] = hz
+                n_horizon += 1
             ts["zmp_margin"][k] = margin
             ts["cog_ref"][k] = out.reference.com
             ts["cog"][k] = com
@@ -496,6 +526,21 @@ def run_scenario(
             if progress is not None and t - last_progress >= 0.1:
                 progress(t, scenario.duration)
                 last_progress = t
+            if ctrl_streak >= ctrl_fault_limit:
+                status = RunStatus.DIVERGED
+                first = (k - ctrl_streak + 1) * period
+                reason = (
+                    f"the controller's torques were non-finite for {ctrl_streak} ticks from "
+                    f"t = {first:.3f} s to {t:.3f} s (never sent: the previous ones were held)"
+                )
+                break
+            if plan is not None and plan.status == SolverStatus.DIVERGED:
+                status = RunStatus.DIVERGED
+                reason = (
+                    f"the RHC solver diverged at t = {t:.3f} s (residual {plan.opt_error:.3g}) "
+                    "and neither its previous solution nor a re-initialisation was usable"
+                )
+                break
             # the exact tilt only near the limit: far above it, arccos is surely < 45°
             tilt = robot.trunk_tilt(data) if not z > upright else 0.0
             if other or tilt > FALL_TILT or height < FALL_HEIGHT_FRACTION * base_height0:
@@ -556,6 +601,8 @@ def run_scenario(
         ts, mass=robot.total_mass(), gravity=float(np.linalg.norm(gravity))
     )
     values["realtime_factor"] = sim_time / wall if wall > 0 else math.nan
+    values["solver_fallbacks"] = solver.fallbacks if isinstance(solver, CGMRES) else 0
+    values["ctrl_rejected"] = ctrl_rejected
     if isinstance(controller, WalkingController | QuadrupedController):
         values["max_heading_drift_deg"] = _heading_drift(ts, model, idx.trunk_body, controller)
     if isinstance(controller, QuadrupedController):
@@ -572,6 +619,8 @@ def run_scenario(
             else "posture (computed torque)"
         ),
         "gait": scenario.gait.kind,
+        "solver_fallbacks": values["solver_fallbacks"],
+        "ctrl_rejected": ctrl_rejected,
     }
     if scenario.disturbances:
         extra["pushes"] = _push_responses(scenario, ts)
@@ -580,10 +629,10 @@ def run_scenario(
         extra["stopped_at_tick"] = n_done - 1
         extra["stopped_at_time"] = (n_done - 1) * period
     summary = make_summary(status, scenario, values, extra)
-    if horizon_t:
-        ts["horizon_t"] = np.array(horizon_t)
-        ts["horizon_com"] = np.array(horizon_com)
-        ts["horizon_zmp"] = np.array(horizon_zmp)
+    if n_horizon and horizon_com is not None and horizon_zmp is not None:
+        ts["horizon_t"] = horizon_t[:n_horizon]
+        ts["horizon_com"] = horizon_com[:n_horizon]
+        ts["horizon_zmp"] = horizon_zmp[:n_horizon]
     c_rec = clock()
     _record(recorder, ts, robot, scenario, controller)
     summary["stage_times"] = {
