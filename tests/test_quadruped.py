@@ -224,16 +224,19 @@ def test_quadruped_trot_scenarios_meet_their_criteria(name):
     result = run_scenario(load_scenario(name))
     _passes(result)
     ts = result.timeseries
-    _check_diagonal_support(ts)
+    if name != "quadruped_push":  # the undisturbed trot's numbers; pushes move the ZMP off
+        _check_diagonal_support(ts)
     cog = ts["cog"][:, :2]
     if name == "quadruped_turn":  # ≥ 0.3 rad/s over the whole run, start and stop included
         w, x, y, z = ts["qpos"][:, 3:7].T
         yaw = np.unwrap(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
         assert (yaw[-1] - yaw[0]) / (ts["t"][-1] - ts["t"][0]) >= 0.3
-    elif name == "quadruped_push":  # each push felt (impulse / mass ≈ 0.12 m/s), then walked on
+    elif name == "quadruped_push":  # each push felt (impulse / mass ≈ 0.18 m/s), then walked on
         pushes = result.summary["pushes"]
-        assert [p["impulse"] for p in pushes] == pytest.approx([3.0, 3.0])
-        assert all(0.08 <= p["max_com_velocity_change"] <= 0.5 for p in pushes)
+        assert [p["impulse"] for p in pushes] == pytest.approx([4.5] * 5)
+        phases = sorted(round((p["start"] - 0.5) % 0.3, 3) for p in pushes)
+        assert phases == pytest.approx([0.0, 0.06, 0.12, 0.18, 0.24])
+        assert all(0.12 <= p["max_com_velocity_change"] <= 0.6 for p in pushes)
         assert (cog[-1, 0] - cog[0, 0]) / (ts["t"][-1] - ts["t"][0]) >= 0.25
     else:
         assert np.linalg.norm(cog[-1] - cog[0]) <= 0.05
