@@ -158,6 +158,28 @@ def test_a_trot_run_records_the_quadruped_its_footholds_and_plan(tmp_path):
         assert any(f" - {entity} - " in c and component in c for c in chunks), entity
 
 
+def test_footstep_adjustments_are_in_the_summary_and_the_recording(tmp_path):
+    """A push the sole cannot absorb moves footsteps: each change is listed in the summary and
+    drawn as an arrow at its instant."""
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    push = '[{body="torso", force=[0,-60,0], start=2.45, duration=0.1}]'
+    path = tmp_path / "push.rrd"
+    with RerunRecorder(path, recording_name="push") as rec:
+        result = run_scenario(
+            load_scenario("biped_push", ["duration=4.0", f"disturbances={push}"]), recorder=rec
+        )
+    moved = result.summary["footstep_adjustments"]
+    assert moved and all(2.45 <= m["t"] <= 4.0 for m in moved)
+    assert sum(m["delta"][1] for m in moved) < -0.02  # pushed right: the footstep goes right
+    chunks = [c for c in rrd("print", "-v", str(path)).stdout.splitlines()
+              if c.startswith("Chunk(")]  # fmt: skip
+    rows = [c for c in chunks if " - /world/footstep_adjustments - " in c]
+    assert any("Arrows3D:vectors" in c for c in rows)
+    assert any(f"with {len(moved)} rows" in c for c in rows)
+
+
 def test_a_run_recording_reads_back_equal_to_the_timeseries(tmp_path):
     """Read the .rrd back with Rerun's own reader: one ZMP sample per tick, equal to the npz."""
     import rerun.chunk

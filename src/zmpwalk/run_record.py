@@ -12,6 +12,8 @@ One batched call per signal, after the loop (the loop itself never waits on the 
 - ``world/pushes``: external forces while they act (1 mm per N) at the pushed body;
 - ``world/footsteps``: the planned footsteps' sole outlines (point feet: rings), static, when
   there is a plan;
+- ``world/footstep_adjustments``: each footstep the controller moved (a push it could not
+  absorb in the sole), an arrow from the old place to the new at the instant of the change;
 - ``world/plan/{com,zmp}``: the RHC's prediction over its horizon, a polyline every 20 ms;
 - time series: ``zmp/{measured,reference,whole_body,margin}``, ``com/{position,reference}``,
   ``contact/*``, ``ctrl``, ``base/*``, ``solver/{time_ms,residual,status}``;
@@ -77,6 +79,7 @@ def record_run(
     scenario_text: str | None = None,
     footsteps: Sequence[tuple[float, float, float]] = (),
     sole: tuple[float, float] | None = None,
+    adjustments: Sequence[tuple[float, float, float, float, float]] = (),
 ) -> None:
     """Hand a run's arrays to ``recorder`` (see the module docstring).
 
@@ -87,6 +90,8 @@ def record_run(
         robot_bodies: Ids of the robot's bodies.
         foot_names / actuator_names: Legend names.
         scenario_text: The resolved scenario (TOML), recorded as text.
+        adjustments: Footstep changes the controller made, (t, x, y, dx, dy): at t the
+            footstep at (x, y) moved by (dx, dy) [s, m]; drawn as arrows at their instants.
         footsteps: Planned footsteps (x, y, yaw), drawn as sole outlines with ``sole``.
     """
     t = ts["t"]
@@ -148,6 +153,12 @@ def record_run(
         ring = FOOTHOLD_RADIUS * np.stack([np.cos(_RING), np.sin(_RING), 0.0 * _RING], axis=-1)
         rings = [ring + np.array([x, y, 0.0]) for x, y, _ in footsteps]
         recorder.outlines("world/footsteps", rings)
+    if adjustments:  # each footstep change, at the instant the controller made it
+        a = np.asarray(adjustments, dtype=float).reshape(-1, 5)
+        zero = np.zeros((len(a), 1, 1))
+        origins = np.concatenate([a[:, None, 1:3], zero], axis=2)
+        vectors = np.concatenate([a[:, None, 3:5], zero], axis=2)
+        recorder.arrows_series("world/footstep_adjustments", a[:, 0], origins, vectors)
     if "horizon_t" in ts:  # the planner's prediction over its horizon (every 20 ms)
         recorder.strips_series("world/plan/com", ts["horizon_t"], ts["horizon_com"])
         recorder.strips_series("world/plan/zmp", ts["horizon_t"], ts["horizon_zmp"])

@@ -32,6 +32,7 @@ first and last rows are NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -624,6 +625,9 @@ def run_scenario(
     }
     if scenario.disturbances:
         extra["pushes"] = _push_responses(scenario, ts)
+    moved = getattr(controller, "adjustments", None)
+    if moved is not None:  # the footsteps the walking controller moved, in order
+        extra["footstep_adjustments"] = [dataclasses.asdict(a) for a in moved]
     if reason:
         extra["reason"] = reason
         extra["stopped_at_tick"] = n_done - 1
@@ -684,8 +688,13 @@ def _record(
         feet = [first.left, first.right, *gait.footsteps]
         footsteps = [(f.position[0], f.position[1], f.yaw) for f in feet]
     sole = tuple(robot.sole_size(0)) if robot.index.foot_kind is FootKind.SOLE else None
+    adjustments = [
+        (a.t, a.position[0] - a.delta[0], a.position[1] - a.delta[1], *a.delta)
+        for a in getattr(controller, "adjustments", ())
+    ]
     record_run(
         recorder, ts, robot.model, robot_bodies=robot.index.robot_bodies,
         foot_names=robot.foot_names, actuator_names=robot.index.actuator_names,
         scenario_text=scenario_to_toml(scenario), footsteps=footsteps, sole=sole,
+        adjustments=adjustments,
     )  # fmt: skip
