@@ -17,7 +17,9 @@ feet for start_delay at the start and at the end.
 
 from __future__ import annotations
 
+import bisect
 import enum
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,11 +82,11 @@ def _xy(v) -> tuple[float, float]:
     return (float(v[0]), float(v[1]))
 
 
-def _phase_at(phases, t: float):
-    """The phase of a time-ordered tuple containing t (clamped to the first and the last)."""
-    starts = [p.start for p in phases]
-    i = int(np.searchsorted(starts, t, side="right")) - 1
-    return phases[min(max(i, 0), len(phases) - 1)]
+def _phase_index(starts, t: float) -> int:
+    """Index of the phase (by its start times, in order) containing t, clamped to the first
+    and the last."""
+    i = bisect.bisect_right(starts, t) - 1
+    return min(max(i, 0), len(starts) - 1)
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -109,9 +111,17 @@ class BipedGait:
         """Every touchdown, in order (the initial stance excluded)."""
         return tuple(p.swing_to for p in self.phases if p.swing_to is not None)
 
+    @functools.cached_property
+    def _starts(self) -> tuple[float, ...]:
+        return tuple(p.start for p in self.phases)
+
+    def phase_index(self, t: float) -> int:
+        """Index of the phase containing t (clamped to the first and the last)."""
+        return _phase_index(self._starts, t)
+
     def phase_at(self, t: float) -> Phase:
         """The phase containing t (the last one after the end, the first one before 0)."""
-        return _phase_at(self.phases, t)
+        return self.phases[self.phase_index(t)]
 
     def zmp_target(self, t) -> np.ndarray:
         """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""
@@ -122,7 +132,7 @@ class BipedGait:
         return out[0] if np.ndim(t) == 0 else out
 
     def _zmp_one(self, t: float) -> np.ndarray:
-        i = self.phases.index(self.phase_at(t))
+        i = self.phase_index(t)
         phase = self.phases[i]
         if phase.kind is not SupportPhase.DOUBLE:
             stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
@@ -337,15 +347,17 @@ class TrotGait:
         """The four-foot stance at the start (and at the end) [s]."""
         return self.phases[0].duration
 
+    @functools.cached_property
+    def _starts(self) -> tuple[float, ...]:
+        return tuple(p.start for p in self.phases)
+
     def phase_index(self, t: float) -> int:
         """Index of the phase containing t (clamped to the first and the last)."""
-        starts = [p.start for p in self.phases]
-        i = int(np.searchsorted(starts, t, side="right")) - 1
-        return min(max(i, 0), len(self.phases) - 1)
+        return _phase_index(self._starts, t)
 
     def phase_at(self, t: float) -> TrotPhase:
         """The phase containing t (the last one after the end, the first one before 0)."""
-        return _phase_at(self.phases, t)
+        return self.phases[self.phase_index(t)]
 
     def zmp_target(self, t) -> np.ndarray:
         """ZMP target on the ground at time(s) t, (2,) or (K, 2) [m]."""
