@@ -53,14 +53,16 @@ def _names(prefix: str, labels) -> tuple[str, ...]:
     return tuple(f"{prefix}_{n}" for n in labels)
 
 
+def _cost_layout(states, inputs) -> tuple[str, ...]:
+    """The cost's parameters every point-mass model starts with: x_f, u_f, Q, R, S_f."""
+    return (*_names("xf", states), *_names("uf", inputs), *_names("q", states),
+            *_names("r", inputs), *_names("sf", states))  # fmt: skip
+
+
 STATES_2D = ("x", "z", "dx", "dz")
 INPUTS_2D = ("u_x", "u_z", "u_zmp")
 SAGITTAL_PARAMS = (
-    *_names("xf", STATES_2D),
-    *_names("uf", INPUTS_2D),
-    *_names("q", STATES_2D),
-    *_names("r", INPUTS_2D),
-    *_names("sf", STATES_2D),
+    *_cost_layout(STATES_2D, INPUTS_2D),
     "support_c",
     "support_a",
     "support_w",
@@ -68,11 +70,7 @@ SAGITTAL_PARAMS = (
 STATES_3D = ("x", "y", "z", "dx", "dy", "dz")
 INPUTS_3D = ("u_x", "u_y", "u_z", "u_zmp_x", "u_zmp_y")
 SPATIAL_PARAMS = (
-    *_names("xf", STATES_3D),
-    *_names("uf", INPUTS_3D),
-    *_names("q", STATES_3D),
-    *_names("r", INPUTS_3D),
-    *_names("sf", STATES_3D),
+    *_cost_layout(STATES_3D, INPUTS_3D),
     "support_cx",
     "support_cy",
     "support_ax",
@@ -170,11 +168,7 @@ def point_mass_3d(*, height: float = 1.0) -> OcpDefinition:
 
 INPUTS_LINE = ("u_x", "u_y", "u_z", "s", "e")
 LINE_PARAMS = (
-    *_names("xf", STATES_3D),
-    *_names("uf", INPUTS_LINE),
-    *_names("q", STATES_3D),
-    *_names("r", INPUTS_LINE),
-    *_names("sf", STATES_3D),
+    *_cost_layout(STATES_3D, INPUTS_LINE),
     "line_ax",
     "line_ay",
     "line_dx",
