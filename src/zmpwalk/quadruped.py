@@ -51,7 +51,7 @@ from zmpwalk.planner import Plan, RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
 from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
-from zmpwalk.walking import _blend
+from zmpwalk.walking import _blend, control_kinematics
 
 __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_controller"]
 
@@ -404,16 +404,6 @@ class QuadrupedController:
 
     # ------------------------------------------------------------------ helpers
 
-    def _kinematics(self) -> None:
-        """Poses, CoMs, M, the contact list, velocities and the bias h (as the biped's)."""
-        model, data = self.robot.model, self._data
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        mujoco.mj_makeM(model, data)
-        mujoco.mj_collision(model, data)
-        mujoco.mj_comVel(model, data)
-        mujoco.mj_rne(model, data, 0, data.qfrc_bias)
-
     def _points(self) -> NDArray[np.float64]:
         """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
         at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv) and the trunk's rotational
@@ -473,7 +463,7 @@ class QuadrupedController:
         data.qpos[:] = state.qpos
         data.qvel[:] = state.qvel
         qpos, qvel = data.qpos, data.qvel
-        self._kinematics()
+        control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = data.subtree_com[idx.base_body].copy()
         com_vel = self._jcom @ qvel

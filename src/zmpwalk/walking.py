@@ -352,6 +352,22 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M, the
+    contact list (for touch-down), velocities and the bias h = C q̇ + g into ``qfrc_bias``
+    (RNE without acceleration).
+
+    The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
+    actuation and passive forces (the controllers use their own q_passive).
+    """
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_makeM(model, data)
+    mujoco.mj_collision(model, data)
+    mujoco.mj_comVel(model, data)
+    mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+
+
 class WalkingController:
     """Planner + floating-base computed torque for a biped (see the module docstring).
 
@@ -472,19 +488,7 @@ class WalkingController:
     # ------------------------------------------------------------------ kinematics helpers
 
     def _kinematics(self) -> None:
-        """What the problem reads from MuJoCo, and no more: poses, CoMs, M, the contact list
-        (for touch-down), velocities and the bias h = C q̇ + g (RNE without acceleration).
-
-        The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint
-        assembly, actuation and passive forces (the controller uses its own q_passive).
-        """
-        model, data = self.robot.model, self._data
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        mujoco.mj_makeM(model, data)
-        mujoco.mj_collision(model, data)
-        mujoco.mj_comVel(model, data)
-        mujoco.mj_rne(model, data, 0, self._qfrc_bias)
+        control_kinematics(self.robot.model, self._data)
 
     def _frames(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
