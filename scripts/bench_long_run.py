@@ -18,9 +18,10 @@ Runs ``biped_walk`` with as many steps as fit in the duration, recording to a fi
 the prefix recordings.
 
 Prints the measurements as JSON and exits 1 when a check fails. The test suite runs it at
-20 s (tests/test_hardening.py); the 120 s of the issue take about 2 minutes here, most of it
-outside the loop (numba compilation, and the gait's ZMP table, whose cost grows with the
-square of the number of steps), so they are this benchmark rather than a test.
+20 s (tests/test_hardening.py); the 120 s of the issue take about a minute here (54 s: 34 s
+of loop, the rest the set-up, the recording and its prefixes), so they are this benchmark
+rather than a test. Measured: memory +7.9 MB after 10 s, recording 0.556 then 0.554 MB per
+simulated second, residual p99 7.2 in the first sixth and 6.5 in the last.
 """
 
 from __future__ import annotations
