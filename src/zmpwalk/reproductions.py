@@ -25,6 +25,7 @@ from zmpwalk.ocp import CompiledOcp, compile_ocp
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.rundir import write_reproduction_dir
 from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
+from zmpwalk.solvers.mscgmres import MultipleShootingCGMRES
 from zmpwalk.solvers.rhgm import RHGM, fletcher_reeves
 from zmpwalk.solvers.sweep import BackwardSweep
 
@@ -363,23 +364,49 @@ THREE_LINK_SETTINGS = {
     "sweep_divisions": 50,
 }
 
+# C/GMRES on three-link-tuned: the multiple-shooting variant (solvers/mscgmres.py). These
+# replace the cgmres_* keys above for the tuned case only; the printed case keeps Ohtsuka's
+# single-shooting C/GMRES on the seed's growing horizon, as before.
+THREE_LINK_TUNED_CGMRES = {
+    "cgmres_variant": "multiple-shooting C/GMRES, closed-loop condensing (solvers/mscgmres.py)",
+    # Deviation from Table 2 (horizon T_{i+1} = T_i + dt): T = T_max = 0.5 s from t = 0. The
+    # −430 1/s mode needs stages of exactly dt with the input held (sampled data, Δτ = dt),
+    # and the initialisation converges that full horizon at t = 0.
+    "cgmres_horizon": "fixed 0.5 s from t = 0 (deviation: Table 2 grows T by dt per step)",
+    "cgmres_divisions": 100,  # Δτ = T/N = dt
+    "cgmres_substeps": 5,  # 1 ms Euler sub-steps per held input, as RHGM
+    "cgmres_gmres_iterations": 10,
+    "cgmres_zeta": 200.0,  # 1/dt, the default of both C/GMRES
+    "cgmres_fd_step": 1e-8,
+    # RMS F at the scale of this problem (‖F_U‖ ≈ 5.7e5): 1e-5 is an input error of ~1e-10;
+    # the Gauss–Newton line search stalls near 8e-6 in float64.
+    "cgmres_init": "Gauss–Newton on the full horizon at t = 0 (Armijo on J), to RMS F ≤ 1e-5",
+    "cgmres_init_tol": 1e-5,
+}
+
 # Why the backward sweep cannot hold this problem at T = 0.5 s (reported in summary.json).
 SWEEP_LIMITATION = (
     "The sweep integrates the Euler–Lagrange system forward in τ from (x, λ(t)); the upright's "
     "−430 1/s closed-loop mode appears in it as a +430 1/s mode, so the transversality error "
     "and the sensitivities amplify by ~e^215 over T = 0.5 s: no finite-precision λ(t) can be "
-    "continued, and the method diverges within the first updates."
+    "continued, and the method diverges within the first updates. Marching that part backward "
+    "needs the whole trajectory as unknowns (λ = S x + c along the horizon with the state "
+    "propagated in closed loop), which is what the multiple-shooting C/GMRES does for C/GMRES; "
+    "a sweep of that form is not implemented."
 )
 
-# Why C/GMRES does not reach the upright here (reported in summary.json when it fails).
+# Why single-shooting C/GMRES does not reach the upright here (reported in summary.json when
+# the C/GMRES run fails; the tuned case runs the multiple-shooting variant instead).
 CGMRES_LIMITATION = (
-    "With the seed's linearly growing horizon the stages are Δτ = T(t)/N < dt, so the "
-    "optimised inputs are not the held ones the plant sees and the −430 1/s mode makes the "
-    "sampled loop unstable (divergence at ~15-35 ms). The sampled-data alternative (fixed "
-    "T = 0.5 s, N = 100, 5 sub-steps, GMRES right-preconditioned by the Gauss–Newton Hessian, "
-    "solvers/cgmres.py) is implemented, but its damped Newton–GMRES initialisation from the "
-    "horizontal arm did not converge (RMS residual ~6e2 after 10 horizon-continuation steps "
-    "× 30 Newton steps), so it is not used yet."
+    "Single shooting, measured (S_f × 50) at the converged T = 0.5 s solution from the "
+    "horizontal arm "
+    "(N = 100, 5 sub-steps): F = H_u is so sensitive to the state that the continuation's "
+    "right-hand side ‖F_x ẋ‖ is 3.5e8 while the true U̇ is 2.2e2 (‖F_U‖ = 5.7e5, condition "
+    "2e7); forward differences are accurate to ~1e-5 relative at best, so U̇ comes out wrong "
+    "by 1e3-3e4 (any step 1e-6..1e-11, 5-40 Krylov iterations, Gauss–Newton preconditioned "
+    "or not) and the loop diverges at the second update. On the seed's growing horizon with "
+    "Δτ = T(t)/N < dt the optimised inputs are not the held ones and the −430 1/s mode makes "
+    "the sampled loop unstable (divergence at ~15-35 ms)."
 )
 
 
@@ -387,7 +414,8 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
     """Seed §2.1 A (eq. 2.7-2.8, Table 2); ``terminal_scale`` multiplies S_f (tuned: 50)."""
     from zmpwalk.models.seed_examples import three_link
 
-    s = THREE_LINK_SETTINGS
+    tuned = terminal_scale != 1.0
+    s = {**THREE_LINK_SETTINGS, **THREE_LINK_TUNED_CGMRES} if tuned else THREE_LINK_SETTINGS
     ocp = compile_ocp(three_link())
     p = ocp.default_params.copy()
     p[6:12] *= terminal_scale
@@ -406,7 +434,20 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
             substeps=s["rhgm_substeps"],
             metric=s["rhgm_metric"],
         ),
-        CGMRES(
+        MultipleShootingCGMRES(
+            ocp,
+            HorizonSchedule(s["t_max"], "fixed"),
+            n_div=s["cgmres_divisions"],
+            dt=s["dt"],
+            zeta=s["cgmres_zeta"],
+            gmres_iterations=s["cgmres_gmres_iterations"],
+            h=s["cgmres_fd_step"],
+            substeps=s["cgmres_substeps"],
+            params=provider,
+            init_tol=s["cgmres_init_tol"],
+        )
+        if tuned
+        else CGMRES(
             ocp,
             schedule,
             n_div=s["cgmres_divisions"],
@@ -432,12 +473,24 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         methods["sweep"]["why_not"] = SWEEP_LIMITATION
     if not methods["cgmres"]["reached_upright"]:
         methods["cgmres"]["why_not"] = CGMRES_LIMITATION
+    if tuned:  # the multiple-shooting initialisation and its last shooting residuals
+        ms = solvers[1]
+        methods["cgmres"].update(
+            init_residual=ms.init_residual,
+            init_iterations=ms.init_iterations_used,
+            final_state_equation_residual=ms.state_residual,
+            final_costate_equation_residual=ms.costate_residual,
+        )
     case = "three-link" if terminal_scale == 1.0 else "three-link-tuned"
-    tuned = terminal_scale != 1.0
     summary = {
         "case": case,
         "terminal_weight_scale": terminal_scale,
-        "deviation_from_table_2": f"S_f × {terminal_scale:g}" if tuned else "none",
+        "deviation_from_table_2": (
+            f"S_f × {terminal_scale:g}; C/GMRES: horizon fixed at T_max from t = 0 (see its "
+            "settings)"
+            if tuned
+            else "none"
+        ),
         # As printed, the seed's claim (the arm reaches the singular upright) is what is tested;
         # the case passes when every method ran without diverging.
         "passed": bool(

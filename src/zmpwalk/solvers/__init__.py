@@ -2,5 +2,6 @@
 
 from zmpwalk.solvers.base import HorizonSchedule, SolverResult, SolverStatus
 from zmpwalk.solvers.cgmres import CGMRES
+from zmpwalk.solvers.mscgmres import MultipleShootingCGMRES
 
-__all__ = ["CGMRES", "HorizonSchedule", "SolverResult", "SolverStatus"]
+__all__ = ["CGMRES", "HorizonSchedule", "MultipleShootingCGMRES", "SolverResult", "SolverStatus"]
