@@ -45,14 +45,9 @@ def _runs(name, method):
 
 # Known failures, measured (case, method, check) -> reason; strict, so a fix flags itself.
 KNOWN_FAILURES: dict[tuple[str, str, str], str] = {
-    ("swing-leg", "sweep", "residual"): (
-        "2.36e-2 vs 1e-2 (nonlinear leg, t = 0.11 s; linear 9.9e-4): the transversality error "
-        "of the continuation lags dF/dt = −ζF at ζ = 450 (Table 3); the sweep has no Newton "
-        "correction"
-    ),
     ("swing-leg-tuned", "sweep", "residual"): (
-        "1.26e-2 vs 1e-2 (14 ticks at t ≈ 0.03 s, start-up; later ≤ 1e-2): the continuation "
-        "lags the horizon growth; a slower growth passes it but x ends 0.111 from x_f"
+        "1.22e-2 vs 1e-2 (t ≈ 0.03 s, start-up; later ≤ 1e-2): the continuation lags the "
+        "horizon growth; a slower growth passes it but x ends 0.111 from x_f"
     ),
     ("swing-leg-tuned", "rhgm", "pose"): (
         "0.103 vs 0.1 (θ2; residual 1e-3, so the receding-horizon optimum itself): RHGM's horizon "

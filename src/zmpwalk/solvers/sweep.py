@@ -31,8 +31,29 @@ and dF/dt = Λ(T) − φ_xx X(T) + (λ_τ(T) − φ_xx x_τ(T)) Ṫ = −ζ F gi
     S(T) = φ_xx,   c(T) = −ζ F − (λ_τ(T) − φ_xx x_τ(T)) Ṫ.
 
 Integrating S and c backward to τ = 0 gives λ̇(t) = S(0) ẋ(t) + c(0), integrated over one
-sampling period; u(t) comes from H_u = 0, C = 0 at τ = 0. (EL) is integrated by forward Euler
-on N stages, S and c by backward Euler on the same nodes.
+sampling period; u(t) comes from H_u = 0, C = 0 at τ = 0.
+
+**Discretisation.** (EL) is integrated by forward Euler on N stages of Δτ = T/N,
+
+    x_{i+1} = x_i + Δτ f_i,   λ_{i+1} = λ_i − Δτ H_x,i,   i = 0..N−1,
+
+and F is computed from that march, so the sweep uses the exact derivative of the march instead
+of a discretisation of (3.26, 3.27): δ[x; λ]_{i+1} = (I + Δτ [A B; C D]_i) δ[x; λ]_i + (Ṫ/N)
+[f_i; −H_x,i] (the last term: every stage stretches with T). Substituting Λ_i = S_i X_i + c_i,
+
+    M_i = I + Δτ D_i − Δτ S_{i+1} B_i,
+    S_i = M_i⁻¹ (S_{i+1} (I + Δτ A_i) − Δτ C_i),
+    c_i = M_i⁻¹ (c_{i+1} + (Ṫ/N)(S_{i+1} f_i + H_x,i)),   S_N = φ_xx, c_N = −ζ F.
+
+(Backward Euler on (3.26, 3.27), an earlier version, differs from this by O(Δτ); on Table 3's
+5-division grid that mismatch held ‖F‖ at 2.4e-2 where dF/dt = −ζF asks for less.)
+
+**Newton correction (optional, ``newton_steps``).** The same recursion with c_N = −F, Ṫ = 0 and
+ẋ = 0 gives the Newton step δλ(0) = c(0) of F(λ(t)) = 0 at the current (t, x) (S is shared).
+Before the continuation step, while ‖F‖ > ``newton_tol``, up to ``newton_steps`` such steps are
+taken (halved while they do not reduce ‖F‖), so the applied input and the reported residual are
+those of the corrected λ(t); the continuation then carries the corrected λ to the next update.
+With ``newton_steps = 0`` (default) the method is the seed's pure continuation.
 """
 
 from __future__ import annotations
@@ -128,59 +149,110 @@ def _build_kernels(ocp: CompiledOcp):
         D[:, :] = -(np.ascontiguousarray(Fx.T) + Hxu @ Eul + CxT @ Erl)
 
     @numba.njit(cache=False)
-    def step(lmd, z0, x, t, dt, zeta, hcode, tmax, hrate, ht0, P, N, u_out):
-        """One update. Returns (‖F‖, status code: 0 ok, 2 non-finite)."""
+    def march(lmd, z0, x, dtau, P, N, X, Lm, Z, A, B, C, D, Fv, Hv, F):
+        """(EL) forward from (x, λ) by Euler, linearised at the nodes 0..N−1; F at τ = T.
+
+        Returns ‖F‖ (inf if an input solve failed). z0 is the Newton warm start of [u, ρ].
+        """
+        X[0] = x
+        Lm[0] = lmd
+        z = z0.copy()
+        for i in range(N):
+            err = solve_input(X[i], Lm[i], P[i], z, 1e-12, 30)
+            if not math.isfinite(err):
+                return math.inf
+            Z[i] = z
+            linearise(X[i], Lm[i], z, P[i], A[i], B[i], C[i], D[i])
+            f(X[i], z[:nu], P[i], Fv[i])
+            hx(X[i], z[:nu], Lm[i], z[nu:], P[i], Hv[i])
+            for j in range(nx):
+                X[i + 1, j] = X[i, j] + dtau * Fv[i, j]
+                Lm[i + 1, j] = Lm[i, j] - dtau * Hv[i, j]
+        phi_x = np.empty(nx)
+        phix(X[N], P[N], phi_x)
+        for j in range(nx):
+            F[j] = Lm[N, j] - phi_x[j]
+        ferr = math.sqrt(np.sum(F * F))
+        return ferr if math.isfinite(ferr) else math.inf
+
+    @numba.njit(cache=False)
+    def sweep_back(X, dtau, P, N, A, B, C, D, Fv, Hv, F, zeta, Tdot, c_newton):
+        """The discrete Riccati sweep of the Euler march (see the module docstring).
+
+        Returns (S_0, c_0) of the continuation; c_newton receives c_0 of the Newton
+        correction (terminal value −F, ẋ = 0, Ṫ = 0), which shares S.
+        """
+        eye = np.eye(nx)
+        S = np.empty((nx, nx))
+        phixx(X[N], P[N], S)
+        cv = -zeta * F
+        cn = -F.copy()
+        rhs = np.empty((nx, nx + 2))
+        for i in range(N - 1, -1, -1):
+            M = eye + dtau * D[i] - dtau * (S @ B[i])
+            rhs[:, :nx] = S @ (eye + dtau * A[i]) - dtau * C[i]
+            rhs[:, nx] = cv + (Tdot / N) * (S @ Fv[i] + Hv[i])
+            rhs[:, nx + 1] = cn
+            sol = np.linalg.solve(M, rhs)
+            S = np.ascontiguousarray(sol[:, :nx])
+            cv = sol[:, nx].copy()
+            cn = sol[:, nx + 1].copy()
+        c_newton[:] = cn
+        return S, cv
+
+    @numba.njit(cache=False)
+    def step(lmd, z0, x, t, dt, zeta, hcode, tmax, hrate, ht0, P, N, newton, newton_tol, u_out):
+        """One update. Returns (‖F‖, Newton corrections, status code: 0 ok, 2 non-finite)."""
         T = horizon_at(hcode, tmax, hrate, ht0, t)
         Tdot = horizon_rate_at(hcode, tmax, hrate, ht0, t)
         dtau = T / N
         X = np.empty((N + 1, nx))
         Lm = np.empty((N + 1, nx))
-        Z = np.empty((N + 1, nb))
-        A = np.empty((N + 1, nx, nx))
-        B = np.empty((N + 1, nx, nx))
-        C = np.empty((N + 1, nx, nx))
-        D = np.empty((N + 1, nx, nx))
-        dx = np.empty(nx)
+        Z = np.empty((N, nb))
+        A = np.empty((N, nx, nx))
+        B = np.empty((N, nx, nx))
+        C = np.empty((N, nx, nx))
+        D = np.empty((N, nx, nx))
+        Fv = np.empty((N, nx))
+        Hv = np.empty((N, nx))
+        F = np.empty(nx)
         dl = np.empty(nx)
-        X[0] = x
-        Lm[0] = lmd
-        z = z0.copy()
-        for i in range(N + 1):
-            err = solve_input(X[i], Lm[i], P[i], z, 1e-12, 30)
-            if not math.isfinite(err):
-                return math.inf, 2
-            Z[i] = z
-            if i == 0:
-                z0[:] = z
-                for j in range(nu):
-                    u_out[j] = z[j]
-            linearise(X[i], Lm[i], z, P[i], A[i], B[i], C[i], D[i])
-            f(X[i], z[:nu], P[i], dx)
-            hx(X[i], z[:nu], Lm[i], z[nu:], P[i], dl)
-            if i < N:
-                for j in range(nx):
-                    X[i + 1, j] = X[i, j] + dtau * dx[j]
-                    Lm[i + 1, j] = Lm[i, j] - dtau * dl[j]
-        # At τ = T: dx = x_τ(T), dl = H_x so λ_τ(T) = −dl.
-        phi_x = np.empty(nx)
-        phi_xx = np.empty((nx, nx))
-        phix(X[N], P[N], phi_x)
-        phixx(X[N], P[N], phi_xx)
-        F = Lm[N] - phi_x
-        S = phi_xx.copy()
-        cv = -zeta * F - (-dl - phi_xx @ dx) * Tdot
-        for i in range(N, 0, -1):
-            Sdot = C[i] + D[i] @ S - S @ A[i] - S @ B[i] @ S
-            cdot = (D[i] - S @ B[i]) @ cv
-            S = S - dtau * Sdot
-            cv = cv - dtau * cdot
+        ferr = march(lmd, z0, x, dtau, P, N, X, Lm, Z, A, B, C, D, Fv, Hv, F)
+        if not math.isfinite(ferr):
+            return math.inf, 0, 2
+        S, cv = sweep_back(X, dtau, P, N, A, B, C, D, Fv, Hv, F, zeta, Tdot, dl)
+        corrections = 0
+        trial = np.empty(nx)
+        while corrections < newton and ferr > newton_tol:
+            # Newton on F(λ) = 0 at the current (t, x): δλ(0) = c_newton(0), halved while it
+            # does not reduce ‖F‖ (the march is the exact discrete map, so near the solution
+            # the full step converges quadratically).
+            a = 1.0
+            accepted = False
+            for _ in range(6):
+                trial[:] = lmd + a * dl
+                terr = march(trial, z0, x, dtau, P, N, X, Lm, Z, A, B, C, D, Fv, Hv, F)
+                if terr < ferr:
+                    accepted = True
+                    break
+                a *= 0.5
+            if not accepted:  # restore the arrays of the last accepted λ
+                march(lmd, z0, x, dtau, P, N, X, Lm, Z, A, B, C, D, Fv, Hv, F)
+                S, cv = sweep_back(X, dtau, P, N, A, B, C, D, Fv, Hv, F, zeta, Tdot, dl)
+                break
+            lmd[:] = trial
+            ferr = terr
+            corrections += 1
+            S, cv = sweep_back(X, dtau, P, N, A, B, C, D, Fv, Hv, F, zeta, Tdot, dl)
+        z0[:] = Z[0]
+        for j in range(nu):
+            u_out[j] = Z[0, j]
         xdot = np.empty(nx)
-        f(x, z0[:nu], P[0], xdot)
+        f(x, Z[0, :nu], P[0], xdot)
         lmd += dt * (S @ xdot + cv)
-        ferr = math.sqrt(np.sum(F * F))
-        if not math.isfinite(ferr) or not np.all(np.isfinite(lmd)):
-            return math.inf, 2
-        return ferr, 0
+        if not np.all(np.isfinite(lmd)):
+            return math.inf, corrections, 2
+        return ferr, corrections, 0
 
     return step
 
@@ -197,6 +269,9 @@ class BackwardSweep(RecedingHorizonSolver):
         zeta: Stabilisation ζ [1/s] of the transversality error (default 1/(2 dt)).
         params: Provider of stage parameters at absolute times (None: the model's defaults).
         tol: Transversality error below which the status is OK (default 1e-2).
+        newton_steps: Newton corrections of λ(t) per update (default 0: the seed's pure
+            continuation); each costs one more forward march and sweep (see the module doc).
+        newton_tol: ‖F‖ above which a correction is taken (default tol / 10).
     """
 
     name = "sweep"
@@ -211,6 +286,8 @@ class BackwardSweep(RecedingHorizonSolver):
         zeta: float | None = None,
         params: ParamsFn | None = None,
         tol: float = 1e-2,
+        newton_steps: int = 0,
+        newton_tol: float | None = None,
     ):
         if not hasattr(ocp.kernels, "hxx"):
             raise SolverError(f"{ocp.name}: the backward sweep needs second-order kernels")
@@ -222,6 +299,10 @@ class BackwardSweep(RecedingHorizonSolver):
         self.dt = float(dt)
         self.zeta = float(0.5 / dt if zeta is None else zeta)
         self.tol = float(tol)
+        if newton_steps < 0:
+            raise SolverError(f"newton_steps must be ≥ 0, got {newton_steps}")
+        self.newton_steps = int(newton_steps)
+        self.newton_tol = float(0.1 * tol if newton_tol is None else newton_tol)
         key = ("sweep",)
         if key not in ocp._solver_cache:
             ocp._solver_cache[key] = _build_kernels(ocp)
@@ -258,11 +339,12 @@ class BackwardSweep(RecedingHorizonSolver):
         hz = self.horizon
         T = hz(t)
         P = self._params.at(t, T, self.n_div)
-        err, code = self._step(
+        err, corrections, code = self._step(
             self.lmd, self._z, x, t, self.dt, self.zeta,
-            hz.code, hz.t_max, hz.rate, hz.t0, P, self.n_div, self._u,
+            hz.code, hz.t_max, hz.rate, hz.t0, P, self.n_div,
+            self.newton_steps, self.newton_tol, self._u,
         )  # fmt: skip
-        self._report(t, T, math.inf if code == 2 else err, 1, self.tol)
+        self._report(t, T, math.inf if code == 2 else err, 1 + corrections, self.tol)
         return self._u.copy()
 
     def _first_input(self) -> np.ndarray:
