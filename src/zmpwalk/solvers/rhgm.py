@@ -4,6 +4,10 @@ RHGM, the seed's algorithm (1)-(11) with dτ = dt fixed, so the grid gets longer
 
 1. t = 0: the trivial (zero-horizon) solution, u from H_u(x, u, φ_x(x)) = 0.
 2. T_{i+1} = min(T_i + dτ, T_max): N grows by one stage per update up to N_max = T_max/dτ.
+   (Extension, ``horizon=``: N = T(t)/dτ + 1 stages for another schedule T(t) of
+   :class:`HorizonSchedule`, the stages staying dτ = dt; the default linear schedule is the
+   seed's. A schedule with T(0) > 0 starts with N > 1 stages, which the first update converges
+   with up to ``init_iterations`` steps, as C/GMRES converges its initial horizon.)
 3. Rescale the input array (Fig. 2): with dτ = dt this is a shift by one sample (the applied
    first input drops out), padded with the last value up to the new length.
 4.-6. States forward (Euler), co-states backward (discrete adjoint), gradient H_u per stage:
@@ -40,6 +44,7 @@ import numpy as np
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
 from zmpwalk.solvers.base import (
+    HorizonSchedule,
     ParameterTrack,
     ParamsFn,
     RecedingHorizonSolver,
@@ -265,6 +270,10 @@ class RHGM(RecedingHorizonSolver):
         metric: ``"euclidean"`` (default: the seed's steepest descent, Armijo from twice the
             last step) or ``"gauss-newton"`` (a documented extension, see the module
             docstring: the gradient measured in the Gauss–Newton metric, Armijo from α = 1).
+        horizon: Schedule T(t) with ``t_max`` equal to ``t_max`` (None: the seed's linear
+            growth, one stage per update); N = T(t)/dt + 1 stages (module docstring, step 2).
+        init_iterations: Step cap of the first update when it starts with N > 1 stages
+            (default 1000: it has no previous solution to continue from).
     """
 
     name = "rhgm"
@@ -280,6 +289,8 @@ class RHGM(RecedingHorizonSolver):
         params: ParamsFn | None = None,
         substeps: int = 1,
         metric: str = "euclidean",
+        horizon: HorizonSchedule | None = None,
+        init_iterations: int = 1000,
     ):
         if ocp.nc:
             raise SolverError(
@@ -298,6 +309,12 @@ class RHGM(RecedingHorizonSolver):
         if metric not in ("euclidean", "gauss-newton"):
             raise SolverError(f"metric {metric!r}: expected 'euclidean' or 'gauss-newton'")
         self.metric = metric
+        if horizon is None:
+            horizon = HorizonSchedule(t_max, "linear")  # the seed's T_{i+1} = T_i + dτ
+        elif abs(horizon.t_max - t_max) > 1e-12:
+            raise SolverError(f"horizon t_max {horizon.t_max} differs from t_max {t_max}")
+        self.horizon = horizon
+        self.init_iterations = int(init_iterations)
         _, _, self._trivial, self._descend, self._descend_gn, _ = _kernels(ocp, self.substeps)
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_max + 1)
         self.U = np.zeros((self.n_max, ocp.nu))  # (N_max, nu); the first N are in use
@@ -312,24 +329,28 @@ class RHGM(RecedingHorizonSolver):
     def update(self, t: float, x) -> np.ndarray:
         x = check_state(x, self.ocp.nx)
         n_old = self.n
-        n_new = min(self.n_max, n_old + 1)
-        if n_old == 0:  # step (1): the trivial solution fills the first stage
+        # Step (2): N = T(t)/dτ + 1 stages of dτ = dt (the seed's one stage at T = 0).
+        n_new = min(self.n_max, round(self.horizon(t) / self.dt) + 1)
+        iterations = self.max_iterations
+        if n_old == 0:  # step (1): the trivial solution fills the first stage(s)
             u0 = np.zeros(self.ocp.nu)
             self._trivial(x, self._params.at(t, 0.0, 0)[0], u0)
             self.U[:n_new] = u0
+            if n_new > 1:  # a horizon from the start: converge it before the first input
+                iterations = max(iterations, self.init_iterations)
         else:  # step (3): shift by one sample, pad with the last value
             self.U[: n_old - 1] = self.U[1:n_old]
-            self.U[n_old - 1 : n_new] = self.U[max(n_old - 2, 0)]
+            self.U[n_old - 1 : max(n_new, n_old)] = self.U[max(n_old - 2, 0)]
         self.n = n_new
         T = n_new * self.dt
         P = self._params.at(t, T, n_new)
         if self.metric == "gauss-newton":
             err, iters, _ = self._descend_gn(
-                self.U[:n_new], x, self.dt, P, n_new, self.max_iterations, self.tol
+                self.U[:n_new], x, self.dt, P, n_new, iterations, self.tol
             )
         else:
             err, iters, self._alpha = self._descend(
-                self.U[:n_new], x, self.dt, P, n_new, self._alpha, self.max_iterations, self.tol
+                self.U[:n_new], x, self.dt, P, n_new, self._alpha, iterations, self.tol
             )
         # OK up to the same 1e-2 residual as the other solvers; ``tol`` only stops iterating.
         self._report(t, T, err, iters, max(self.tol, 1e-2))
