@@ -44,21 +44,7 @@ def _runs(name, method):
 
 
 # Known failures, measured (case, method, check) -> reason; strict, so a fix flags itself.
-KNOWN_FAILURES: dict[tuple[str, str, str], str] = {
-    ("swing-leg-tuned", "sweep", "residual"): (
-        "1.22e-2 vs 1e-2 (t ≈ 0.03 s, start-up; later ≤ 1e-2): the continuation lags the "
-        "horizon growth; a slower growth passes it but x ends 0.111 from x_f"
-    ),
-    ("swing-leg-tuned", "rhgm", "pose"): (
-        "0.103 vs 0.1 (θ2; residual 1e-3, so the receding-horizon optimum itself): RHGM's horizon "
-        "grows by one 2 ms sample per update from 0, the only schedule it has"
-    ),
-    ("biped-zmp", "rhgm", "cog"): (
-        "CoG height reaches -6.5 m and the CoG 8.7 m from the ZMP plan at t = 2-2.7 s while the "
-        "ZMP input stays on the sole (residual 296 there): the reduced problem (u_x, u_y "
-        "eliminated) lets u_z, u_y run away; with u_zmp eliminated RHGM's ZMP left the sole"
-    ),
-}
+KNOWN_FAILURES: dict[tuple[str, str, str], str] = {}
 
 
 def _expect(request, name, method, check):

@@ -100,6 +100,7 @@ def _run_methods(
     rhgm_metric: str = "euclidean",
     rhgm_substeps: int = 1,
     rhgm_tol: float = 1e-3,
+    sweep_newton_steps: int = 0,
     methods: Sequence[str] = ("cgmres", "sweep", "rhgm"),
 ) -> list[MethodRun]:
     """cgmres and sweep on the constrained model, rhgm on the reduced one (inputs expanded)."""
@@ -114,7 +115,8 @@ def _run_methods(
         )  # fmt: skip
         runs.append(closed_loop(ocp, solver, x0, dt=dt, t_final=t_final))
     if "sweep" in methods:
-        solver = BackwardSweep(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params)
+        solver = BackwardSweep(ocp, schedule, n_div=n_div, dt=dt, zeta=zeta, params=params,
+                               newton_steps=sweep_newton_steps)  # fmt: skip
         runs.append(closed_loop(ocp, solver, x0, dt=dt, t_final=t_final))
     if "rhgm" not in methods:
         return runs
@@ -130,6 +132,7 @@ def _run_methods(
             metric=rhgm_metric,
             substeps=rhgm_substeps,
             tol=rhgm_tol,
+            horizon=schedule,
         ),
         x0,
         dt=dt,
@@ -232,7 +235,8 @@ def _leg_case(
             init_continuation_steps=s.get("init_continuation_steps", 1),
             rhgm_iterations=s.get("rhgm_iterations", 40),
             rhgm_metric=s.get("rhgm_metric", "euclidean"),
-            rhgm_substeps=s.get("rhgm_substeps", 1), methods=(method,),
+            rhgm_substeps=s.get("rhgm_substeps", 1),
+            sweep_newton_steps=s.get("sweep_newton_steps", 0), methods=(method,),
         )  # fmt: skip
     stats = {r.method: _stats(r, s["dt"], zmp_cols=LEG_ZMP_COLS, legs=(SwingLeg(),)) for r in runs}
     xf = p[lay["xf"]]
@@ -267,7 +271,10 @@ def _leg_case(
 #   Baumgarte ω = 20 1/s on the slack (S̈ + 2ω Ṡ + ω² S = 0, 50 ms, half of T_f): S̈ = 0 alone let
 #   |h − d²| drift to 1.9e-3.
 # - Sweep: the horizon grows as T_f (1 − e^{−10 t}) (smooth Ṫ, Ṫ(0) = 1 like the linear growth;
-#   the kink of Ṫ at T = T_f of the linear growth set the residual peak 0.070 → 0.024).
+#   the kink of Ṫ at T = T_f of the linear growth set the residual peak 0.070 → 0.024), and up to
+#   3 Newton corrections of λ(t) per update while ‖F‖ > 1e-3 (solvers/sweep.py): the exact
+#   discrete sweep alone brings the residual to 9.0e-3 (it was 2.4e-2 with backward Euler on the
+#   continuous Riccati equations), the corrections to 1.0e-3 (tuned: 1.22e-2 → 1.0e-3).
 # - RHGM: the Gauss–Newton metric (40 steepest-descent steps per update left the nonlinear leg's
 #   residual at 1.7; this metric: 1e-3).
 SWING_LEG_SETTINGS = {
@@ -281,20 +288,27 @@ SWING_LEG_SETTINGS = {
     "growth": {"cgmres": ("fixed", 1.0), "sweep": ("exponential", 10.0), "rhgm": ("linear", 1.0)},
     "rhgm_metric": "gauss-newton",
     "baumgarte_omega": {"cgmres": 20.0},
+    "sweep_newton_steps": 3,
 }
 # Tuned (T_f = 0.5 s over 10 divisions): C/GMRES starts at T = 0.1 s (Newton–GMRES) and grows
 # linearly to 0.5 s (from the start at 0.5 s θ2 ends 0.126 from x_f; growing from 0, the residual
 # peaks at 0.020 at T = 0.04 s). The sweep: 50 divisions (Δτ = 10 ms; with 10 its transversality
 # error exceeds 1e-2 on ~400 ticks: the forward Euler march over 50 ms steps), the horizon
 # T_f (1 − e^{−2t}) (Ṫ(0) = 1; rate 4: residual 0.037 at start-up, rate 1.5: residual 8e-3 but
-# x ends 0.111 from x_f) and Baumgarte ω = 2 1/s (ω = 5 raised its residual to 0.17).
+# x ends 0.111 from x_f) and Baumgarte ω = 2 1/s (ω = 5 raised its residual to 0.17). RHGM: the
+# horizon T_f (1 − e^{−3t}) of 2 ms stages (N = T/Δt + 1), a stated deviation from the seed's one
+# stage more per update, with which θ2 ends 0.103 from x_f although every update converges
+# (residual 1e-3), so the receding-horizon law itself ends there: the pose at t = 1 s depends on
+# the horizon over the motion (T_f from t = 0: 0.149; growing from 0.1 s: 0.115), trading θ2
+# (longer late horizons: slower) against x (shorter: x overshoots). With T_f (1 − e^{−αt}),
+# 0.39-0.48 s over t = 0.5-1 s, it is 0.087 at α = 3 (α = 2, 2.5, 4: 0.098, 0.089, 0.098).
 SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {
     "t_max": 0.5,
     "n_div": 10,
     "growth": {
         "cgmres": ("linear", 1.0, -0.1),
         "sweep": ("exponential", 2.0),
-        "rhgm": ("linear", 1.0),
+        "rhgm": ("exponential", 3.0),  # see above
     },
     "n_div_by_method": {"sweep": 50},
     "baumgarte_omega": {"cgmres": 5.0, "sweep": 2.0},
@@ -378,7 +392,8 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         "solver_settings_not_in_table_3": (
             "C/GMRES: 20 GMRES iterations, horizon T_f from the start (Newton–GMRES, 5-step "
             "horizon continuation), Baumgarte ω = 20 1/s on the slack; sweep: horizon "
-            "T_f(1 − e^{−10t}); RHGM: Gauss–Newton metric (see SWING_LEG_SETTINGS)"
+            "T_f(1 − e^{−10t}), up to 3 Newton corrections of λ(t) per update; RHGM: "
+            "Gauss–Newton metric (see SWING_LEG_SETTINGS)"
         ),
         "faster_convergence_by_pose_error_integral": faster,
         "cases": info,
@@ -407,7 +422,10 @@ def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
             "R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s, 10 divisions; solver settings "
             "outside Table 3: C/GMRES 20 GMRES iterations, horizon starting at "
             "0.1 s (Newton–GMRES) growing linearly to 0.5 s, Baumgarte ω = 5 1/s; sweep "
-            "50 divisions, horizon T_f(1 − e^{−2t}), Baumgarte ω = 2 1/s; RHGM Gauss–Newton metric"
+            "50 divisions, horizon T_f(1 − e^{−2t}), Baumgarte ω = 2 1/s, up to 3 Newton "
+            "corrections of λ(t) per update; RHGM Gauss–Newton metric, horizon T_f(1 − e^{−3t}) "
+            "of 2 ms stages instead of the seed's one stage more per update (θ2 ended 0.103 "
+            "from x_f with it, 0.087 with this; see SWING_LEG_TUNED_SETTINGS)"
         ),
         **info,
         "headline": "; ".join(
@@ -433,6 +451,7 @@ POINT_MASS_SETTINGS = {
     # The 8th-power support penalty (weight 1) made C/GMRES diverge here (residual 1.8, ZMP
     # 5 mm outside the sole); the planned ZMP stays inside without it, so it is off.
     "support_weight": 0.0,
+    "sweep_newton_steps": 3,  # Newton corrections of λ(t) per update (solvers/sweep.py)
 }
 
 
@@ -470,7 +489,7 @@ def _point_mass_runs(s: Mapping):
     params = _point_mass_params(s)
     runs = _run_methods(
         ocp, elim, x0, dt=s["dt"], t_final=s["t_final"], t_max=s["t_max"], n_div=s["n_div"],
-        zeta=s["zeta"], params=params,
+        zeta=s["zeta"], params=params, sweep_newton_steps=s["sweep_newton_steps"],
     )  # fmt: skip
     return ocp, x0, params, runs
 
@@ -673,6 +692,13 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
 #   2 ms (40 ms per update, too slow for the test budget); C/GMRES at 2 ms gave the same margin.
 # - Horizon T = 1.0 s (about one step, DESIGN.md §2) fixed from the start, 20 divisions; a
 #   linearly growing horizon let the C/GMRES ZMP leave the sole by 1.8 cm at the first transfer.
+#   RHGM too starts at the full horizon (100 stages, converged by the first update): with the
+#   seed's growth of one stage per update its horizon was only 0.5-0.6 s at the first transfer
+#   (t = 0.5-0.6 s), too short to prepare the CoG, so the ZMP moved onto the stance sole with
+#   the CoG still between the feet and the CoG (an inverted pendulum, ω = 3.5 1/s) fell away
+#   from it, each update converged (residual ≤ 1e-3 until t = 1.9 s): height −6.5 m, 8.7 m off
+#   the plan, residual 296 at t = 2-2.7 s. From the full horizon: height ≤ 8.7 cm off, ≤ 17 cm
+#   from the plan, residual ≤ 1e-3 (trot: distance 1.41 → 0.39 cm).
 # - RHGM solves the point mass with u_x, u_y eliminated (u_x = (x − u_zmp) u_z / z), so the ZMP
 #   stays an input: with u_zmp eliminated instead, the tracking term r (x − z u_x/u_z − target)²
 #   couples x and u, which the Gauss–Newton metric (no L_xu) does not see, and RHGM's ZMP lagged
@@ -682,10 +708,15 @@ WALK_SETTINGS = {
     "t_max": 1.0,
     "n_div": 20,
     "zeta": 100.0,  # 1/dt
+    "horizon_growth": "fixed",  # every method, RHGM included (see above)
     "gmres_iterations": 30,  # 10 left C = 0 off by 1.7 cm of ZMP (biped): the Krylov error
     "rhgm_iterations": 40,
     "rhgm_metric": "gauss-newton",
     "rhgm_eliminate": ("u_x", "u_y"),
+    # Up to 3 Newton corrections of λ(t) per update while ‖F‖ > 1e-3 (solvers/sweep.py): the
+    # sweep's transversality error was 4.9 / 26 (biped, median / max) and 5.3 / 7.1 (trot)
+    # without them, ≤ 1e-3 with them.
+    "sweep_newton_steps": 3,
     "r_zmp": 3000.0,  # R(u_zmp): tracking of the planned ZMP
     "q_xy": 1.0,  # Q(x, y): the CoG target is the ZMP target
     "q_dxy": 0.1,
@@ -704,9 +735,10 @@ BIPED_ZMP_SETTINGS = WALK_SETTINGS | {
     # The support-box penalty w((u_zmp − c)/a)⁸ with c the ZMP target and a the sole's half
     # size less 1.5 cm: the sole translated along the target path stays inside the planned
     # support (in double support the hull of both soles contains every translate between
-    # them). RHGM only: it keeps RHGM's ZMP on the sole at the transfers (margin 0.2 → 2.2 cm);
-    # C/GMRES with it diverged (residual 1e9 at the end, as in point-mass), the sweep is inside
-    # without it.
+    # them). RHGM only: with the seed's growing horizon it kept RHGM's ZMP on the sole at the
+    # transfers (margin 0.2 → 2.2 cm); from the full horizon RHGM is inside without it too
+    # (margin 4.28 cm without, 4.29 with). C/GMRES with it diverged (residual 1e9 at the end, as
+    # in point-mass), the sweep is inside without it.
     "support_weight": {"rhgm": 10.0},
     "support_shrink": 0.015,
 }
@@ -785,13 +817,15 @@ def _walk_runs(s: Mapping, zmp_target, support_half=(0.11, 0.06)):
             t_max=s.get("t_max_by_method", {}).get(method, s["t_max"]),
             n_div=s.get("n_div_by_method", {}).get(method, s["n_div"]),
             zeta=s["zeta"], params=_walk_params(s, zmp_target, w, support_half),
-            schedule=("fixed", 1.0), gmres_iterations=s["gmres_iterations"], methods=(method,),
+            schedule=(s["horizon_growth"], 1.0), gmres_iterations=s["gmres_iterations"],
+            sweep_newton_steps=s.get("sweep_newton_steps", 0), methods=(method,),
         )  # fmt: skip
     params = _walk_params(s, zmp_target, s.get("support_weight", {}).get("rhgm", 0.0),
                           support_half)  # fmt: skip
     reduced = compile_ocp(elim.reduced)
     rhgm = RHGM(reduced, t_max=s["t_max"], dt=s["dt"], max_iterations=s["rhgm_iterations"],
-                params=params, metric=s["rhgm_metric"])  # fmt: skip
+                params=params, metric=s["rhgm_metric"],
+                horizon=HorizonSchedule(s["t_max"], s["horizon_growth"]))  # fmt: skip
     runs.append(closed_loop(ocp, _Expanded(rhgm, elim, params), x0, dt=s["dt"],
                             t_final=s["t_final"]))  # fmt: skip
     return ocp, runs
