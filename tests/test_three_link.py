@@ -1,5 +1,6 @@
 """The 3-link reproductions (issue 2): the tuned case reaches the upright with the methods that
-claim it, and every logged step agrees with an independent MuJoCo model of the arm."""
+claim it (RHGM and the multiple-shooting C/GMRES and sweep must), and every logged step agrees
+with an independent MuJoCo model of the arm."""
 
 from __future__ import annotations
 
@@ -46,6 +47,14 @@ def test_tuned_case_reaches_the_upright_where_claimed(case):
         return
     claimed = [m for m in METHODS if summary["methods"][m]["reached_upright"]]
     assert "rhgm" in claimed  # RHGM must get there (Gauss–Newton metric, sampled-data grid)
+    assert "cgmres" in claimed  # multiple-shooting C/GMRES, closed-loop condensing
+    cg = summary["methods"]["cgmres"]
+    assert "multiple-shooting" in cg["settings"]["cgmres_variant"]
+    assert "deviation" in cg["settings"]["cgmres_horizon"]  # fixed T, stated with why
+    assert cg["init_residual"] <= cg["settings"]["cgmres_init_tol"]
+    assert "sweep" in claimed  # the sweep in multiple-shooting (Riccati) form
+    assert "multiple-shooting" in summary["methods"]["sweep"]["settings"]["sweep_variant"]
+    assert summary["passed"]
     for m in claimed:
         x = series[f"{m}/x"]
         assert np.all(np.isfinite(x)), m

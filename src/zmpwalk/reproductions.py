@@ -26,6 +26,7 @@ from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.rundir import write_reproduction_dir
 from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
 from zmpwalk.solvers.mscgmres import MultipleShootingCGMRES
+from zmpwalk.solvers.mssweep import MultipleShootingSweep
 from zmpwalk.solvers.rhgm import RHGM, fletcher_reeves
 from zmpwalk.solvers.sweep import BackwardSweep
 
@@ -112,13 +113,21 @@ def _last_finite(x: np.ndarray) -> int:
     return int(rows[-1]) if rows.size else 0
 
 
-def _method_summary(ocp: CompiledOcp, run: MethodRun, settings: Mapping, after: float, p=None):
+def _method_summary(
+    ocp: CompiledOcp,
+    run: MethodRun,
+    settings: Mapping,
+    after: float,
+    p=None,
+    residual_kind: str | None = None,
+):
     late = run.t >= after
     err = run.opt_error[late & np.isfinite(run.opt_error)]
     times = run.solver_time[np.isfinite(run.solver_time)]
     return {
         "closed_loop_cost": _trapezoid_cost(ocp, run, p),
-        "residual_kind": (
+        "residual_kind": residual_kind
+        or (
             "transversality error |λ(t,T) − φ_x(x(t,T))| (eq. 2.6)"
             if run.method == "sweep"
             else "RMS of [H_u; C] over the horizon stages"
@@ -364,9 +373,9 @@ THREE_LINK_SETTINGS = {
     "sweep_divisions": 50,
 }
 
-# C/GMRES on three-link-tuned: the multiple-shooting variant (solvers/mscgmres.py). These
-# replace the cgmres_* keys above for the tuned case only; the printed case keeps Ohtsuka's
-# single-shooting C/GMRES on the seed's growing horizon, as before.
+# C/GMRES and the sweep on three-link-tuned: their multiple-shooting forms (solvers/mscgmres.py,
+# solvers/mssweep.py). These replace the cgmres_*/sweep_* keys above for the tuned case only;
+# the printed case keeps the single-shooting methods on the seed's growing horizon, as before.
 THREE_LINK_TUNED_CGMRES = {
     "cgmres_variant": "multiple-shooting C/GMRES, closed-loop condensing (solvers/mscgmres.py)",
     # Deviation from Table 2 (horizon T_{i+1} = T_i + dt): T = T_max = 0.5 s from t = 0. The
@@ -382,17 +391,27 @@ THREE_LINK_TUNED_CGMRES = {
     # the Gauss–Newton line search stalls near 8e-6 in float64.
     "cgmres_init": "Gauss–Newton on the full horizon at t = 0 (Armijo on J), to RMS F ≤ 1e-5",
     "cgmres_init_tol": 1e-5,
+    # The sweep on three-link-tuned: the multiple-shooting (Riccati) form (solvers/mssweep.py),
+    # on the same grid, horizon (the same deviation, for the same reasons) and initialisation.
+    "sweep_variant": "backward sweep in multiple-shooting (Riccati) form (solvers/mssweep.py)",
+    "sweep_horizon": "fixed 0.5 s from t = 0 (deviation: Table 2 grows T by dt per step)",
+    "sweep_divisions": 100,  # Δτ = T/N = dt
+    "sweep_substeps": 5,
+    "sweep_zeta": 200.0,  # 1/dt (the seed's ζ = 450 is Table 3's, for the swing leg)
+    "sweep_fd_step": 1e-7,  # stage Jacobians by forward differences
+    "sweep_init": "Gauss–Newton on the full horizon at t = 0 (Armijo on J), to RMS F ≤ 1e-5",
+    "sweep_init_tol": 1e-5,
 }
 
-# Why the backward sweep cannot hold this problem at T = 0.5 s (reported in summary.json).
+# Why the single-shooting backward sweep cannot hold this problem at T = 0.5 s (reported in
+# summary.json when it diverges; three-link-tuned runs the multiple-shooting sweep instead).
 SWEEP_LIMITATION = (
     "The sweep integrates the Euler–Lagrange system forward in τ from (x, λ(t)); the upright's "
     "−430 1/s closed-loop mode appears in it as a +430 1/s mode, so the transversality error "
     "and the sensitivities amplify by ~e^215 over T = 0.5 s: no finite-precision λ(t) can be "
-    "continued, and the method diverges within the first updates. Marching that part backward "
-    "needs the whole trajectory as unknowns (λ = S x + c along the horizon with the state "
-    "propagated in closed loop), which is what the multiple-shooting C/GMRES does for C/GMRES; "
-    "a sweep of that form is not implemented."
+    "continued, and the method diverges within the first updates. The multiple-shooting form "
+    "(solvers/mssweep.py: states and co-states per stage, λ̇ = S ẋ + c swept backward, the "
+    "state propagated in closed loop) does not have this march; three-link-tuned uses it."
 )
 
 # Why single-shooting C/GMRES does not reach the upright here (reported in summary.json when
@@ -455,11 +474,33 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
             gmres_iterations=s["cgmres_gmres_iterations"],
             params=provider,
         ),
-        BackwardSweep(ocp, schedule, n_div=s["sweep_divisions"], dt=s["dt"], params=provider),
+        MultipleShootingSweep(
+            ocp,
+            HorizonSchedule(s["t_max"], "fixed"),
+            n_div=s["sweep_divisions"],
+            dt=s["dt"],
+            zeta=s["sweep_zeta"],
+            h=s["sweep_fd_step"],
+            substeps=s["sweep_substeps"],
+            params=provider,
+            init_tol=s["sweep_init_tol"],
+        )
+        if tuned
+        else BackwardSweep(ocp, schedule, n_div=s["sweep_divisions"], dt=s["dt"], params=provider),
     ]
     runs = [closed_loop(ocp, sol, s["x0"], dt=s["dt"], t_final=s["t_final"]) for sol in solvers]
+    kinds = (
+        {"sweep": "RMS of H_u over the horizon stages (multiple-shooting sweep)"} if tuned else {}
+    )
     methods = {
-        run.method: _method_summary(ocp, run, _settings_of(run.method, s), after=0.5, p=p)
+        run.method: _method_summary(
+            ocp,
+            run,
+            _settings_of(run.method, s),
+            after=0.5,
+            p=p,
+            residual_kind=kinds.get(run.method),
+        )
         for run in runs
     }
     for run in runs:
@@ -473,21 +514,22 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         methods["sweep"]["why_not"] = SWEEP_LIMITATION
     if not methods["cgmres"]["reached_upright"]:
         methods["cgmres"]["why_not"] = CGMRES_LIMITATION
-    if tuned:  # the multiple-shooting initialisation and its last shooting residuals
-        ms = solvers[1]
-        methods["cgmres"].update(
-            init_residual=ms.init_residual,
-            init_iterations=ms.init_iterations_used,
-            final_state_equation_residual=ms.state_residual,
-            final_costate_equation_residual=ms.costate_residual,
-        )
+    if tuned:  # the multiple-shooting initialisations and their last shooting gaps
+        for name, ms in (("cgmres", solvers[1]), ("sweep", solvers[2])):
+            methods[name].update(
+                init_residual=ms.init_residual,
+                init_iterations=ms.init_iterations_used,
+                final_state_equation_residual=ms.state_residual,
+                final_costate_equation_residual=ms.costate_residual,
+            )
+        methods["sweep"]["final_transversality_error"] = solvers[2].transversality_error
     case = "three-link" if terminal_scale == 1.0 else "three-link-tuned"
     summary = {
         "case": case,
         "terminal_weight_scale": terminal_scale,
         "deviation_from_table_2": (
-            f"S_f × {terminal_scale:g}; C/GMRES: horizon fixed at T_max from t = 0 (see its "
-            "settings)"
+            f"S_f × {terminal_scale:g}; C/GMRES and sweep: horizon fixed at T_max from t = 0 "
+            "(see their settings)"
             if tuned
             else "none"
         ),

@@ -3,5 +3,13 @@
 from zmpwalk.solvers.base import HorizonSchedule, SolverResult, SolverStatus
 from zmpwalk.solvers.cgmres import CGMRES
 from zmpwalk.solvers.mscgmres import MultipleShootingCGMRES
+from zmpwalk.solvers.mssweep import MultipleShootingSweep
 
-__all__ = ["CGMRES", "HorizonSchedule", "MultipleShootingCGMRES", "SolverResult", "SolverStatus"]
+__all__ = [
+    "CGMRES",
+    "HorizonSchedule",
+    "MultipleShootingCGMRES",
+    "MultipleShootingSweep",
+    "SolverResult",
+    "SolverStatus",
+]

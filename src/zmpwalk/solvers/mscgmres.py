@@ -63,7 +63,9 @@ __all__ = ["MultipleShootingCGMRES"]
 
 
 def _build_kernels(ocp: CompiledOcp, substeps: int):
-    """numba kernels of one problem and sub-step count (compiled once per process)."""
+    """numba kernels of one problem and sub-step count (compiled once per process):
+    (step, gauss_newton, residuals, advance, stage); the last two are the stage maps Φ and
+    (Ψ, F), which the multiple-shooting sweep (``mssweep.py``) shares."""
     k = ocp.kernels
     f, hx, hu, phix = k.f, k.hx, k.hu, k.phix
     fx, fu, huu, hxx, phixx = k.fx, k.fu, k.huu, k.hxx, k.phixx
@@ -368,7 +370,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             J = Jt
             it += 1
 
-    return step, gauss_newton, residuals
+    return step, gauss_newton, residuals, advance, stage
 
 
 class MultipleShootingCGMRES(RecedingHorizonSolver):
@@ -437,7 +439,7 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         key = ("mscgmres", self.substeps)
         if key not in ocp._solver_cache:
             ocp._solver_cache[key] = _build_kernels(ocp, self.substeps)
-        self._step, self._gauss_newton, self._residuals = ocp._solver_cache[key]
+        self._step, self._gauss_newton, self._residuals = ocp._solver_cache[key][:3]
         N, nx, nu = self.n_div, ocp.nx, ocp.nu
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
         self.U = np.zeros((N, nu))

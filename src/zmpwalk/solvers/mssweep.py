@@ -1,0 +1,291 @@
+"""Backward-sweep continuation in multiple-shooting (Riccati) form.
+
+Why it exists: the backward sweep of ``sweep.py`` (seed §3.1) has the initial co-state λ(t) as
+its only unknown and integrates the Euler–Lagrange equations forward in τ from (x, λ(t)). On
+the 3-link arm with S_f × 50 the optimal closed loop has a −430 1/s mode, which that forward
+march sees as +430 1/s: over T = 0.5 s it amplifies by ~e^215 and no finite-precision λ(t) can
+be continued. Here the sweep's principle is kept and the march is turned around.
+
+**Unknowns.** As in ``mscgmres.py``: states X_1..X_N and co-states Λ_1..Λ_N at the stage
+boundaries and the held inputs U_i, on the same sub-stepped stages with the gaps
+R_x,i = X_{i+1} − Φ(X_i, U_i), R_λ,i = Λ_i − Ψ(X_i, U_i, Λ_{i+1}), R_λ,N = Λ_N − φ_x(X_N) (the
+transversality error, seed eq. 2.6) and the stationarity F_i (mean H_u over the sub-steps).
+
+**Sweep (the seed's principle: linearise, eliminate δu by H_u = 0, sweep backward).** Every
+condition obeys dR/dt = −ζR. Linearised stage by stage (Jacobians of Φ, Ψ, F by forward
+differences of one stage, step h) this reads
+
+    Ẋ_{i+1} = Φ_x Ẋ_i + Φ_u U̇_i − ζR_x,i,     F_x Ẋ_i + F_u U̇_i + F_λ Λ̇_{i+1} = −ζF_i,
+    Λ̇_i = Ψ_x Ẋ_i + Ψ_u U̇_i + Ψ_λ Λ̇_{i+1} − ζR_λ,i,     Λ̇_N = φ_xx Ẋ_N − ζR_λ,N.
+
+With Λ̇_i = S_i Ẋ_i + c_i (seed eq. 3.25) the backward sweep from S_N = φ_xx, c_N = −ζR_λ,N
+eliminates U̇_i = E_i Ẋ_i + e_i from the stationarity row,
+
+    W = F_u + F_λ S Φ_u,   E = −W⁻¹(F_x + F_λ S Φ_x),   e = −W⁻¹(F_λ (S p + c) + ζF_i),
+    S_i = Ψ_x + Ψ_u E + Ψ_λ S (Φ_x + Φ_u E),   c_i = Ψ_u e + Ψ_λ (S (Φ_u e + p) + c) − ζR_λ,i,
+
+(S, c at i + 1 on the right, p = −ζR_x,i), and the forward pass from Ẋ_0 = ẋ runs the closed
+loop Φ_x + Φ_u E, whose fast mode decays: the unstable direction is carried by S backward, never
+marched forward. U, X and Λ are integrated over one sampling period. The report is the RMS of
+F over the stages, as for C/GMRES: the transversality gap R_λ,N alone says little here (with a
+quadratic φ, φ_x is linear and Λ̇_N = φ_xx Ẋ_N keeps it at round-off); it and the other gaps
+are attributes.
+
+**Initialisation.** As ``mscgmres.py``: fixed horizon, a damped Gauss–Newton on the full
+horizon at the first update, X and Λ from its rollout and adjoint.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from zmpwalk.errors import SolverError
+from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers.base import (
+    HorizonSchedule,
+    ParameterTrack,
+    ParamsFn,
+    RecedingHorizonSolver,
+    SolverStatus,
+    check_state,
+)
+from zmpwalk.solvers.mscgmres import _build_kernels as _ms_kernels
+
+__all__ = ["MultipleShootingSweep"]
+
+
+def _build_kernels(ocp: CompiledOcp, substeps: int, shared):
+    k = ocp.kernels
+    f, phixx = k.f, k.phixx
+    nx, nu = ocp.nx, ocp.nu
+    residuals, advance, stage = shared[2], shared[3], shared[4]
+
+    @numba.njit(cache=False)
+    def sweep_step(U, X, Lm, x, P, N, h, dt, zeta, eps, Rx, Rl, Fu, Sm, cm, E, e, Phx, Phu,
+                   Xd, Ud, u_out):  # fmt: skip
+        """One sweep update from (x, U, X, Λ). Returns (‖R_λ,N‖, RMS F, max|R_x|,
+        max|R_λ,i<N|), all of the state before the update; U, X, Λ are advanced by dt."""
+        X[0] = x
+        residuals(U, X, Lm, P, N, h, Rx, Rl, Fu)
+        tr = math.sqrt(np.sum(Rl[N] * Rl[N]))
+        err = math.sqrt(np.sum(Fu * Fu) / N)
+        ex = np.abs(Rx).max()
+        el = np.abs(Rl[:N]).max()
+        for j in range(nu):
+            u_out[j] = U[0, j]
+        if not (math.isfinite(tr) and math.isfinite(err) and math.isfinite(ex)):
+            return tr, math.inf, ex, el
+        xn0 = np.empty(nx)
+        xn1 = np.empty(nx)
+        mu0 = np.empty(nx)
+        mu1 = np.empty(nx)
+        g0 = np.empty(nu)
+        g1 = np.empty(nu)
+        Psx = np.empty((nx, nx))
+        Psu = np.empty((nx, nu))
+        Psl = np.empty((nx, nx))
+        Fx = np.empty((nu, nx))
+        Fuu = np.empty((nu, nu))
+        Fl = np.empty((nu, nx))
+        S = np.empty((nx, nx))
+        phixx(X[N], P[N], S)
+        c = -zeta * Rl[N]
+        Sm[N] = S
+        cm[N] = c
+        for i in range(N - 1, -1, -1):
+            # forward-difference Jacobians of this stage's maps Φ, Ψ and F
+            advance(X[i], U[i], P[i], h, xn0)
+            stage(X[i], U[i], Lm[i + 1], P[i], h, mu0, g0)
+            for j in range(nx):
+                xp = X[i].copy()
+                xp[j] += eps
+                advance(xp, U[i], P[i], h, xn1)
+                stage(xp, U[i], Lm[i + 1], P[i], h, mu1, g1)
+                Phx[i, :, j] = (xn1 - xn0) / eps
+                Psx[:, j] = (mu1 - mu0) / eps
+                Fx[:, j] = (g1 - g0) / eps
+                lp = Lm[i + 1].copy()
+                lp[j] += eps
+                stage(X[i], U[i], lp, P[i], h, mu1, g1)
+                Psl[:, j] = (mu1 - mu0) / eps
+                Fl[:, j] = (g1 - g0) / eps
+            for j in range(nu):
+                up = U[i].copy()
+                up[j] += eps
+                advance(X[i], up, P[i], h, xn1)
+                stage(X[i], up, Lm[i + 1], P[i], h, mu1, g1)
+                Phu[i, :, j] = (xn1 - xn0) / eps
+                Psu[:, j] = (mu1 - mu0) / eps
+                Fuu[:, j] = (g1 - g0) / eps
+            p = -zeta * Rx[i]
+            FlS = Fl @ S
+            W = Fuu + FlS @ Phu[i]
+            Wi = np.linalg.inv(W)
+            E[i] = -(Wi @ (Fx + FlS @ Phx[i]))
+            e[i] = -(Wi @ (Fl @ (S @ p + c) + zeta * Fu[i]))
+            Acl = Phx[i] + Phu[i] @ E[i]
+            Snew = Psx + Psu @ E[i] + Psl @ (S @ Acl)
+            c = Psu @ e[i] + Psl @ (S @ (Phu[i] @ e[i] + p) + c) - zeta * Rl[i]
+            S = Snew
+            Sm[i] = S
+            cm[i] = c
+        f(x, U[0], P[0], xn0)
+        Xd[0] = xn0
+        for i in range(N):
+            Ud[i] = E[i] @ Xd[i] + e[i]
+            Xd[i + 1] = Phx[i] @ Xd[i] + Phu[i] @ Ud[i] - zeta * Rx[i]
+        U += dt * Ud
+        for i in range(1, N + 1):
+            Lm[i] += dt * (Sm[i] @ Xd[i] + cm[i])
+        X += dt * Xd
+        return tr, err, ex, el
+
+    return sweep_step
+
+
+class MultipleShootingSweep(RecedingHorizonSolver):
+    """Backward-sweep continuation in multiple-shooting form (see the module docstring).
+
+    Args:
+        ocp: The compiled problem (unconstrained, with second-order kernels).
+        horizon: Horizon schedule; only ``"fixed"``.
+        n_div: Stages N (Δτ = T/N; equal to dt for the sampled-data grid).
+        dt: Sampling period [s].
+        zeta: Stabilisation ζ [1/s] of dR/dt = −ζR (default 1/dt).
+        h: Forward-difference step of the stage Jacobians (default 1e-7).
+        substeps: Euler sub-steps per stage with its input held (default 1).
+        params: Provider of stage parameters at absolute times (None: the model's defaults).
+        tol: Residual (RMS of F) below which the status is OK (default 1e-2).
+        init_iterations / init_tol: Gauss–Newton iterations and target of the initialisation.
+
+    Attributes:
+        transversality_error: ‖R_λ,N‖ = ‖Λ_N − φ_x(X_N)‖ of the last update (seed eq. 2.6).
+        state_residual, costate_residual: max |R_x|, max |R_λ,i| (i < N) of the last update.
+        init_residual, init_iterations_used: the initialisation's outcome (RMS F).
+    """
+
+    name = "sweep"
+    variant = "multiple-shooting, Riccati form"
+
+    def __init__(
+        self,
+        ocp: CompiledOcp,
+        horizon: HorizonSchedule,
+        *,
+        n_div: int,
+        dt: float,
+        zeta: float | None = None,
+        h: float = 1e-7,
+        substeps: int = 1,
+        params: ParamsFn | None = None,
+        tol: float = 1e-2,
+        init_iterations: int = 500,
+        init_tol: float = 1e-6,
+    ):
+        if ocp.nc or not hasattr(ocp.kernels, "hxx"):
+            raise SolverError(
+                f"{ocp.name}: the multiple-shooting sweep needs an unconstrained problem with "
+                "second-order kernels"
+            )
+        if horizon.growth != "fixed":
+            raise SolverError("the multiple-shooting sweep takes a fixed horizon only")
+        if n_div < 1 or substeps < 1:
+            raise SolverError("n_div and substeps must be ≥ 1")
+        if not dt > 0:
+            raise SolverError(f"dt must be positive, got {dt}")
+        self.ocp = ocp
+        self.horizon = horizon
+        self.n_div = int(n_div)
+        self.dt = float(dt)
+        self.zeta = float(1.0 / dt if zeta is None else zeta)
+        self.h = float(h)
+        self.substeps = int(substeps)
+        self.tol = float(tol)
+        self.init_iterations = int(init_iterations)
+        self.init_tol = float(init_tol)
+        key = ("mscgmres", self.substeps)
+        if key not in ocp._solver_cache:
+            ocp._solver_cache[key] = _ms_kernels(ocp, self.substeps)
+        shared = ocp._solver_cache[key]
+        skey = ("mssweep", self.substeps)
+        if skey not in ocp._solver_cache:
+            ocp._solver_cache[skey] = _build_kernels(ocp, self.substeps, shared)
+        self._gauss_newton = shared[1]
+        self._sweep = ocp._solver_cache[skey]
+        N, nx, nu = self.n_div, ocp.nx, ocp.nu
+        self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
+        self.U = np.zeros((N, nu))
+        self.X = np.zeros((N + 1, nx))
+        self.Lmd = np.zeros((N + 1, nx))
+        self._Rx = np.zeros((N, nx))
+        self._Rl = np.zeros((N + 1, nx))
+        self._Fu = np.zeros((N, nu))
+        self._S = np.zeros((N + 1, nx, nx))
+        self._c = np.zeros((N + 1, nx))
+        self._E = np.zeros((N, nu, nx))
+        self._e = np.zeros((N, nu))
+        self._Phx = np.zeros((N, nx, nx))
+        self._Phu = np.zeros((N, nx, nu))
+        self._Xd = np.zeros((N + 1, nx))
+        self._Ud = np.zeros((N, nu))
+        # Gauss–Newton work arrays of the initialisation
+        self._A = np.zeros((N, nx, nx))
+        self._B = np.zeros((N, nx, nu))
+        self._Qi = np.zeros((N, nu, nu))
+        self._Qux = np.zeros((N, nu, nx))
+        self._K = np.zeros((N, nu, nx))
+        self._u = np.zeros(nu)
+        self._initialised = False
+        self.transversality_error = math.nan
+        self.state_residual = math.nan
+        self.costate_residual = math.nan
+        self.init_residual = math.nan
+        self.init_iterations_used = 0
+        self._start_report(math.nan)
+
+    def reset(self) -> None:
+        """Forget the solution: the next update re-initialises."""
+        self._initialised = False
+        self.status = SolverStatus.NOT_STARTED
+
+    def initialise(self, t: float, x) -> None:
+        """Gauss–Newton on the full horizon at (t, x) from the current U; X, Λ consistent."""
+        x = check_state(x, self.ocp.nx)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        self.X[0] = x
+        err, its = self._gauss_newton(
+            self.U, self.X, self.Lmd, P, self.n_div, T / (self.n_div * self.substeps),
+            T / self.n_div, self.init_iterations, self.init_tol, self._Fu, self._A, self._B,
+            self._Qi, self._Qux, self._K,
+        )  # fmt: skip
+        if not math.isfinite(err):
+            raise SolverError(f"{self.ocp.name}: Gauss–Newton initialisation diverged")
+        self.init_residual, self.init_iterations_used = float(err), int(its)
+        self._initialised = True
+
+    def update(self, t: float, x) -> np.ndarray:
+        """Advance the solution over one sampling period from (t, x); return the first input."""
+        x = check_state(x, self.ocp.nx)
+        if not self._initialised:
+            self.initialise(t, x)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        try:
+            tr, err, ex, el = self._sweep(
+                self.U, self.X, self.Lmd, x, P, self.n_div, T / (self.n_div * self.substeps),
+                self.dt, self.zeta, self.h, self._Rx, self._Rl, self._Fu, self._S, self._c,
+                self._E, self._e, self._Phx, self._Phu, self._Xd, self._Ud, self._u,
+            )  # fmt: skip
+        except np.linalg.LinAlgError:  # a singular or non-finite stage elimination
+            tr, err, ex, el = math.inf, math.inf, math.inf, math.inf
+        self.transversality_error = float(tr)
+        self.state_residual, self.costate_residual = float(ex), float(el)
+        self._report(t, T, err, 0, self.tol)
+        return self._u.copy()
+
+    def _first_input(self) -> np.ndarray:
+        return self._u
