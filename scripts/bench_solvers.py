@@ -25,7 +25,12 @@ from zmpwalk.models.seed_examples import three_link, vdp
 from zmpwalk.models.swing_leg import TABLE_3, consistent_slack, swing_leg_model
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.reproductions import rk4_hold
-from zmpwalk.solvers import CGMRES, HorizonSchedule
+from zmpwalk.solvers import (
+    CGMRES,
+    HorizonSchedule,
+    MultipleShootingCGMRES,
+    MultipleShootingSweep,
+)
 from zmpwalk.solvers.rhgm import RHGM
 from zmpwalk.solvers.sweep import BackwardSweep
 
@@ -163,6 +168,13 @@ def main(argv=None) -> int:
         ("three-link", "sweep", 20,
          lambda: BackwardSweep(arm, HorizonSchedule(0.1), n_div=20, dt=arm_dt)),
         ("three-link", "rhgm", 100, lambda: RHGM(arm, t_max=0.5, dt=arm_dt, max_iterations=40)),
+        # three-link-tuned's C/GMRES and sweep: multiple shooting, Δτ = dt, 5 held sub-steps
+        ("three-link", "ms-cgmres", 100,
+         lambda: MultipleShootingCGMRES(arm, HorizonSchedule(0.5, "fixed"), n_div=100,
+                                        dt=arm_dt, substeps=5, gmres_iterations=10)),
+        ("three-link", "ms-sweep", 100,
+         lambda: MultipleShootingSweep(arm, HorizonSchedule(0.5, "fixed"), n_div=100,
+                                       dt=arm_dt, substeps=5)),
         ("swing-leg linear", "cgmres", 5, lambda: leg_solver("linear")),
         ("swing-leg nonlinear", "cgmres", 5, lambda: leg_solver("nonlinear")),
     ]  # fmt: skip
