@@ -248,6 +248,15 @@ class RhcPlanner:
         )  # fmt: skip
         return com, inputs[:, 3:5] + offsets
 
+    def plan_states(self, t: float):
+        """The last update's plan over its horizon: node times (N+1,), the point mass's
+        states (N+1, 6) [x, y, z, ẋ, ẏ, ż] in the world frame and its inputs (N, 5)
+        [u_x, u_y, u_z, u_zmp_x, u_zmp_y] (the point mass's ZMP, without the offset)."""
+        states, inputs = self.solver.predicted(t, self._state)
+        states[:, 2] += self._plane
+        times = t + np.linspace(0.0, self.solver.horizon(t), len(states))
+        return times, states, inputs
+
     def warm_up(self, com, com_vel) -> None:
         """Compile the solver's kernels (numba, on their first call) outside the loop: one
         update from the given state, then forget it (the next update starts afresh)."""

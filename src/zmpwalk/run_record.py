@@ -181,3 +181,8 @@ def record_run(
         recorder.series("solver/residual", t[ok], ts["opt_error"][ok])
         if "solver_status" in ts:  # SolverStatus: 0 ok, 1 not converged, 2 diverged, ...
             recorder.series("solver/status", t[ok], ts["solver_status"][ok].astype(float))
+    swing = ts.get("swing_opt_error")
+    if swing is not None and np.isfinite(swing).any():  # the swing-leg RHC, in each swing
+        ok = np.isfinite(swing)
+        recorder.series("solver/swing_leg/time_ms", t[ok], 1e3 * ts["swing_solve_time"][ok])
+        recorder.series("solver/swing_leg/residual", t[ok], swing[ok])

@@ -276,6 +276,12 @@ class PlannerConfig:
         low_open=True,
     )
     gmres_iterations: int = _key("int", "GMRES (Krylov) iterations per update", 10, low=1, high=100)
+    swing_leg: bool = _key(
+        "bool",
+        "biped RHC: plan each swing with the seed's swing-leg RHC (2-link leg, slack "
+        "clearance, §4); false (and the preview baseline): the swing foot follows its path",
+        False,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

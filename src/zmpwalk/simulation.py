@@ -45,6 +45,7 @@ import numpy as np
 from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
 from zmpwalk.gait import TrotGait, TrotPhase, plan_biped_walk
+from zmpwalk.leg_planner import SwingLegRhc
 from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
@@ -57,6 +58,7 @@ from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import (
     StepAdjustment,
     WalkingController,
+    leg_geometry,
     multibody_zmp_offset,
     walking_height,
 )
@@ -196,18 +198,28 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     track = ZmpTrack(gait, offset=offset, terrain=terrain)
     period = scenario.sim.control_period
     p = scenario.planner
+    swing_rhc = None
     if p.kind == "rhc":
-        planner = RhcPlanner(
-            track, height=height, dt=period, horizon=p.horizon, n_div=p.n_div,
-            zeta=p.zeta, gmres_iterations=p.gmres_iterations, ground=ground,
-        )  # fmt: skip
+        settings = dict(height=height, dt=period, horizon=p.horizon, n_div=p.n_div, zeta=p.zeta,
+                        gmres_iterations=p.gmres_iterations, ground=ground)  # fmt: skip
+        planner = RhcPlanner(track, **settings)
+        if p.swing_leg:
+            if terrain is not None:
+                raise ScenarioError(
+                    "planner.swing_leg plans the swing over flat ground: set it false on "
+                    "terrain (terrain.slope, terrain.step_height)",
+                    path=scenario.source,
+                    key="planner.swing_leg",
+                )
+            hip = data.xanchor[robot.model.joint("left_hip_pitch").id] - com
+            swing_rhc = SwingLegRhc(leg_geometry(robot), (float(hip[0]), float(hip[2])), dt=period)
     else:
         planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
     adjustment = StepAdjustment(enabled=g.adjust_steps)
     return WalkingController(
         robot, q0, gait, planner, control_period=period, ground=ground, adjustment=adjustment,
-        terrain=terrain,
+        terrain=terrain, swing_rhc=swing_rhc,
     )  # fmt: skip
 
 
@@ -230,6 +242,25 @@ def _stance_on_terrain(robot: Robot, q0: np.ndarray, data: mujoco.MjData, terrai
     data.qpos[:] = q
     mujoco.mj_forward(robot.model, data)
     return q
+
+
+def _swing_rhc_summary(ts: dict[str, np.ndarray], rhc: SwingLegRhc) -> dict[str, Any]:
+    """The swing-leg RHC's ticks, residual and solve time (median, p99), and the swings it
+    handed back to the path."""
+    err, solve = ts["swing_opt_error"], ts["swing_solve_time"]
+    solved = np.isfinite(err)
+
+    def q(v, p):
+        return float(np.quantile(v[solved], p)) if solved.any() else math.nan
+
+    return {
+        "ticks": int(solved.sum()),
+        "opt_error_median": q(err, 0.5),
+        "opt_error_p99": q(err, 0.99),
+        "solve_time_median": q(solve, 0.5),
+        "solve_time_p99": q(solve, 0.99),
+        "fallbacks": rhc.fallbacks,
+    }
 
 
 def _push_responses(scenario: Scenario, ts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
@@ -393,6 +424,7 @@ def run_scenario(
     nominal = load_robot(scenario.robot, known, scenario.terrain)
     controller = _controller(scenario, nominal, data.qpos.copy())
     solver = getattr(getattr(controller, "planner", None), "solver", None)
+    swing_rhc = getattr(controller, "swing_rhc", None)
     if isinstance(solver, CGMRES):
         solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of bundled walks
     # start in that stance (the perturbed posture projected onto flat feet and an upright
@@ -422,6 +454,8 @@ def run_scenario(
         "cog": np.zeros((n_ticks, 3)),
         "solver_time": np.full(n_ticks, np.nan),  # no solver in the posture controller
         "opt_error": np.full(n_ticks, np.nan),
+        "swing_opt_error": np.full(n_ticks, np.nan),  # the swing-leg RHC's; NaN: not solved
+        "swing_solve_time": np.full(n_ticks, np.nan),
         "solver_status": np.full(n_ticks, -1, dtype=np.int8),  # SolverStatus; −1: no solver
         "zmp_wbd": np.full((n_ticks, 2), np.nan),
         "contact_force_total": np.zeros((n_ticks, 3)),
@@ -498,6 +532,9 @@ def run_scenario(
                 ts["solver_time"][k] = plan.solve_time
                 ts["opt_error"][k] = plan.opt_error
                 ts["solver_status"][k] = plan.status
+            if swing_rhc is not None:
+                ts["swing_opt_error"][k] = swing_rhc.opt_error
+                ts["swing_solve_time"][k] = swing_rhc.solve_time
             if predictor is not None and k % HORIZON_EVERY == 0:
                 hc, hz = predictor(t)
                 if horizon_com is None or horizon_zmp is None:
@@ -560,6 +597,8 @@ def run_scenario(
                 mujoco.mj_step(model, data)
             c3 = clock()
             planner_s = plan.solve_time if plan is not None else 0.0
+            if swing_rhc is not None and swing_rhc.solve_time == swing_rhc.solve_time:  # not NaN
+                planner_s += swing_rhc.solve_time  # the swing-leg RHC is planning too
             stage[0] += planner_s
             stage[1] += (c1 - c0) - planner_s
             stage[2] += c3 - c2
@@ -623,6 +662,8 @@ def run_scenario(
         "solver_fallbacks": values["solver_fallbacks"],
         "ctrl_rejected": ctrl_rejected,
     }
+    if swing_rhc is not None:
+        extra["swing_leg_rhc"] = _swing_rhc_summary(ts, swing_rhc)
     if scenario.disturbances:
         extra["pushes"] = _push_responses(scenario, ts)
     moved = getattr(controller, "adjustments", None)

@@ -57,6 +57,7 @@ from zmpwalk._walking_kernels import (
     torques,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -66,6 +67,7 @@ __all__ = [
     "StepAdjustment",
     "WalkingController",
     "WalkingGains",
+    "leg_geometry",
     "shift_footsteps",
 ]
 
@@ -231,6 +233,33 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
     return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
 
 
+LEG_JOINTS = ("hip_pitch", "knee")  # each leg's joints the RHC's 2-link leg stands for
+
+
+def leg_geometry(robot: Robot) -> LegGeometry:
+    """The biped's leg as the seed's 2-link leg (Fig. 13, l_c = l): hip pitch axis → knee
+    axis → ankle (the foot body's origin) at the zero pose; the thigh's mass lumped at the
+    knee and the shank's and the foot's at the ankle, each so that its gravity moment about
+    the joint above is the robot's; the sole's centre under the ankle [m, kg]."""
+    model = robot.model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    hip, knee = (data.xanchor[model.joint(f"left_{j}").id] for j in LEG_JOINTS)
+    thigh, shank, foot = (model.body(f"left_{b}").id for b in ("thigh", "shank", "foot"))
+    ankle = data.xpos[foot]
+    mujoco.mj_comPos(model, data)
+    l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(ankle - knee))
+    # link mass × its CoM's distance below the joint above, over the link's length
+    m1 = model.body_mass[thigh] * float(np.linalg.norm(data.xipos[thigh] - hip)) / l1
+    m2 = (
+        model.body_mass[shank] * float(np.linalg.norm(data.xipos[shank] - knee))
+        + model.body_mass[foot] * float(np.linalg.norm(data.xipos[foot] - knee))
+    ) / l2
+    sole = robot.foot_pose(data, "left_foot").position - ankle
+    return LegGeometry(lengths=(l1, l2), masses=(float(m1), float(m2)),
+                       sole=(float(sole[0]), float(-sole[2])))  # fmt: skip
+
+
 def walking_height(robot: Robot, stance_qpos, step_length: float, *, extension: float = 0.95):
     """How far [m] to lower the hips (and the CoG) from the stance for a walk.
 
@@ -383,6 +412,8 @@ class WalkingController:
         terrain: The ground's shape (height and slope under each footstep); None: flat at
             ``ground``. The planner's track should carry the same terrain (its ``ground``).
         adjustment: Footstep adjustment settings (:class:`StepAdjustment`).
+        swing_rhc: The seed's swing-leg RHC for the swing foot's sagittal motion (with an
+            :class:`~zmpwalk.planner.RhcPlanner`); None: the swing foot follows its path.
     """
 
     def __init__(
@@ -397,6 +428,7 @@ class WalkingController:
         gains: WalkingGains = WalkingGains(),
         adjustment: StepAdjustment = StepAdjustment(),
         terrain: Terrain | None = None,
+        swing_rhc: SwingLegRhc | None = None,
     ):
         self.robot = robot
         self.gait = gait
@@ -479,6 +511,20 @@ class WalkingController:
         w[-1] = 0.5 * w[-1] + math.exp(-self._omega * adjustment.horizon)
         self._dcm_w = w / w.sum()
         self._step_shift: dict[int, NDArray[np.float64]] = {}  # phase → its footstep's change
+        # the seed's swing-leg RHC (None: the swing foot follows its path by PD): each tick
+        # of a swing it takes the swing leg's hip and ankle (positions and velocities,
+        # through their Jacobians) and gives the swing foot's sagittal acceleration
+        self.swing_rhc = swing_rhc
+        if swing_rhc is not None:
+            self._leg_bodies = {
+                self._side[side]: (model.jnt_bodyid[model.joint(f"{side.value}_hip_pitch").id],
+                                   model.body(f"{side.value}_foot").id)
+                for side in Side
+            }  # fmt: skip
+            self._leg_points = np.zeros((2, 3))  # hip, ankle
+            self._leg_vels = np.zeros((2, 3))
+            self._leg_jacs = np.zeros((2, 3, nv))  # hip, ankle
+            self._hip_jac_dot = np.zeros((3, nv))
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -603,6 +649,42 @@ class WalkingController:
                                position=phase.swing_to.position)
         )  # fmt: skip
 
+    def _plan_swing(self, t: float, swing: int, com) -> None:
+        """Measure the swing leg (hip and ankle, and the hip's J̇) and re-plan it with the
+        swing-leg RHC."""
+        model, data = self.robot.model, self._data
+        points, vels, jacs = self._leg_points, self._leg_vels, self._leg_jacs
+        for row, body in enumerate(self._leg_bodies[swing]):
+            points[row] = data.xpos[body]
+            mujoco.mj_jac(model, data, jacs[row], None, points[row], body)
+            vels[row] = jacs[row] @ self._qvel
+        hip_body = self._leg_bodies[swing][0]
+        mujoco.mj_jacDot(model, data, self._hip_jac_dot, None, points[0], hip_body)
+        rot = self._trunk_xmat
+        rhc = self.swing_rhc
+        rhc.measure(math.atan2(rot[3], rot[0]), com, points[0], points[1], vels[0], vels[1],
+                    self.ground)  # fmt: skip
+        rhc.update(t, self._phase, self.gait.swing_height, self.planner.plan_states(t))
+
+    def _legged_swing(self, swing: int, pos, vel, acc, point):
+        """The swing foot's task with its sagittal part from the swing-leg RHC: in the
+        heading's vertical plane the sole's acceleration *relative to the hip* is the plan's
+        (J(Θ) Θ̈ + J̇ Θ̇: the swing foot's rows of J and J̇ less the hip's, in that plane),
+        with no PD there (the RHC re-plans from the measured leg each tick); across the
+        plane the foot stays on its path. Returns the task's target position, velocity and
+        acceleration in those mixed rows (``_jac`` and ``_jac_dot`` are changed in place)."""
+        c, s = self.swing_rhc.heading
+        n = np.array([-s, c, 0.0])
+        plane = np.eye(3) - np.outer(n, n)  # projector onto the heading's vertical plane
+        rows = slice(6 * swing, 6 * swing + 3)
+        self._jac[rows] -= plane @ self._leg_jacs[0]
+        self._jac_dot[rows] -= plane @ self._hip_jac_dot
+        velocity = self._jac[rows] @ self._qvel
+        pos = point + n * (n @ (pos - point))
+        vel = velocity + n * (n @ (vel - velocity))
+        acc = self.swing_rhc.ankle_acceleration() + n * (n @ acc)
+        return pos, vel, acc
+
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
         """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, on
         contiguous copies of the table: np.interp would copy a strided column every call)."""
@@ -665,9 +747,15 @@ class WalkingController:
         if swing is not None:
             pos, vel, acc, yaw = self._swing_target(swing, t, points[swing],
                                                     rot[swing].reshape(3, 3))  # fmt: skip
+            if self.swing_rhc is not None:
+                self._plan_swing(t, swing, com)
+            if self.swing_rhc is not None and self.swing_rhc.active:
+                pos, vel, acc = self._legged_swing(swing, pos, vel, acc, points[swing])
         else:
             pos = vel = acc = self._zero3
             yaw = 0.0
+            if self.swing_rhc is not None:
+                self.swing_rhc.idle()
         held_ids = np.array(held, dtype=np.int64)
         a, b, jc, cop_rows, self.last_zmp_command = assemble(
             self._mass, self._qfrc_bias, qvel, qpos, self._damping,

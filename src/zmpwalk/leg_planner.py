@@ -1,0 +1,343 @@
+"""The seed's swing-leg RHC (§4) in the walking loop: the swing foot's joint plan every tick.
+
+During each single-support phase, :class:`SwingLegRhc` solves the seed's own swing-leg model
+(:func:`zmpwalk.models.swing_leg.swing_leg_model`: the sagittal CoG with the ZMP input and one
+2-link leg appended, its hip receiving the CoG acceleration, the foot kept above the floor by
+the slack variable; Table 3's 10 states and 6 inputs, the nonlinear leg of eq. 4.15 by default)
+by C/GMRES, with Table 3's horizon (T_f = 0.1 s, 5 divisions, ζ = 450), in the walking
+direction's vertical plane. Its references come from the CoG RHC's plan (the CoG, its velocity
+and the ZMP along the horizon) and from the swing path (the leg's joint angles that put the
+ankle on it, by inverse kinematics from the planned hip). It re-plans from the measured leg
+every tick; at each lift-off it is re-initialised on its full horizon by Newton–GMRES.
+
+Why a second RHC and not the legs appended to the 3D CoG RHC: the CoG needs a horizon of
+about a step (1 s, 25 ms stages) and the leg Table 3's 0.1 s (a 0.6 s swing is 24 of the CoG's
+stages wide); the 3D point mass with both legs appended (18 states, 11 inputs, 4 constraints,
+tried first) took 0.8 ms per update and its residual did not settle at 10 GMRES iterations.
+The coupling is the seed's: the leg's masses do not enter the CoG equations, so the leg sees
+the CoG's motion and the CoG does not see the leg (here the CoG part of the leg's model is held
+to the CoG RHC's plan by its weights).
+
+The tracker takes the plan's first input: the leg's Θ̈ = f(x, u)'s joint rows (the model's
+forward dynamics of the torques) and its hip acceleration (u_x, u_z − g) give the ankle's
+acceleration in the plane (:meth:`SwingLegRhc.ankle_acceleration`); the foot's lateral motion
+and its yaw stay on the gait's path (the leg is planar, as the seed's).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from zmpwalk.gait import Phase
+from zmpwalk.models.point_mass import GRAVITY
+from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
+from zmpwalk.ocp import compile_ocp
+from zmpwalk.solvers import CGMRES, HorizonSchedule
+
+__all__ = ["LegGeometry", "SwingLegRhc", "SwingLegSettings", "leg_angles"]
+
+DELTA = 2e-3  # [s] the time step of the joint references' differences
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """The robot's leg as the swing-leg RHC sees it (the seed's Fig. 13 model).
+
+    Attributes:
+        lengths: (l1, l2) [m]: hip pitch axis to knee, knee to ankle.
+        masses: (m1, m2) [kg] at the knee and the ankle (l_c = l, as Fig. 13): each lumped
+            so that the link's gravity moment about its proximal joint is the robot's.
+        sole: (forward, down) [m] of the sole's centre from the ankle, in the foot's frame.
+    """
+
+    lengths: tuple[float, float] = (0.5, 0.5)
+    masses: tuple[float, float] = (2.0, 2.25)
+    sole: tuple[float, float] = (0.02, 0.06)
+
+
+@dataclass(frozen=True)
+class SwingLegSettings:
+    """Horizon, solver and weights of the swing-leg RHC.
+
+    Attributes:
+        horizon, n_div, zeta: Table 3's T_f [s], divisions and ζ [1/s].
+        gmres_iterations: Krylov size per update.
+        nonlinear: Joint torques as inputs (eq. 4.15); False: joint accelerations.
+        margin: ε [m]: the ankle may go ε below its height over a flat sole on the ground, so
+            the slack of a foot on the ground is √ε, never the singular 0.
+        joints / joint_rates: Q (and S_f) of Θ towards the path's angles and of Θ̇.
+        cog / cog_rates: Q (and S_f) of the CoG (x, z) and (ẋ, ż) towards the CoG RHC's plan.
+        torque: R of u_θ; cog_acc: R of u_x, u_z − g and u_zmp.
+        slack_rate / slack_acc: Q of ḋ and R of u_slack. The slack must be the cheapest way
+            to meet the clearance's equation (R of u_slack well under those of u_z and u_θ):
+            else the optimiser meets it by moving the CoG (measured: the model's CoG dipped
+            4.5 cm in a swing with R(u_slack) = 1) or the leg.
+        baumgarte: ω [1/s] of the clearance's stabilisation (k1 = 2ω, k0 = ω²).
+    """
+
+    horizon: float = 0.1
+    growth: str = "linear"
+    n_div: int = 5
+    zeta: float = 450.0
+    gmres_iterations: int = 20
+    nonlinear: bool = False
+    margin: float = 0.02
+    joints: float = 1e4
+    joint_rates: float = 100.0
+    cog: float = 1e3
+    cog_rates: float = 10.0
+    torque: float = 0.1
+    cog_acc: float = 1.0
+    slack_rate: float = 0.1
+    slack_acc: float = 1e-3
+    baumgarte: float = 20.0
+
+
+def leg_angles(rel, rel_vel, lengths) -> tuple[float, float, float, float]:
+    """(θ1, θ2, θ̇1, θ̇2) of a 2-link leg (knee forward, θ2 ≤ 0) whose ankle is at ``rel``
+    (forward, up) from the hip, moving at ``rel_vel`` [m, m/s]; θ1 from the horizontal."""
+    th1, th2 = leg_angles_many(np.array([rel[0]]), np.array([rel[1]]), lengths)
+    th1, th2 = float(th1[0]), float(th2[0])
+    l1, l2 = lengths
+    s1, c1 = math.sin(th1), math.cos(th1)
+    s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
+    # rel_dot = J Θ̇, J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]]
+    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    det = j11 * j22 - j12 * j21  # = l1 l2 sin θ2: the bent knee keeps it away from 0
+    vf, vz = float(rel_vel[0]), float(rel_vel[1])
+    return th1, th2, (j22 * vf - j12 * vz) / det, (-j21 * vf + j11 * vz) / det
+
+
+def leg_angles_many(forward, up, lengths) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """θ1, θ2 (K,) of ankles at (forward, up) (K,) from the hip (knee forward, θ2 ≤ 0)."""
+    l1, l2 = lengths
+    cos2 = (forward**2 + up**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    th2 = -np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
+    th1 = np.arctan2(up, forward) - np.arctan2(l2 * np.sin(th2), l1 + l2 * np.cos(th2))
+    return th1, th2
+
+
+def ankle_path(phase: Phase, times, ground: float, swing_height: float, sole) -> NDArray:
+    """(K, 3) the swing ankle's world positions at times along the tracker's swing path
+    (``walking.swing_path``: minimum-jerk horizontally from the lift-off footstep to the
+    touchdown one, swing_height · sin²(π s) above the ground), the sole's centre ``sole``
+    (forward, down) [m] from the ankle."""
+    a, b = phase.swing_from, phase.swing_to
+    s = np.clip((np.asarray(times, dtype=float) - phase.start) / phase.duration, 0.0, 1.0)
+    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    yaw = a.yaw + blend * (b.yaw - a.yaw)
+    out = np.empty((len(s), 3))
+    out[:, 0] = a.position[0] + blend * (b.position[0] - a.position[0]) - sole[0] * np.cos(yaw)
+    out[:, 1] = a.position[1] + blend * (b.position[1] - a.position[1]) - sole[0] * np.sin(yaw)
+    out[:, 2] = ground + sole[1] + swing_height * np.sin(np.pi * s) ** 2
+    return out
+
+
+class SwingLegRhc:
+    """The seed's swing-leg RHC for the biped's swing foot (module docstring).
+
+    Args:
+        geometry: The leg as the model sees it.
+        hip_offset: (o_f, o_z) [m] of the hip from the CoG in the model (its stance value).
+        dt: Control period [s].
+        settings: Horizon, solver and weights.
+        max_residual: A plan whose residual exceeds it (or is not finite) is not used: the
+            swing goes on along its path (``fallbacks`` counts such swings).
+    """
+
+    def __init__(
+        self,
+        geometry: LegGeometry,
+        hip_offset: tuple[float, float],
+        *,
+        dt: float,
+        settings: SwingLegSettings = SwingLegSettings(),
+        max_residual: float = 1e4,
+    ):
+        self.geometry = geometry
+        self.settings = st = settings
+        self.hip_offset = (float(hip_offset[0]), float(hip_offset[1]))
+        self.leg = SwingLeg(name="leg", hip_offset=self.hip_offset, lengths=geometry.lengths,
+                            masses=geometry.masses)  # fmt: skip
+        self.ocp = compile_ocp(swing_leg_model((self.leg,), nonlinear=st.nonlinear))
+        lay = self._layout = params_layout((self.leg,))
+        base = np.asarray(self.ocp.default_params, dtype=float).copy()
+        q = (st.cog, st.cog, st.joints, st.joints, st.cog_rates, st.cog_rates, st.joint_rates,
+             st.joint_rates, 0.0, st.slack_rate)  # fmt: skip
+        base[lay["q"]] = q
+        # the terminal weight stands for one more stage's running cost: with the horizon
+        # growing from 0, u = u_f − R⁻¹ f_uᵀ φ_x at T = 0, and a heavier S_f makes that
+        # first input violent
+        base[lay["sf"]] = np.asarray(q) * (st.horizon / st.n_div)
+        base[lay["r"]] = (st.cog_acc, st.cog_acc, st.cog_acc, st.torque, st.torque, st.slack_acc)
+        base[lay["uf"]] = (0.0, GRAVITY, 0.0, 0.0, 0.0, 0.0)
+        base[lay["baumgarte"]] = (st.baumgarte**2, 2.0 * st.baumgarte)
+        self._base = base
+        # the model's heights are above the floor the ankle must stay over: the sole's depth
+        # under the ankle, less the margin
+        self.floor = geometry.sole[1] - st.margin
+        self.solver = CGMRES(
+            self.ocp, HorizonSchedule(st.horizon, st.growth), n_div=st.n_div, dt=dt,
+            zeta=st.zeta, gmres_iterations=st.gmres_iterations, params=self._params,
+            init_continuation_steps=4, init_gmres_iterations=min(30, 2 * st.gmres_iterations),
+        )  # fmt: skip
+        self.max_residual = float(max_residual)
+        self.fallbacks = 0  # swings handed back to the path (see update)
+        self.active = False  # whether the last update's plan is in use
+        self.opt_error = self.solve_time = math.nan  # of the last update (NaN: none)
+        self.x = np.zeros(self.ocp.nx)
+        self.u = np.zeros(self.ocp.nu)
+        self.heading = (1.0, 0.0)
+        self.plane = 0.0
+        self.shift = (0.0, 0.0)
+        self._phase: Phase | None = None
+        self._swing_height = 0.0
+        self._plan: tuple | None = None  # the CoG RHC's plan of the tick
+
+    # ------------------------------------------------------------------ state
+
+    def measure(self, yaw: float, com, hip, ankle, hip_vel, ankle_vel, plane: float) -> None:
+        """The model's state from the measured CoM and the swing leg's hip (pitch axis) and
+        ankle, world positions and velocities (3,), in the heading plane of ``yaw``;
+        ``plane`` is the ground height.
+
+        The model's CoG is put where its hip is the measured hip less the model's offset, so
+        the leg's ankle (and so its clearance) is the measured one exactly; the CoG RHC's
+        plan is moved by the same amount (``shift``: the hip's offset from the CoM now, less
+        the model's)."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        self.heading = (c, s)
+        self.plane = float(plane)
+        self.shift = (c * (hip[0] - com[0]) + s * (hip[1] - com[1]) - self.hip_offset[0],
+                      hip[2] - com[2] - self.hip_offset[1])  # fmt: skip
+        d = ankle - hip
+        v = ankle_vel - hip_vel
+        th1, th2, w1, w2 = leg_angles((c * d[0] + s * d[1], d[2]), (c * v[0] + s * v[1], v[2]),
+                                      self.geometry.lengths)  # fmt: skip
+        o_f, o_z = self.hip_offset
+        x = self.x
+        x[0] = c * hip[0] + s * hip[1] - o_f
+        x[1] = hip[2] - o_z - self.plane - self.floor
+        x[2], x[3] = th1, th2
+        x[4] = c * hip_vel[0] + s * hip_vel[1]
+        x[5] = hip_vel[2]
+        x[6], x[7] = w1, w2
+        l1, l2 = self.geometry.lengths
+        h = x[1] + o_z + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)  # the ankle over floor
+        h_dot = x[5] + l1 * math.cos(th1) * w1 + l2 * math.cos(th1 + th2) * (w1 + w2)
+        x[8] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
+        x[9] = h_dot / (2.0 * x[8])
+
+    # ------------------------------------------------------------------ references
+
+    def _params(self, times) -> NDArray[np.float64]:
+        times = np.asarray(times, dtype=float)
+        p = np.tile(self._base, (len(times), 1))
+        lay = self._layout
+        c, s = self.heading
+        plan_t, states, inputs = self._plan
+        lift = self.plane + self.floor
+        cog_f = np.interp(times, plan_t, c * states[:, 0] + s * states[:, 1]) + self.shift[0]
+        cog_z = np.interp(times, plan_t, states[:, 2]) - lift + self.shift[1]
+        vel_f = np.interp(times, plan_t, c * states[:, 3] + s * states[:, 4])
+        vel_z = np.interp(times, plan_t, states[:, 5])
+        zmp_f = np.interp(times, plan_t[:-1], c * inputs[:, 3] + s * inputs[:, 4])
+        # the joint angles that put the ankle on its path from the planned hip, at times and
+        # DELTA before and after: their rates and accelerations by central differences (the
+        # accelerations are the joint inputs' references: no lag behind the path)
+        o_f, o_z = self.hip_offset
+        shifts = np.repeat(np.array([-DELTA, 0.0, DELTA]), len(times))  # the three at once
+        ankle = ankle_path(self._phase, np.tile(times, 3) + shifts, self.plane,
+                           self._swing_height, self.geometry.sole)  # fmt: skip
+        rel_f = (
+            c * ankle[:, 0]
+            + s * ankle[:, 1]
+            - (np.tile(cog_f + o_f, 3) + shifts * np.tile(vel_f, 3))
+        )
+        rel_z = ankle[:, 2] - lift - (np.tile(cog_z + o_z, 3) + shifts * np.tile(vel_z, 3))
+        angles = np.array(leg_angles_many(rel_f, rel_z, self.geometry.lengths))  # (2, 3K)
+        before, now, after = np.split(angles, 3, axis=1)
+        xf = lay["xf"].start
+        p[:, xf + 0], p[:, xf + 1], p[:, xf + 2], p[:, xf + 3] = cog_f, cog_z, now[0], now[1]
+        p[:, xf + 4], p[:, xf + 5] = vel_f, vel_z
+        p[:, xf + 6 : xf + 8] = ((after - before) / (2.0 * DELTA)).T
+        p[:, xf + 8 : xf + 10] = 0.0  # the slack's (no Q on d)
+        uf = lay["uf"].start
+        p[:, uf + 0] = np.interp(times, plan_t[:-1], c * inputs[:, 0] + s * inputs[:, 1])
+        p[:, uf + 1] = np.interp(times, plan_t[:-1], inputs[:, 2])
+        p[:, uf + 2] = zmp_f
+        p[:, uf + 3 : uf + 5] = ((after - 2.0 * now + before) / (DELTA * DELTA)).T
+        return p
+
+    # ------------------------------------------------------------------ update
+
+    def update(self, t: float, phase: Phase, swing_height: float, plan) -> None:
+        """Re-plan the swing of ``phase`` at t from the last :meth:`measure`, along the CoG
+        RHC's ``plan`` (its :meth:`~zmpwalk.planner.RhcPlanner.plan_states`). A new swing
+        starts the solution afresh with the horizon growing from 0 at lift-off (the seed's
+        T(t), Table 3), where the zero-horizon solution is exact. ``active`` says whether
+        the plan may be used."""
+        self._plan = plan
+        self._swing_height = float(swing_height)
+        new = self._phase is None or self._phase.start != phase.start
+        self._phase = phase  # (a footstep adjustment replaces the phase, not the swing)
+        if new:  # a new swing: the seed's start, T(t) from 0 at lift-off
+            self.solver.horizon = replace(self.solver.horizon, t0=phase.start)
+            self._restart(t)
+            self.active = True
+        self.opt_error = self.solve_time = math.nan
+        if not self.active:
+            return
+        start = time.perf_counter()
+        u = self.solver.update(t, self.x)
+        self.solve_time = time.perf_counter() - start
+        self.opt_error = float(self.solver.opt_error)
+        if not (np.all(np.isfinite(u)) and self.opt_error <= self.max_residual):
+            self.active = False  # the rest of this swing follows the path
+            self.fallbacks += 1
+            return
+        self.u = u
+
+    def idle(self) -> None:
+        """No swing this tick (double support): no plan, nothing to report."""
+        self.opt_error = self.solve_time = math.nan
+
+    def _restart(self, t: float) -> None:
+        """Solve the zero-horizon problem afresh, from the reference inputs: Newton from
+        u = 0 (the solver's own start) sits on u_z = 0, where the ZMP constraint
+        degenerates, and sometimes ends on a wrong root."""
+        ocp, solver = self.ocp, self.solver
+        guess = np.zeros((solver.n_div, ocp.nu + ocp.nc))
+        guess[:, : ocp.nu] = self._params(np.array([t]))[0, self._layout["uf"]]
+        solver.reset()
+        solver.warm_start(guess)
+        solver.initialise(t, self.x)
+
+    def joint_accelerations(self) -> NDArray[np.float64]:
+        """(2,) Θ̈ [rad/s²] of the last plan's first input: the model's joint rows of
+        f(x, u) (the forward dynamics of the torques, eq. 4.15, or u_θ itself)."""
+        return self.ocp.dynamics(self.x, self.u)[6:8]  # f does not depend on the parameters
+
+    def ankle_acceleration(self) -> NDArray[np.float64]:
+        """(3,) the ankle's world acceleration relative to the hip [m/s²] in the last plan,
+        in the heading plane (no lateral part): J(Θ) Θ̈ + J̇ Θ̇ at the measured Θ, Θ̇. (The
+        hip's own acceleration is the CoG RHC's and the tracker's business: the seed's hip
+        receives the CoG's.)"""
+        l1, l2 = self.geometry.lengths
+        th1, th2, w1, w2 = self.x[2], self.x[3], self.x[6], self.x[7]
+        a1, a2 = self.joint_accelerations()
+        s1, c1 = math.sin(th1), math.cos(th1)
+        s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
+        w12 = w1 + w2
+        acc_f = (-(l1 * s1 + l2 * s12) * a1 - l2 * s12 * a2
+                 - l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12)  # fmt: skip
+        acc_z = ((l1 * c1 + l2 * c12) * a1 + l2 * c12 * a2
+                 - l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12)  # fmt: skip
+        c, s = self.heading
+        return np.array([c * acc_f, s * acc_f, acc_z])
