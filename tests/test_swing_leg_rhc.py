@@ -60,7 +60,7 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
     """The swing-leg RHC closed on its own model (Euler, the control period) along one swing:
     the ankle stays near the path, above the floor, and the residual small."""
     geometry = LegGeometry()
-    rhc = SwingLegRhc(geometry, (-0.015, 0.025), dt=0.002)
+    rhc = SwingLegRhc([geometry], [(-0.015, 0.025)], dt=0.002)
     gait = plan_biped_walk(n_steps=2, step_length=0.3, step_width=0.2, single_support=0.6,
                            double_support=0.1, start_delay=0.5)  # fmt: skip
     phase = next(p for p in gait.phases if p.swing_to is not None)
@@ -78,6 +78,9 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
         inputs[:, 3] = states[:-1, 0]
         return times, states, inputs
 
+    def path(times):
+        return ankle_path(phase, times, 0.0, gait.swing_height, geometry.sole)[:, None, :]
+
     t = phase.start
     com = np.array([0.02, 0.05, 0.92])  # the plan's CoG at lift-off
     hip = com + np.array([-0.015, -0.15, 0.025])  # the offset the RHC was built with
@@ -87,14 +90,14 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
     errors, heights, deviation = [], [], []
     while t < phase.end - 1e-9:
         rhc.x[:] = x
-        rhc.update(t, phase, gait.swing_height, plan(t))
+        rhc.update(t, phase.start, path, plan(t))
         assert rhc.active
         errors.append(rhc.opt_error)
-        fwd = x[0] + rhc.hip_offset[0] + forward(x[2], x[3])[0]
-        up = x[1] + rhc.hip_offset[1] + forward(x[2], x[3])[1]  # above the floor
+        fwd = x[0] + rhc.hip_offsets[0, 0] + forward(x[2], x[3])[0]
+        up = x[1] + rhc.hip_offsets[0, 1] + forward(x[2], x[3])[1]  # above the floor
         heights.append(up)
-        path = ankle_path(phase, np.array([t]), 0.0, gait.swing_height, geometry.sole)[0]
-        deviation.append((fwd - path[0], up + rhc.floor - path[2]))
+        ref = path(np.array([t]))[0, 0]
+        deviation.append((fwd - ref[0], up + rhc.floor - ref[2]))
         x = x + 0.002 * rhc.ocp.dynamics(x, rhc.u)
         t += 0.002
     deviation = np.abs(np.array(deviation))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -52,12 +53,16 @@ class LegGeometry:
         lengths: (l1, l2) [m]: hip pitch axis to knee, knee to ankle.
         masses: (m1, m2) [kg] at the knee and the ankle (l_c = l, as Fig. 13): each lumped
             so that the link's gravity moment about its proximal joint is the robot's.
-        sole: (forward, down) [m] of the sole's centre from the ankle, in the foot's frame.
+        sole: (forward, down) [m] of the sole's centre (the contact point) from the leg's end
+            point (the biped's ankle, the quadruped's foot centre), in the foot's frame.
+        knee: −1: the knee ahead of the hip-to-end line (θ2 ≤ 0, the biped's); +1: behind
+            it (θ2 ≥ 0, the quadruped's).
     """
 
     lengths: tuple[float, float] = (0.5, 0.5)
     masses: tuple[float, float] = (2.0, 2.25)
     sole: tuple[float, float] = (0.02, 0.06)
+    knee: float = -1.0
 
 
 @dataclass(frozen=True)
@@ -98,10 +103,11 @@ class SwingLegSettings:
     baumgarte: float = 20.0
 
 
-def leg_angles(rel, rel_vel, lengths) -> tuple[float, float, float, float]:
-    """(θ1, θ2, θ̇1, θ̇2) of a 2-link leg (knee forward, θ2 ≤ 0) whose ankle is at ``rel``
-    (forward, up) from the hip, moving at ``rel_vel`` [m, m/s]; θ1 from the horizontal."""
-    th1, th2 = leg_angles_many(np.array([rel[0]]), np.array([rel[1]]), lengths)
+def leg_angles(rel, rel_vel, lengths, knee: float = -1.0) -> tuple[float, float, float, float]:
+    """(θ1, θ2, θ̇1, θ̇2) of a 2-link leg whose end is at ``rel`` (forward, up) from the
+    hip, moving at ``rel_vel`` [m, m/s]; θ1 from the horizontal; ``knee`` as
+    :class:`LegGeometry`'s (−1: knee forward, θ2 ≤ 0)."""
+    th1, th2 = leg_angles_many(np.array([rel[0]]), np.array([rel[1]]), lengths, knee)
     th1, th2 = float(th1[0]), float(th2[0])
     l1, l2 = lengths
     s1, c1 = math.sin(th1), math.cos(th1)
@@ -114,11 +120,14 @@ def leg_angles(rel, rel_vel, lengths) -> tuple[float, float, float, float]:
     return th1, th2, (j22 * vf - j12 * vz) / det, (-j21 * vf + j11 * vz) / det
 
 
-def leg_angles_many(forward, up, lengths) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """θ1, θ2 (K,) of ankles at (forward, up) (K,) from the hip (knee forward, θ2 ≤ 0)."""
+def leg_angles_many(
+    forward, up, lengths, knee: float = -1.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """θ1, θ2 (K,) of leg ends at (forward, up) (K,) from the hip (``knee`` as
+    :func:`leg_angles`)."""
     l1, l2 = lengths
     cos2 = (forward**2 + up**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    th2 = -np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
+    th2 = math.copysign(1.0, knee) * np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
     th1 = np.arctan2(up, forward) - np.arctan2(l2 * np.sin(th2), l1 + l2 * np.cos(th2))
     return th1, th2
 
@@ -140,11 +149,12 @@ def ankle_path(phase: Phase, times, ground: float, swing_height: float, sole) ->
 
 
 class SwingLegRhc:
-    """The seed's swing-leg RHC for the biped's swing foot (module docstring).
+    """The seed's swing-leg RHC for the swinging legs (module docstring): one leg for the
+    biped, the diagonal pair (front, then rear) for the trotting quadruped.
 
     Args:
-        geometry: The leg as the model sees it.
-        hip_offset: (o_f, o_z) [m] of the hip from the CoG in the model (its stance value).
+        legs: Each swinging leg as the model sees it (all of one robot: the same sole depth).
+        hip_offsets: (o_f, o_z) [m] of each leg's hip from the CoG in the model.
         dt: Control period [s].
         settings: Horizon, solver and weights.
         max_residual: A plan whose residual exceeds it (or is not finite) is not used: the
@@ -153,86 +163,114 @@ class SwingLegRhc:
 
     def __init__(
         self,
-        geometry: LegGeometry,
-        hip_offset: tuple[float, float],
+        legs: Sequence[LegGeometry],
+        hip_offsets: Sequence[tuple[float, float]],
         *,
         dt: float,
         settings: SwingLegSettings = SwingLegSettings(),
         max_residual: float = 1e4,
     ):
-        self.geometry = geometry
+        if len(legs) != len(hip_offsets) or not legs:
+            raise ValueError("one hip offset per leg, at least one leg")
+        if len({g.sole[1] for g in legs}) != 1:
+            raise ValueError("the legs' soles must lie equally deep under their end points")
+        self.legs = tuple(legs)
         self.settings = st = settings
-        self.hip_offset = (float(hip_offset[0]), float(hip_offset[1]))
-        self.leg = SwingLeg(name="leg", hip_offset=self.hip_offset, lengths=geometry.lengths,
-                            masses=geometry.masses)  # fmt: skip
-        self.ocp = compile_ocp(swing_leg_model((self.leg,), nonlinear=st.nonlinear))
-        lay = self._layout = params_layout((self.leg,))
+        self.hip_offsets = np.array(hip_offsets, dtype=float).reshape(-1, 2)
+        n = self.n = len(legs)
+        model_legs = tuple(
+            SwingLeg(name=f"leg{k}", hip_offset=tuple(self.hip_offsets[k]),
+                     lengths=g.lengths, masses=g.masses)
+            for k, g in enumerate(legs)
+        )  # fmt: skip
+        self.ocp = compile_ocp(swing_leg_model(model_legs, nonlinear=st.nonlinear))
+        lay = self._layout = params_layout(model_legs)
+        # state and input columns (swing_leg_model's order)
+        self._th = 2 + 2 * np.arange(n)  # θ1 of each leg (θ2 next to it)
+        self._w = 4 + 2 * n + 2 * np.arange(n)  # θ̇1 of each leg
+        self._d = 4 + 4 * n + 2 * np.arange(n)  # d of each leg (ḋ next to it)
+        self._ut = 3 + 2 * np.arange(n)  # u_θ1 of each leg
         base = np.asarray(self.ocp.default_params, dtype=float).copy()
-        q = (st.cog, st.cog, st.joints, st.joints, st.cog_rates, st.cog_rates, st.joint_rates,
-             st.joint_rates, 0.0, st.slack_rate)  # fmt: skip
+        q = np.zeros(self.ocp.nx)
+        q[0:2] = st.cog
+        q[2 : 2 + 2 * n] = st.joints
+        q[2 + 2 * n : 4 + 2 * n] = st.cog_rates
+        q[4 + 2 * n : 4 + 4 * n] = st.joint_rates
+        q[self._d + 1] = st.slack_rate  # no Q on d itself
         base[lay["q"]] = q
         # the terminal weight stands for one more stage's running cost: with the horizon
         # growing from 0, u = u_f − R⁻¹ f_uᵀ φ_x at T = 0, and a heavier S_f makes that
         # first input violent
-        base[lay["sf"]] = np.asarray(q) * (st.horizon / st.n_div)
-        base[lay["r"]] = (st.cog_acc, st.cog_acc, st.cog_acc, st.torque, st.torque, st.slack_acc)
-        base[lay["uf"]] = (0.0, GRAVITY, 0.0, 0.0, 0.0, 0.0)
-        base[lay["baumgarte"]] = (st.baumgarte**2, 2.0 * st.baumgarte)
+        base[lay["sf"]] = q * (st.horizon / st.n_div)
+        r = np.full(self.ocp.nu, st.cog_acc)
+        r[3 : 3 + 2 * n] = st.torque
+        r[3 + 2 * n :] = st.slack_acc
+        base[lay["r"]] = r
+        uf = np.zeros(self.ocp.nu)
+        uf[1] = GRAVITY
+        base[lay["uf"]] = uf
+        base[lay["baumgarte"]] = np.tile([st.baumgarte**2, 2.0 * st.baumgarte], n)
         self._base = base
-        # the model's heights are above the floor the ankle must stay over: the sole's depth
-        # under the ankle, less the margin
-        self.floor = geometry.sole[1] - st.margin
+        # the model's heights are above the floor the legs' end points must stay over: the
+        # sole's depth under them, less the margin
+        self.floor = legs[0].sole[1] - st.margin
         self.solver = CGMRES(
             self.ocp, HorizonSchedule(st.horizon, st.growth), n_div=st.n_div, dt=dt,
             zeta=st.zeta, gmres_iterations=st.gmres_iterations, params=self._params,
-            init_continuation_steps=4, init_gmres_iterations=min(30, 2 * st.gmres_iterations),
+            init_continuation_steps=4,
+            init_gmres_iterations=min(30, 2 * st.gmres_iterations),
         )  # fmt: skip
         self.max_residual = float(max_residual)
-        self.fallbacks = 0  # swings handed back to the path (see update)
+        self.fallbacks = 0  # swings handed back to their paths (see update)
         self.active = False  # whether the last update's plan is in use
         self.opt_error = self.solve_time = math.nan  # of the last update (NaN: none)
         self.x = np.zeros(self.ocp.nx)
         self.u = np.zeros(self.ocp.nu)
         self.heading = (1.0, 0.0)
         self.plane = 0.0
-        self.shift = (0.0, 0.0)
-        self._phase: Phase | None = None
-        self._swing_height = 0.0
+        self.shift = np.zeros(2)
+        self._key: object = None
+        self._paths = None
         self._plan: tuple | None = None  # the CoG RHC's plan of the tick
 
     # ------------------------------------------------------------------ state
 
-    def measure(self, yaw: float, com, hip, ankle, hip_vel, ankle_vel, plane: float) -> None:
-        """The model's state from the measured CoM and the swing leg's hip (pitch axis) and
-        ankle, world positions and velocities (3,), in the heading plane of ``yaw``;
-        ``plane`` is the ground height.
+    def measure(self, yaw: float, com, hips, ends, hip_vels, end_vels, plane: float) -> None:
+        """The model's state from the measured CoM (3,) and each swinging leg's hip (pitch
+        axis) and end point (the biped's ankle, the quadruped's foot centre), world
+        positions and velocities (n, 3), in the heading plane of ``yaw``; ``plane`` is the
+        ground height.
 
-        The model's CoG is put where its hip is the measured hip less the model's offset, so
-        the leg's ankle (and so its clearance) is the measured one exactly; the CoG RHC's
-        plan is moved by the same amount (``shift``: the hip's offset from the CoM now, less
-        the model's)."""
+        The model's CoG is put where its hips are the measured ones less the model's
+        offsets (on average, for two legs), so each leg's end point (and so its clearance)
+        is the measured one; the CoG RHC's plan is moved by the same amount (``shift``)."""
         c, s = math.cos(yaw), math.sin(yaw)
         self.heading = (c, s)
         self.plane = float(plane)
-        self.shift = (c * (hip[0] - com[0]) + s * (hip[1] - com[1]) - self.hip_offset[0],
-                      hip[2] - com[2] - self.hip_offset[1])  # fmt: skip
-        d = ankle - hip
-        v = ankle_vel - hip_vel
-        th1, th2, w1, w2 = leg_angles((c * d[0] + s * d[1], d[2]), (c * v[0] + s * v[1], v[2]),
-                                      self.geometry.lengths)  # fmt: skip
-        o_f, o_z = self.hip_offset
-        x = self.x
-        x[0] = c * hip[0] + s * hip[1] - o_f
-        x[1] = hip[2] - o_z - self.plane - self.floor
-        x[2], x[3] = th1, th2
-        x[4] = c * hip_vel[0] + s * hip_vel[1]
-        x[5] = hip_vel[2]
-        x[6], x[7] = w1, w2
-        l1, l2 = self.geometry.lengths
-        h = x[1] + o_z + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)  # the ankle over floor
-        h_dot = x[5] + l1 * math.cos(th1) * w1 + l2 * math.cos(th1 + th2) * (w1 + w2)
-        x[8] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
-        x[9] = h_dot / (2.0 * x[8])
+        hips, ends = np.atleast_2d(hips), np.atleast_2d(ends)
+        hip_vels, end_vels = np.atleast_2d(hip_vels), np.atleast_2d(end_vels)
+        x, n = self.x, self.n
+        hip_f = c * hips[:, 0] + s * hips[:, 1]
+        cog_f = float(np.mean(hip_f - self.hip_offsets[:, 0]))
+        cog_z = float(np.mean(hips[:, 2] - self.hip_offsets[:, 1]))
+        self.shift[:] = (cog_f - (c * com[0] + s * com[1]), cog_z - com[2])
+        x[0] = cog_f
+        x[1] = cog_z - self.plane - self.floor
+        x[2 + 2 * n] = float(np.mean(c * hip_vels[:, 0] + s * hip_vels[:, 1]))
+        x[3 + 2 * n] = float(np.mean(hip_vels[:, 2]))
+        for k, leg in enumerate(self.legs):
+            d = ends[k] - hips[k]
+            v = end_vels[k] - hip_vels[k]
+            rel, rel_vel = (c * d[0] + s * d[1], d[2]), (c * v[0] + s * v[1], v[2])
+            th1, th2, w1, w2 = leg_angles(rel, rel_vel, leg.lengths, leg.knee)
+            i, j, m = self._th[k], self._w[k], self._d[k]
+            x[i], x[i + 1], x[j], x[j + 1] = th1, th2, w1, w2
+            l1, l2 = leg.lengths
+            h = x[1] + self.hip_offsets[k, 1] + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)
+            h_dot = (x[3 + 2 * n] + l1 * math.cos(th1) * w1
+                     + l2 * math.cos(th1 + th2) * (w1 + w2))  # fmt: skip
+            x[m] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
+            x[m + 1] = h_dot / (2.0 * x[m])
 
     # ------------------------------------------------------------------ references
 
@@ -247,48 +285,50 @@ class SwingLegRhc:
         cog_z = np.interp(times, plan_t, states[:, 2]) - lift + self.shift[1]
         vel_f = np.interp(times, plan_t, c * states[:, 3] + s * states[:, 4])
         vel_z = np.interp(times, plan_t, states[:, 5])
-        zmp_f = np.interp(times, plan_t[:-1], c * inputs[:, 3] + s * inputs[:, 4])
-        # the joint angles that put the ankle on its path from the planned hip, at times and
-        # DELTA before and after: their rates and accelerations by central differences (the
-        # accelerations are the joint inputs' references: no lag behind the path)
-        o_f, o_z = self.hip_offset
+        acc_f = np.interp(times, plan_t[:-1], c * inputs[:, 0] + s * inputs[:, 1])
+        u_z = np.interp(times, plan_t[:-1], inputs[:, 2])
+        # the ZMP of the planned CoG motion (x − z ẍ / (z̈ + g)), whatever the CoG RHC's model
+        height = np.interp(times, plan_t, states[:, 2]) - self.plane
+        zmp_f = cog_f - self.shift[0] - height * acc_f / u_z
+        # the joint angles that put each end point on its path from the planned hip, at times
+        # and DELTA before and after: their rates and accelerations by central differences
+        # (the accelerations are the joint inputs' references: no lag behind the path)
         shifts = np.repeat(np.array([-DELTA, 0.0, DELTA]), len(times))  # the three at once
-        ankle = ankle_path(self._phase, np.tile(times, 3) + shifts, self.plane,
-                           self._swing_height, self.geometry.sole)  # fmt: skip
-        rel_f = (
-            c * ankle[:, 0]
-            + s * ankle[:, 1]
-            - (np.tile(cog_f + o_f, 3) + shifts * np.tile(vel_f, 3))
-        )
-        rel_z = ankle[:, 2] - lift - (np.tile(cog_z + o_z, 3) + shifts * np.tile(vel_z, 3))
-        angles = np.array(leg_angles_many(rel_f, rel_z, self.geometry.lengths))  # (2, 3K)
-        before, now, after = np.split(angles, 3, axis=1)
-        xf = lay["xf"].start
-        p[:, xf + 0], p[:, xf + 1], p[:, xf + 2], p[:, xf + 3] = cog_f, cog_z, now[0], now[1]
-        p[:, xf + 4], p[:, xf + 5] = vel_f, vel_z
-        p[:, xf + 6 : xf + 8] = ((after - before) / (2.0 * DELTA)).T
-        p[:, xf + 8 : xf + 10] = 0.0  # the slack's (no Q on d)
-        uf = lay["uf"].start
-        p[:, uf + 0] = np.interp(times, plan_t[:-1], c * inputs[:, 0] + s * inputs[:, 1])
-        p[:, uf + 1] = np.interp(times, plan_t[:-1], inputs[:, 2])
-        p[:, uf + 2] = zmp_f
-        p[:, uf + 3 : uf + 5] = ((after - 2.0 * now + before) / (DELTA * DELTA)).T
+        ends = self._paths(np.tile(times, 3) + shifts)  # (3K, n, 3)
+        hip_f = np.tile(cog_f, 3) + shifts * np.tile(vel_f, 3)
+        hip_z = np.tile(cog_z, 3) + shifts * np.tile(vel_z, 3)
+        xf, uf = lay["xf"].start, lay["uf"].start
+        p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
+        p[:, xf + 2 + 2 * self.n], p[:, xf + 3 + 2 * self.n] = vel_f, vel_z
+        for k, leg in enumerate(self.legs):
+            rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - (hip_f + self.hip_offsets[k, 0])
+            rel_z = ends[:, k, 2] - lift - (hip_z + self.hip_offsets[k, 1])
+            angles = np.array(leg_angles_many(rel_f, rel_z, leg.lengths, leg.knee))
+            before, now, after = np.split(angles, 3, axis=1)  # (2, K) each
+            i, j = xf + self._th[k], xf + self._w[k]
+            p[:, i : i + 2] = now.T
+            p[:, j : j + 2] = ((after - before) / (2.0 * DELTA)).T
+            m = uf + self._ut[k]
+            p[:, m : m + 2] = ((after - 2.0 * now + before) / (DELTA * DELTA)).T
+        p[:, xf + self._d] = 0.0  # the slack's references (no Q on d)
+        p[:, xf + self._d + 1] = 0.0
+        p[:, uf + 0], p[:, uf + 1], p[:, uf + 2] = acc_f, u_z, zmp_f
         return p
 
     # ------------------------------------------------------------------ update
 
-    def update(self, t: float, phase: Phase, swing_height: float, plan) -> None:
-        """Re-plan the swing of ``phase`` at t from the last :meth:`measure`, along the CoG
-        RHC's ``plan`` (its :meth:`~zmpwalk.planner.RhcPlanner.plan_states`). A new swing
-        starts the solution afresh with the horizon growing from 0 at lift-off (the seed's
-        T(t), Table 3), where the zero-horizon solution is exact. ``active`` says whether
-        the plan may be used."""
+    def update(self, t: float, key, paths, plan) -> None:
+        """Re-plan at t from the last :meth:`measure`, along the CoG RHC's ``plan`` (its
+        :meth:`~zmpwalk.planner.RhcPlanner.plan_states`) and ``paths`` (times (K,) → the
+        legs' end points' world references (K, n, 3)). ``key`` names the swing (its
+        lift-off time): a new one starts the solution afresh with the horizon growing from
+        0 there (the seed's T(t), Table 3), where the zero-horizon solution is exact.
+        ``active`` says whether the plan may be used."""
         self._plan = plan
-        self._swing_height = float(swing_height)
-        new = self._phase is None or self._phase.start != phase.start
-        self._phase = phase  # (a footstep adjustment replaces the phase, not the swing)
-        if new:  # a new swing: the seed's start, T(t) from 0 at lift-off
-            self.solver.horizon = replace(self.solver.horizon, t0=phase.start)
+        self._paths = paths
+        if key != self._key:  # a new swing (a footstep adjustment keeps the key)
+            self._key = key
+            self.solver.horizon = replace(self.solver.horizon, t0=float(key))
             self._restart(t)
             self.active = True
         self.opt_error = self.solve_time = math.nan
@@ -320,18 +360,20 @@ class SwingLegRhc:
         solver.initialise(t, self.x)
 
     def joint_accelerations(self) -> NDArray[np.float64]:
-        """(2,) Θ̈ [rad/s²] of the last plan's first input: the model's joint rows of
+        """(n, 2) Θ̈ [rad/s²] of the last plan's first input: the model's joint rows of
         f(x, u) (the forward dynamics of the torques, eq. 4.15, or u_θ itself)."""
-        return self.ocp.dynamics(self.x, self.u)[6:8]  # f does not depend on the parameters
+        f = self.ocp.dynamics(self.x, self.u)  # f does not depend on the parameters
+        return np.stack([f[self._w], f[self._w + 1]], axis=1)
 
-    def ankle_acceleration(self) -> NDArray[np.float64]:
-        """(3,) the ankle's world acceleration relative to the hip [m/s²] in the last plan,
-        in the heading plane (no lateral part): J(Θ) Θ̈ + J̇ Θ̇ at the measured Θ, Θ̇. (The
-        hip's own acceleration is the CoG RHC's and the tracker's business: the seed's hip
-        receives the CoG's.)"""
-        l1, l2 = self.geometry.lengths
-        th1, th2, w1, w2 = self.x[2], self.x[3], self.x[6], self.x[7]
-        a1, a2 = self.joint_accelerations()
+    def end_acceleration(self, k: int) -> NDArray[np.float64]:
+        """(3,) leg k's end point's world acceleration relative to its hip [m/s²] in the last
+        plan, in the heading plane (no lateral part): J(Θ) Θ̈ + J̇ Θ̇ at the measured Θ, Θ̇.
+        (The hip's own acceleration is the CoG RHC's and the tracker's business: the seed's
+        hip receives the CoG's.)"""
+        l1, l2 = self.legs[k].lengths
+        i, j = self._th[k], self._w[k]
+        th1, th2, w1, w2 = self.x[i], self.x[i + 1], self.x[j], self.x[j + 1]
+        a1, a2 = self.joint_accelerations()[k]
         s1, c1 = math.sin(th1), math.cos(th1)
         s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
         w12 = w1 + w2

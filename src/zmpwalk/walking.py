@@ -57,7 +57,7 @@ from zmpwalk._walking_kernels import (
     torques,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, ankle_path
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -662,9 +662,14 @@ class WalkingController:
         mujoco.mj_jacDot(model, data, self._hip_jac_dot, None, points[0], hip_body)
         rot = self._trunk_xmat
         rhc = self.swing_rhc
-        rhc.measure(math.atan2(rot[3], rot[0]), com, points[0], points[1], vels[0], vels[1],
-                    self.ground)  # fmt: skip
-        rhc.update(t, self._phase, self.gait.swing_height, self.planner.plan_states(t))
+        rhc.measure(math.atan2(rot[3], rot[0]), com, points[:1], points[1:], vels[:1],
+                    vels[1:], self.ground)  # fmt: skip
+        phase, height, sole = self._phase, self.gait.swing_height, rhc.legs[0].sole
+
+        def path(times):
+            return ankle_path(phase, times, self.ground, height, sole)[:, None, :]
+
+        rhc.update(t, phase.start, path, self.planner.plan_states(t))
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC: in the
@@ -682,7 +687,7 @@ class WalkingController:
         velocity = self._jac[rows] @ self._qvel
         pos = point + n * (n @ (pos - point))
         vel = velocity + n * (n @ (vel - velocity))
-        acc = self.swing_rhc.ankle_acceleration() + n * (n @ acc)
+        acc = self.swing_rhc.end_acceleration(0) + n * (n @ acc)
         return pos, vel, acc
 
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
