@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from zmpwalk.errors import SolverError
@@ -52,98 +51,9 @@ from zmpwalk.solvers.base import (
     SolverStatus,
     check_state,
 )
-from zmpwalk.solvers.mscgmres import _build_kernels as _ms_kernels
+from zmpwalk.solvers.mscgmres import _load_kernels
 
 __all__ = ["MultipleShootingSweep"]
-
-
-def _build_kernels(ocp: CompiledOcp, substeps: int, shared):
-    k = ocp.kernels
-    f, phixx = k.f, k.phixx
-    nx, nu = ocp.nx, ocp.nu
-    residuals, advance, stage = shared[2], shared[3], shared[4]
-
-    @numba.njit(cache=False)
-    def sweep_step(U, X, Lm, x, P, N, h, dt, zeta, eps, Rx, Rl, Fu, Sm, cm, E, e, Phx, Phu,
-                   Xd, Ud, u_out):  # fmt: skip
-        """One sweep update from (x, U, X, Λ). Returns (‖R_λ,N‖, RMS F, max|R_x|,
-        max|R_λ,i<N|), all of the state before the update; U, X, Λ are advanced by dt."""
-        X[0] = x
-        residuals(U, X, Lm, P, N, h, Rx, Rl, Fu)
-        tr = math.sqrt(np.sum(Rl[N] * Rl[N]))
-        err = math.sqrt(np.sum(Fu * Fu) / N)
-        ex = np.abs(Rx).max()
-        el = np.abs(Rl[:N]).max()
-        for j in range(nu):
-            u_out[j] = U[0, j]
-        if not (math.isfinite(tr) and math.isfinite(err) and math.isfinite(ex)):
-            return tr, math.inf, ex, el
-        xn0 = np.empty(nx)
-        xn1 = np.empty(nx)
-        mu0 = np.empty(nx)
-        mu1 = np.empty(nx)
-        g0 = np.empty(nu)
-        g1 = np.empty(nu)
-        Psx = np.empty((nx, nx))
-        Psu = np.empty((nx, nu))
-        Psl = np.empty((nx, nx))
-        Fx = np.empty((nu, nx))
-        Fuu = np.empty((nu, nu))
-        Fl = np.empty((nu, nx))
-        S = np.empty((nx, nx))
-        phixx(X[N], P[N], S)
-        c = -zeta * Rl[N]
-        Sm[N] = S
-        cm[N] = c
-        for i in range(N - 1, -1, -1):
-            # forward-difference Jacobians of this stage's maps Φ, Ψ and F
-            advance(X[i], U[i], P[i], h, xn0)
-            stage(X[i], U[i], Lm[i + 1], P[i], h, mu0, g0)
-            for j in range(nx):
-                xp = X[i].copy()
-                xp[j] += eps
-                advance(xp, U[i], P[i], h, xn1)
-                stage(xp, U[i], Lm[i + 1], P[i], h, mu1, g1)
-                Phx[i, :, j] = (xn1 - xn0) / eps
-                Psx[:, j] = (mu1 - mu0) / eps
-                Fx[:, j] = (g1 - g0) / eps
-                lp = Lm[i + 1].copy()
-                lp[j] += eps
-                stage(X[i], U[i], lp, P[i], h, mu1, g1)
-                Psl[:, j] = (mu1 - mu0) / eps
-                Fl[:, j] = (g1 - g0) / eps
-            for j in range(nu):
-                up = U[i].copy()
-                up[j] += eps
-                advance(X[i], up, P[i], h, xn1)
-                stage(X[i], up, Lm[i + 1], P[i], h, mu1, g1)
-                Phu[i, :, j] = (xn1 - xn0) / eps
-                Psu[:, j] = (mu1 - mu0) / eps
-                Fuu[:, j] = (g1 - g0) / eps
-            p = -zeta * Rx[i]
-            FlS = Fl @ S
-            W = Fuu + FlS @ Phu[i]
-            Wi = np.linalg.inv(W)
-            E[i] = -(Wi @ (Fx + FlS @ Phx[i]))
-            e[i] = -(Wi @ (Fl @ (S @ p + c) + zeta * Fu[i]))
-            Acl = Phx[i] + Phu[i] @ E[i]
-            Snew = Psx + Psu @ E[i] + Psl @ (S @ Acl)
-            c = Psu @ e[i] + Psl @ (S @ (Phu[i] @ e[i] + p) + c) - zeta * Rl[i]
-            S = Snew
-            Sm[i] = S
-            cm[i] = c
-        f(x, U[0], P[0], xn0)
-        Xd[0] = xn0
-        for i in range(N):
-            Ud[i] = E[i] @ Xd[i] + e[i]
-            Xd[i + 1] = Phx[i] @ Xd[i] + Phu[i] @ Ud[i] - zeta * Rx[i]
-        U += dt * Ud
-        for i in range(1, N + 1):
-            Lm[i] += dt * (Sm[i] @ Xd[i] + cm[i])
-        X += dt * Xd
-        return tr, err, ex, el
-
-    return sweep_step
 
 
 class MultipleShootingSweep(RecedingHorizonSolver):
@@ -206,15 +116,11 @@ class MultipleShootingSweep(RecedingHorizonSolver):
         self.tol = float(tol)
         self.init_iterations = int(init_iterations)
         self.init_tol = float(init_tol)
-        key = ("mscgmres", self.substeps)
+        key = ("mscgmres", self.substeps)  # one kernel module for both methods
         if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _ms_kernels(ocp, self.substeps)
-        shared = ocp._solver_cache[key]
-        skey = ("mssweep", self.substeps)
-        if skey not in ocp._solver_cache:
-            ocp._solver_cache[skey] = _build_kernels(ocp, self.substeps, shared)
-        self._gauss_newton = shared[1]
-        self._sweep = ocp._solver_cache[skey]
+            ocp._solver_cache[key] = _load_kernels(ocp, self.substeps)
+        kernels = ocp._solver_cache[key]
+        self._gauss_newton, self._sweep = kernels.gauss_newton, kernels.sweep_step
         N, nx, nu = self.n_div, ocp.nx, ocp.nu
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
         self.U = np.zeros((N, nu))
