@@ -380,7 +380,10 @@ THREE_LINK_TUNED_CGMRES = {
     "cgmres_variant": "multiple-shooting C/GMRES, closed-loop condensing (solvers/mscgmres.py)",
     # Deviation from Table 2 (horizon T_{i+1} = T_i + dt): T = T_max = 0.5 s from t = 0. The
     # −430 1/s mode needs stages of exactly dt with the input held (sampled data, Δτ = dt),
-    # and the initialisation converges that full horizon at t = 0.
+    # and the initialisation converges that full horizon at t = 0. Growing it as Table 2 does,
+    # one held stage appended per update from N = 1, was measured: at T of a few dt a new stage
+    # changes the solution by O(1) (RMS F 3e4 at the third update) and the loop diverges at
+    # 65 ms; continuation alone cannot follow that.
     "cgmres_horizon": "fixed 0.5 s from t = 0 (deviation: Table 2 grows T by dt per step)",
     "cgmres_divisions": 100,  # Δτ = T/N = dt
     "cgmres_substeps": 5,  # 1 ms Euler sub-steps per held input, as RHGM
