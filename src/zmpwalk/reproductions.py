@@ -389,7 +389,9 @@ THREE_LINK_TUNED_CGMRES = {
     "cgmres_substeps": 5,  # 1 ms Euler sub-steps per held input, as RHGM
     "cgmres_gmres_iterations": 10,
     "cgmres_zeta": 200.0,  # 1/dt, the default of both C/GMRES
-    "cgmres_fd_step": 1e-8,
+    # Each difference spans one stage, so a larger step than single shooting's 1e-8 is safe;
+    # measured max RMS F after 0.5 s: 0.17 at 1e-8 (round-off), 2.1e-3 at 1e-6, 1.6e-3 at 1e-4.
+    "cgmres_fd_step": 1e-6,
     # RMS F at the scale of this problem (‖F_U‖ ≈ 5.7e5): 1e-5 is an input error of ~1e-10;
     # the Gauss–Newton line search stalls near 8e-6 in float64.
     "cgmres_init": "Gauss–Newton on the full horizon at t = 0 (Armijo on J), to RMS F ≤ 1e-5",

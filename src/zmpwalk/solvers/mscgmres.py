@@ -534,7 +534,9 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         dt: Sampling period [s]: U, X, Λ are integrated over it per update.
         zeta: Stabilisation ζ [1/s] of dR/dt = −ζR (default 1/dt).
         gmres_iterations: Krylov dimension per update (default 10).
-        h: Forward-difference step of the condensing (default 1e-8).
+        h: Forward-difference step of the condensing (default 1e-6: each difference spans one
+            stage, so round-off, not truncation, limits it; on the 3-link 1e-8 left an RMS F
+            of 0.17 against 2e-3).
         substeps: Euler sub-steps per stage with its input held (default 1).
         params: Provider of stage parameters at absolute times (None: the model's defaults).
         tol: Residual (RMS of F) below which the status is OK (default 1e-2).
@@ -557,7 +559,7 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         dt: float,
         zeta: float | None = None,
         gmres_iterations: int = 10,
-        h: float = 1e-8,
+        h: float = 1e-6,
         substeps: int = 1,
         params: ParamsFn | None = None,
         tol: float = 1e-2,
