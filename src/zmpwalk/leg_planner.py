@@ -71,6 +71,9 @@ class SwingLegSettings:
 
     Attributes:
         horizon, n_div, zeta: Table 3's T_f [s], divisions and ζ [1/s].
+        growth: The horizon's growth from each lift-off ("linear": the seed's T(t)).
+        min_horizon: The horizon [s] a plan needs before it drives the legs (until then,
+            just after lift-off, the feet follow their paths).
         gmres_iterations: Krylov size per update.
         nonlinear: Joint torques as inputs (eq. 4.15); False: joint accelerations.
         margin: ε [m]: the ankle may go ε below its height over a flat sole on the ground, so
@@ -87,6 +90,7 @@ class SwingLegSettings:
 
     horizon: float = 0.1
     growth: str = "linear"
+    min_horizon: float = 0.02
     n_div: int = 5
     zeta: float = 450.0
     gmres_iterations: int = 20
@@ -222,7 +226,8 @@ class SwingLegRhc:
         )  # fmt: skip
         self.max_residual = float(max_residual)
         self.fallbacks = 0  # swings handed back to their paths (see update)
-        self.active = False  # whether the last update's plan is in use
+        self.active = False  # whether this swing is being planned (no fallback yet)
+        self.ready = False  # whether the last update's plan may drive the legs
         self.opt_error = self.solve_time = math.nan  # of the last update (NaN: none)
         self.x = np.zeros(self.ocp.nx)
         self.u = np.zeros(self.ocp.nu)
@@ -323,7 +328,7 @@ class SwingLegRhc:
         legs' end points' world references (K, n, 3)). ``key`` names the swing (its
         lift-off time): a new one starts the solution afresh with the horizon growing from
         0 there (the seed's T(t), Table 3), where the zero-horizon solution is exact.
-        ``active`` says whether the plan may be used."""
+        ``ready`` says whether the plan may drive the legs."""
         self._plan = plan
         self._paths = paths
         if key != self._key:  # a new swing (a footstep adjustment keeps the key)
@@ -332,6 +337,7 @@ class SwingLegRhc:
             self._restart(t)
             self.active = True
         self.opt_error = self.solve_time = math.nan
+        self.ready = False
         if not self.active:
             return
         start = time.perf_counter()
@@ -343,6 +349,9 @@ class SwingLegRhc:
             self.fallbacks += 1
             return
         self.u = u
+        # a plan drives the legs once its horizon has grown to min_horizon: just after
+        # lift-off (T ≈ 0) it is myopic and its residual still settling
+        self.ready = self.solver.horizon(t) >= self.settings.min_horizon - 1e-12
 
     def idle(self) -> None:
         """No swing this tick (double support): no plan, nothing to report."""

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from zmpwalk._walking_kernels import contact_feet, torques
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, SwingLegSettings
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import Plan, RhcPlanner
@@ -351,6 +352,8 @@ class QuadrupedController:
         planner: A :class:`~zmpwalk.planner.RhcPlanner` (or the preview baseline).
         control_period: Period of :meth:`update` calls [s].
         ground: Ground height [m] (flat).
+        swing_rhc: The seed's swing-leg RHC with the trot's swinging pair appended (front leg,
+            then rear leg): their sagittal motion; None: the swing feet follow their paths.
     """
 
     def __init__(
@@ -363,6 +366,7 @@ class QuadrupedController:
         control_period: float,
         ground: float = 0.0,
         gains: QuadrupedGains = QuadrupedGains(),
+        swing_rhc: SwingLegRhc | None = None,
     ):
         self.robot = robot
         self.gait = gait
@@ -396,6 +400,15 @@ class QuadrupedController:
         self._ridge: dict[int, NDArray[np.float64]] = {}
         self._gains = np.array([getattr(gains, f) for f in _GAIN_FIELDS], dtype=float)
         self.last_plan = None
+        self.swing_rhc = swing_rhc
+        if swing_rhc is not None:  # each leg's hip (the hip flexion axis) and foot body
+            self._leg_bodies = {
+                name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
+                       model.body(f"{name}_foot").id)
+                for name in QUADRUPED_FEET
+            }  # fmt: skip
+            self._leg_jacs = np.zeros((2, 2, 3, nv))  # slot, (hip, foot)
+            self._hip_jac_dots = np.zeros((2, 3, nv))
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -448,6 +461,61 @@ class QuadrupedController:
         acc[2] += 2 * h * w * w * math.cos(2 * math.pi * sc)
         return pos, vel, acc
 
+    def _swing_positions(self, k: int, name: str, i: int, times) -> NDArray[np.float64]:
+        """(K, 3) foot k's swing path (:meth:`_swing_target`'s) at times, its positions only
+        (after the phase: its foothold)."""
+        phase = self.gait.phases[i]
+        p0 = self._swing_start[k][0]
+        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
+        target = np.array([*nxt.foot(name), self.ground])
+        s = np.clip((np.asarray(times, dtype=float) - phase.start) / phase.duration, 0.0, 1.0)
+        b = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        pos = p0 + b[:, None] * (target - p0)
+        pos[:, 2] += self.gait.swing_height * np.sin(np.pi * s) ** 2
+        return pos
+
+    def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com) -> None:
+        """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
+        them with the swing-leg RHC."""
+        model, data, rhc = self.robot.model, self._data, self.swing_rhc
+        hips, ends = np.zeros((2, 3)), np.zeros((2, 3))
+        hip_vels, end_vels = np.zeros((2, 3)), np.zeros((2, 3))
+        for slot, name in enumerate(pair):
+            hip, foot = self._leg_bodies[name]
+            for row, (body, out, vel) in enumerate(((hip, hips, hip_vels), (foot, ends, end_vels))):
+                out[slot] = data.xpos[body]
+                mujoco.mj_jac(model, data, self._leg_jacs[slot, row], None, out[slot], body)
+                vel[slot] = self._leg_jacs[slot, row] @ data.qvel
+            mujoco.mj_jacDot(model, data, self._hip_jac_dots[slot], None, hips[slot], hip)
+        yaw = self._heading(i, t)
+        rhc.measure(yaw, com, hips, ends, hip_vels, end_vels, self.ground)
+        feet = [self._foot[n] for n in pair]
+        lift = np.array([0.0, 0.0, rhc.legs[0].sole[1]])  # the contact point to the foot's centre
+
+        def paths(times):
+            return np.stack([self._swing_positions(k, n, i, times) + lift
+                             for k, n in zip(feet, pair, strict=True)], axis=1)  # fmt: skip
+
+        rhc.update(t, self.gait.phases[i].start, paths, self.planner.plan_states(t))
+
+    def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
+        """Foot k's swing task with its sagittal part from the swing-leg RHC's slot: the
+        foot's acceleration relative to its hip in the heading's vertical plane (its rows of
+        ``_jac`` and ``_jac_dot`` less the hip's there, changed in place), no PD in that
+        plane; across it the foot stays on its path. ``target`` (3, 3): position, velocity,
+        acceleration, replaced in place."""
+        rhc = self.swing_rhc
+        c, s = rhc.heading
+        n = np.array([-s, c, 0.0])
+        plane = np.eye(3) - np.outer(n, n)
+        rows = slice(3 * k, 3 * k + 3)
+        self._jac[rows] -= plane @ self._leg_jacs[slot, 0]
+        self._jac_dot[rows] -= plane @ self._hip_jac_dots[slot]
+        velocity = self._jac[rows] @ self._data.qvel
+        target[0] = point + n * (n @ (target[0] - point))
+        target[1] = velocity + n * (n @ (target[1] - velocity))
+        target[2] = rhc.end_acceleration(slot) + n * (n @ target[2])
+
     def _heading(self, i: int, t: float) -> float:
         """The trunk's yaw: the phase's heading, blended to the next phase's over the phase."""
         phase: TrotPhase = self.gait.phases[i]
@@ -496,6 +564,24 @@ class QuadrupedController:
             if name in phase.swing:
                 descend[f] = False
                 swing[:, f] = self._swing_target(k, name, i, t, points[k])
+        if self.swing_rhc is not None:
+            pair = _swinging_pair(phase)
+            if pair is None:
+                self.swing_rhc.idle()
+            else:
+                for name in pair:  # the paths' lift-off points
+                    k = self._foot[name]
+                    if k not in self._swing_start or self._swing_start[k][1] != phase.start:
+                        self._swing_start[k] = (points[k].copy(), phase.start)
+                self._plan_swing(t, i, pair, com)
+                if self.swing_rhc.ready:
+                    for slot, name in enumerate(pair):
+                        k = self._foot[name]
+                        if k in free:
+                            f = free.index(k)
+                            target = swing[:, f].copy()
+                            self._legged_swing(slot, k, target, points[k])
+                            swing[:, f] = target
         heading = self._heading(i, t)
         c, s = math.cos(heading), math.sin(heading)
         rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -580,7 +666,62 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
     else:
         planner = PreviewPlanner(track, com[:2], height=profile, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
-    return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground)
+    swing_rhc = None
+    if p.kind == "rhc" and p.swing_leg:
+        if g.kind != "trot":
+            raise ScenarioError(
+                "planner.swing_leg plans a trot's swinging diagonal pair: set it false for "
+                f"the {g.kind!r} gait",
+                path=scenario.source,
+                key="planner.swing_leg",
+            )
+        geometry, offsets = quadruped_leg(robot, q0)
+        # a point foot may go only 1 cm below its centre's height on the ground (the biped's
+        # ankle 2 cm: a sole's depth under it; with 2 cm the foot's sphere struck the ground);
+        # a 0.3 s swing needs a stiffer leg (R of Θ̈ 0.01, not 0.1: measured 61 % of the
+        # touchdowns more than 30 ms early with 0.1) and the pair's 60 unknowns 30 GMRES
+        # iterations (residual median 0.17, p99 2.8; with 20: 0.58, 13)
+        settings = SwingLegSettings(margin=0.01, torque=0.01, gmres_iterations=30)
+        swing_rhc = SwingLegRhc([geometry, geometry], offsets, dt=period, settings=settings)
+    return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground,
+                               swing_rhc=swing_rhc)  # fmt: skip
+
+
+def _swinging_pair(phase: TrotPhase) -> tuple[str, str] | None:
+    """The phase's swinging diagonal pair, front leg first (None: not a trot's two-foot
+    phase)."""
+    swing = phase.swing
+    if len(swing) != 2:
+        return None
+    return tuple(sorted(swing, key=lambda n: n[0] != "F"))  # FL/FR before RL/RR
+
+
+def quadruped_leg(robot: Robot, stance_qpos) -> tuple[LegGeometry, list[tuple[float, float]]]:
+    """The quadruped's leg as the seed's 2-link leg (hip flexion axis → knee axis → foot
+    centre; the masses lumped as :func:`zmpwalk.walking.leg_geometry`'s; knees behind) and the
+    (forward, up) offsets of a front and a rear hip from the CoM in the stance [m, kg]."""
+    model = robot.model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    hip, knee = (data.xanchor[model.joint(f"FL_{j}").id] for j in ("hip_flexion", "knee"))
+    thigh, calf, foot = (model.body(f"FL_{b}").id for b in ("thigh", "calf", "foot"))
+    mujoco.mj_comPos(model, data)
+    end = data.xpos[foot]
+    l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
+    m1 = model.body_mass[thigh] * float(np.linalg.norm(data.xipos[thigh] - hip)) / l1
+    m2 = model.body_mass[calf] * float(np.linalg.norm(data.xipos[calf] - knee)) / l2
+    m2 += model.body_mass[foot] * float(np.linalg.norm(data.xipos[foot] - knee)) / l2
+    radius = float(model.geom_size[model.geom("FL_foot").id, 0])
+    geometry = LegGeometry(lengths=(l1, l2), masses=(float(m1), float(m2)), sole=(0.0, radius),
+                           knee=1.0)  # fmt: skip
+    data.qpos[:] = stance_qpos
+    mujoco.mj_forward(model, data)
+    com = data.subtree_com[robot.index.base_body]
+    offsets = []
+    for name in ("FL", "RL"):
+        a = data.xanchor[model.joint(f"{name}_hip_flexion").id] - com
+        offsets.append((float(a[0]), float(a[2])))
+    return geometry, offsets
 
 
 EARLY_TOUCHDOWN = 0.03  # [s] a swing foot landing earlier than this before its schedule rolls

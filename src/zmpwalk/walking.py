@@ -754,7 +754,7 @@ class WalkingController:
                                                     rot[swing].reshape(3, 3))  # fmt: skip
             if self.swing_rhc is not None:
                 self._plan_swing(t, swing, com)
-            if self.swing_rhc is not None and self.swing_rhc.active:
+            if self.swing_rhc is not None and self.swing_rhc.ready:
                 pos, vel, acc = self._legged_swing(swing, pos, vel, acc, points[swing])
         else:
             pos = vel = acc = self._zero3
