@@ -538,9 +538,11 @@ def test_same_scenario_and_seed_give_identical_arrays_in_two_processes(long_walk
     a = np.load(bench / "timeseries.npz")
     b = np.load(other / "timeseries.npz")
     assert sorted(a.files) == sorted(b.files)
-    # solver_time is the wall time of each update, a measurement of the machine, not a result
-    compared = [k for k in a.files if k != "solver_time"]
-    assert len(compared) == len(a.files) - 1 and "qpos" in compared
+    # the solvers' times are the wall time of each update, a measurement of the machine, not a
+    # result
+    clocks = {"solver_time", "swing_solve_time"}
+    compared = [k for k in a.files if k not in clocks]
+    assert len(compared) == len(a.files) - len(clocks) and "qpos" in compared
     for key in compared:
         x, y = a[key], b[key]
         assert x.dtype == y.dtype and x.shape == y.shape, key
