@@ -40,7 +40,14 @@ from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.solvers import CGMRES, HorizonSchedule
 
-__all__ = ["LegGeometry", "SwingLegRhc", "SwingLegSettings", "leg_angles"]
+__all__ = [
+    "LegGeometry",
+    "SwingLegRhc",
+    "SwingLegSettings",
+    "ankle_path",
+    "leg_angles",
+    "local_plan",
+]
 
 DELTA = 2e-3  # [s] the time step of the joint references' differences
 
@@ -134,6 +141,23 @@ def leg_angles_many(
     th2 = math.copysign(1.0, knee) * np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
     th1 = np.arctan2(up, forward) - np.arctan2(l2 * np.sin(th2), l1 + l2 * np.cos(th2))
     return th1, th2
+
+
+def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
+    """The CoG RHC's plan over the swing-leg RHC's short horizon, from its first input: the
+    measured CoM moving with the planned acceleration ``com_acc`` (3,) held, in the layout
+    of :meth:`~zmpwalk.planner.RhcPlanner.plan_states` (node times, states (nodes, 6),
+    inputs (nodes − 1, 5) with u_z = c̈_z + g; the ZMP columns unused). Over 0.1 s this is
+    the plan to within the change of its acceleration, and costs no second evaluation of
+    the CoG RHC's horizon."""
+    tau = np.linspace(0.0, horizon, nodes)
+    com, com_vel, com_acc = (np.asarray(v, dtype=float) for v in (com, com_vel, com_acc))
+    states = np.empty((nodes, 6))
+    states[:, :3] = com + tau[:, None] * com_vel + 0.5 * tau[:, None] ** 2 * com_acc
+    states[:, 3:] = com_vel + tau[:, None] * com_acc
+    inputs = np.zeros((nodes - 1, 5))
+    inputs[:, :3] = com_acc + np.array([0.0, 0.0, GRAVITY])
+    return t + tau, states, inputs
 
 
 def ankle_path(phase: Phase, times, ground: float, swing_height: float, sole) -> NDArray:
@@ -324,11 +348,11 @@ class SwingLegRhc:
 
     def update(self, t: float, key, paths, plan) -> None:
         """Re-plan at t from the last :meth:`measure`, along the CoG RHC's ``plan`` (its
-        :meth:`~zmpwalk.planner.RhcPlanner.plan_states`) and ``paths`` (times (K,) → the
-        legs' end points' world references (K, n, 3)). ``key`` names the swing (its
-        lift-off time): a new one starts the solution afresh with the horizon growing from
-        0 there (the seed's T(t), Table 3), where the zero-horizon solution is exact.
-        ``ready`` says whether the plan may drive the legs."""
+        :meth:`~zmpwalk.planner.RhcPlanner.plan_states`, or :func:`local_plan`) and ``paths``
+        (times (K,) → the legs' end points' world references (K, n, 3)). ``key`` names the
+        swing (its lift-off time): a new one starts the solution afresh with the horizon
+        growing from 0 there (the seed's T(t), Table 3), where the zero-horizon solution is
+        exact. ``ready`` says whether the plan may drive the legs."""
         self._plan = plan
         self._paths = paths
         if key != self._key:  # a new swing (a footstep adjustment keeps the key)

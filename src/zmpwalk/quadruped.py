@@ -496,6 +496,8 @@ class QuadrupedController:
             return np.stack([self._swing_positions(k, n, i, times) + lift
                              for k, n in zip(feet, pair, strict=True)], axis=1)  # fmt: skip
 
+        # the CoG RHC's own plan (the local extrapolation of its first input, which the biped
+        # uses, tipped the trot over a calf at 10 s)
         rhc.update(t, self.gait.phases[i].start, paths, self.planner.plan_states(t))
 
     def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:

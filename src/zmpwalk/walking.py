@@ -57,7 +57,7 @@ from zmpwalk._walking_kernels import (
     torques,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, ankle_path
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, ankle_path, local_plan
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -649,7 +649,7 @@ class WalkingController:
                                position=phase.swing_to.position)
         )  # fmt: skip
 
-    def _plan_swing(self, t: float, swing: int, com) -> None:
+    def _plan_swing(self, t: float, swing: int, com, com_vel, acc_des) -> None:
         """Measure the swing leg (hip and ankle, and the hip's J̇) and re-plan it with the
         swing-leg RHC."""
         model, data = self.robot.model, self._data
@@ -669,7 +669,8 @@ class WalkingController:
         def path(times):
             return ankle_path(phase, times, self.ground, height, sole)[:, None, :]
 
-        rhc.update(t, phase.start, path, self.planner.plan_states(t))
+        plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
+        rhc.update(t, phase.start, path, plan)
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC: in the
@@ -753,7 +754,7 @@ class WalkingController:
             pos, vel, acc, yaw = self._swing_target(swing, t, points[swing],
                                                     rot[swing].reshape(3, 3))  # fmt: skip
             if self.swing_rhc is not None:
-                self._plan_swing(t, swing, com)
+                self._plan_swing(t, swing, com, com_vel, acc_des)
             if self.swing_rhc is not None and self.swing_rhc.ready:
                 pos, vel, acc = self._legged_swing(swing, pos, vel, acc, points[swing])
         else:
