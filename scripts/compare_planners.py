@@ -1,18 +1,20 @@
 #!/usr/bin/env python
 """RHC against the preview-control baseline, on the same scenarios and the same tracking layer.
 
-Each scenario runs twice: ``planner.kind = "rhc"`` (the seed's point mass with the ZMP as an
-input, C/GMRES every tick from the measured CoM) and ``planner.kind = "preview"`` (Kajita's
-ZMP preview control on the linear inverted pendulum at constant height, run as a pattern
-the tracking layer follows with CoM feedback). Both feed the same floating-base computed
-torque and the same multibody ZMP correction. Printed per run, over single-support ticks
-(debounced contact, 20 ms around contact changes excluded, as the criteria):
+Each scenario runs three times: ``rhc`` (the seed's point mass with the ZMP as an input,
+C/GMRES every tick from the measured CoM, and the seed's swing-leg RHC planning each swing, as
+the bundled walks run), ``rhc-path`` (the same CoG RHC, the swing foot on its path by PD) and
+``preview`` (Kajita's ZMP preview control on the linear inverted pendulum at constant height,
+run as a pattern the tracking layer follows with CoM feedback; the swing foot on its path).
+All feed the same floating-base computed torque and the same multibody ZMP correction.
+Printed per run, over single-support ticks (debounced contact, 20 ms around contact changes
+excluded, as the criteria):
 
 - ZMP margin: the measured ZMP's 1st-percentile distance inside the support [mm];
 - tracking: RMS of measured − reference ZMP [mm];
 - ankle torque: peak and RMS over the ankle pitch and roll motors, whole run [N·m];
 - CoG height variation: max − min of the CoM height after the start delay [mm];
-- solve: the planner's median and p99 time per tick [ms].
+- solve: the CoG planner's median and p99 time per tick [ms] (the swing-leg RHC's apart).
 
 Usage:
     python scripts/compare_planners.py [SCENARIO ...] [--json OUT.json] [--markdown]
@@ -33,8 +35,18 @@ from zmpwalk.simulation import run_scenario
 DEFAULT = ("biped_walk", "biped_step_in_place", "biped_turn", "biped_lateral")
 
 
+# the planners compared: label → overrides (the RHC with the seed's swing-leg RHC, as the
+# bundled walks run; the RHC with the swing foot on its path; the preview baseline, whose swing
+# foot follows its path too)
+PLANNERS = {
+    "rhc": ['planner.kind="rhc"', "planner.swing_leg=true"],
+    "rhc-path": ['planner.kind="rhc"', "planner.swing_leg=false"],
+    "preview": ['planner.kind="preview"'],
+}
+
+
 def row(name: str, planner: str) -> dict:
-    scenario = load_scenario(name, overrides=[f'planner.kind="{planner}"'])
+    scenario = load_scenario(name, overrides=PLANNERS[planner])
     result = run_scenario(scenario)
     ts = result.timeseries
     m = result.summary["metrics"]
@@ -90,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = []
     for name in args.scenarios:
-        for planner in ("rhc", "preview"):
+        for planner in PLANNERS:
             rows.append(row(name, planner))
             print(f"ran {name} with {planner}", file=sys.stderr)
     cells = [[fmt.format(r[k]) for k, fmt in COLUMNS] for r in rows]

@@ -160,19 +160,25 @@ def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
     return t + tau, states, inputs
 
 
-def ankle_path(phase: Phase, times, ground: float, swing_height: float, sole) -> NDArray:
+def ankle_path(
+    phase: Phase, times, ground: float, swing_height: float, sole, start=None, start_yaw=None
+) -> NDArray:
     """(K, 3) the swing ankle's world positions at times along the tracker's swing path
-    (``walking.swing_path``: minimum-jerk horizontally from the lift-off footstep to the
-    touchdown one, swing_height · sin²(π s) above the ground), the sole's centre ``sole``
-    (forward, down) [m] from the ankle."""
+    (``walking.swing_path``: minimum-jerk from the lift-off point to the touchdown footstep,
+    swing_height · sin²(π s) above the ground), the sole's centre ``sole`` (forward, down)
+    [m] from the ankle. ``start`` (3,) and ``start_yaw``: the sole's centre and yaw where the
+    foot lifted off (the tracker's; default: the phase's lift-off footstep on the ground)."""
     a, b = phase.swing_from, phase.swing_to
+    p0 = (a.position[0], a.position[1], ground) if start is None else start
+    yaw0 = a.yaw if start_yaw is None else start_yaw
     s = np.clip((np.asarray(times, dtype=float) - phase.start) / phase.duration, 0.0, 1.0)
     blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-    yaw = a.yaw + blend * (b.yaw - a.yaw)
+    yaw = yaw0 + blend * (b.yaw - yaw0)
     out = np.empty((len(s), 3))
-    out[:, 0] = a.position[0] + blend * (b.position[0] - a.position[0]) - sole[0] * np.cos(yaw)
-    out[:, 1] = a.position[1] + blend * (b.position[1] - a.position[1]) - sole[0] * np.sin(yaw)
-    out[:, 2] = ground + sole[1] + swing_height * np.sin(np.pi * s) ** 2
+    out[:, 0] = p0[0] + blend * (b.position[0] - p0[0]) - sole[0] * np.cos(yaw)
+    out[:, 1] = p0[1] + blend * (b.position[1] - p0[1]) - sole[0] * np.sin(yaw)
+    out[:, 2] = p0[2] + blend * (ground - p0[2]) + sole[1]
+    out[:, 2] += swing_height * np.sin(np.pi * s) ** 2
     return out
 
 

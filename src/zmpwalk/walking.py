@@ -666,8 +666,10 @@ class WalkingController:
                     vels[1:], self.ground)  # fmt: skip
         phase, height, sole = self._phase, self.gait.swing_height, rhc.legs[0].sole
 
+        p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
+
         def path(times):
-            return ankle_path(phase, times, self.ground, height, sole)[:, None, :]
+            return ankle_path(phase, times, self.ground, height, sole, p0, yaw0)[:, None, :]
 
         plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
         rhc.update(t, phase.start, path, plan)
