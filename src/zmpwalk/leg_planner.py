@@ -160,25 +160,35 @@ def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
     return t + tau, states, inputs
 
 
+def swing_positions(p0, p1, start: float, duration: float, times, height: float):
+    """(K, 3) positions along the trackers' swing path at times, and the blend (K,): from p0
+    to p1 (3,) by a minimum-jerk blend b(s) of s = (t − start) / duration (clamped to [0, 1]),
+    plus height · sin²(π s) upwards (``walking.swing_path``, ``QuadrupedController``'s)."""
+    s = np.clip((np.asarray(times, dtype=float) - start) / duration, 0.0, 1.0)
+    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    pos = p0 + blend[:, None] * (p1 - p0)
+    pos[:, 2] += height * np.sin(np.pi * s) ** 2
+    return pos, blend
+
+
 def ankle_path(
     phase: Phase, times, ground: float, swing_height: float, sole, start=None, start_yaw=None
 ) -> NDArray:
     """(K, 3) the swing ankle's world positions at times along the tracker's swing path
-    (``walking.swing_path``: minimum-jerk from the lift-off point to the touchdown footstep,
-    swing_height · sin²(π s) above the ground), the sole's centre ``sole`` (forward, down)
-    [m] from the ankle. ``start`` (3,) and ``start_yaw``: the sole's centre and yaw where the
-    foot lifted off (the tracker's; default: the phase's lift-off footstep on the ground)."""
+    (:func:`swing_positions` of the sole's centre, from the lift-off point to the touchdown
+    footstep on the ground), the sole's centre ``sole`` (forward, down) [m] from the ankle.
+    ``start`` (3,) and ``start_yaw``: the sole's centre and yaw where the foot lifted off (the
+    tracker's; default: the phase's lift-off footstep on the ground)."""
     a, b = phase.swing_from, phase.swing_to
     p0 = (a.position[0], a.position[1], ground) if start is None else start
     yaw0 = a.yaw if start_yaw is None else start_yaw
-    s = np.clip((np.asarray(times, dtype=float) - phase.start) / phase.duration, 0.0, 1.0)
-    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    out, blend = swing_positions(p0, (*b.position, ground), phase.start, phase.duration, times,
+                                 swing_height)  # fmt: skip
     yaw = yaw0 + blend * (b.yaw - yaw0)
-    out = np.empty((len(s), 3))
-    out[:, 0] = p0[0] + blend * (b.position[0] - p0[0]) - sole[0] * np.cos(yaw)
-    out[:, 1] = p0[1] + blend * (b.position[1] - p0[1]) - sole[0] * np.sin(yaw)
-    out[:, 2] = p0[2] + blend * (ground - p0[2]) + sole[1]
-    out[:, 2] += swing_height * np.sin(np.pi * s) ** 2
+    out[:, 0] -= sole[0] * np.cos(yaw)
+    out[:, 1] -= sole[0] * np.sin(yaw)
+    out[:, 2] += sole[1]
     return out
 
 

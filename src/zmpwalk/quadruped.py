@@ -45,14 +45,14 @@ from numpy.typing import NDArray
 from zmpwalk._walking_kernels import contact_feet, torques
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, SwingLegSettings
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, SwingLegSettings, swing_positions
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import Plan, RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
 from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
-from zmpwalk.walking import _blend, control_kinematics
+from zmpwalk.walking import _blend, control_kinematics, lumped_leg
 
 __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_controller"]
 
@@ -468,11 +468,8 @@ class QuadrupedController:
         p0 = self._swing_start[k][0]
         nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
         target = np.array([*nxt.foot(name), self.ground])
-        s = np.clip((np.asarray(times, dtype=float) - phase.start) / phase.duration, 0.0, 1.0)
-        b = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        pos = p0 + b[:, None] * (target - p0)
-        pos[:, 2] += self.gait.swing_height * np.sin(np.pi * s) ** 2
-        return pos
+        return swing_positions(p0, target, phase.start, phase.duration, times,
+                               self.gait.swing_height)[0]  # fmt: skip
 
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
@@ -699,23 +696,14 @@ def _swinging_pair(phase: TrotPhase) -> tuple[str, str] | None:
 
 
 def quadruped_leg(robot: Robot, stance_qpos) -> tuple[LegGeometry, list[tuple[float, float]]]:
-    """The quadruped's leg as the seed's 2-link leg (hip flexion axis → knee axis → foot
-    centre; the masses lumped as :func:`zmpwalk.walking.leg_geometry`'s; knees behind) and the
+    """The quadruped's leg as the seed's 2-link leg (:func:`zmpwalk.walking.lumped_leg`: hip
+    flexion axis → knee axis → foot centre; knees behind) and the
     (forward, up) offsets of a front and a rear hip from the CoM in the stance [m, kg]."""
     model = robot.model
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    hip, knee = (data.xanchor[model.joint(f"FL_{j}").id] for j in ("hip_flexion", "knee"))
-    thigh, calf, foot = (model.body(f"FL_{b}").id for b in ("thigh", "calf", "foot"))
-    mujoco.mj_comPos(model, data)
-    end = data.xpos[foot]
-    l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
-    m1 = model.body_mass[thigh] * float(np.linalg.norm(data.xipos[thigh] - hip)) / l1
-    m2 = model.body_mass[calf] * float(np.linalg.norm(data.xipos[calf] - knee)) / l2
-    m2 += model.body_mass[foot] * float(np.linalg.norm(data.xipos[foot] - knee)) / l2
+    lengths, masses, data = lumped_leg(robot, ("FL_hip_flexion", "FL_knee"),
+                                       ("FL_thigh", "FL_calf", "FL_foot"))  # fmt: skip
     radius = float(model.geom_size[model.geom("FL_foot").id, 0])
-    geometry = LegGeometry(lengths=(l1, l2), masses=(float(m1), float(m2)), sole=(0.0, radius),
-                           knee=1.0)  # fmt: skip
+    geometry = LegGeometry(lengths=lengths, masses=masses, sole=(0.0, radius), knee=1.0)
     data.qpos[:] = stance_qpos
     mujoco.mj_forward(model, data)
     com = data.subtree_com[robot.index.base_body]

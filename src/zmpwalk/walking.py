@@ -68,6 +68,7 @@ __all__ = [
     "WalkingController",
     "WalkingGains",
     "leg_geometry",
+    "lumped_leg",
     "shift_footsteps",
 ]
 
@@ -236,28 +237,42 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
 LEG_JOINTS = ("hip_pitch", "knee")  # each leg's joints the RHC's 2-link leg stands for
 
 
-def leg_geometry(robot: Robot) -> LegGeometry:
-    """The biped's leg as the seed's 2-link leg (Fig. 13, l_c = l): hip pitch axis → knee
-    axis → ankle (the foot body's origin) at the zero pose; the thigh's mass lumped at the
-    knee and the shank's and the foot's at the ankle, each so that its gravity moment about
-    the joint above is the robot's; the sole's centre under the ankle [m, kg]."""
+def lumped_leg(robot: Robot, joints: tuple[str, str], links: tuple[str, str, str]):
+    """A leg as the seed's 2-link leg (Fig. 13, l_c = l) at the zero pose: (l1, l2), hip axis
+    → knee axis → end (the last link's body origin), and (m1, m2), the first link's mass at
+    the knee and the second's and the end body's at the end, each lumped so that its gravity
+    moment about the joint above is the robot's [m, kg]; and the model's data at that pose.
+
+    Args:
+        joints: The hip's and the knee's joint names. links: The thigh's, the shank's and the
+            foot's body names.
+    """
     model = robot.model
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    hip, knee = (data.xanchor[model.joint(f"left_{j}").id] for j in LEG_JOINTS)
-    thigh, shank, foot = (model.body(f"left_{b}").id for b in ("thigh", "shank", "foot"))
-    ankle = data.xpos[foot]
     mujoco.mj_comPos(model, data)
-    l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(ankle - knee))
-    # link mass × its CoM's distance below the joint above, over the link's length
-    m1 = model.body_mass[thigh] * float(np.linalg.norm(data.xipos[thigh] - hip)) / l1
-    m2 = (
-        model.body_mass[shank] * float(np.linalg.norm(data.xipos[shank] - knee))
-        + model.body_mass[foot] * float(np.linalg.norm(data.xipos[foot] - knee))
-    ) / l2
+    hip, knee = (data.xanchor[model.joint(j).id] for j in joints)
+    thigh, shank, foot = (model.body(b).id for b in links)
+    end = data.xpos[foot]
+    l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
+
+    def moment(body, joint):  # the body's mass × its CoM's distance from the joint
+        return model.body_mass[body] * float(np.linalg.norm(data.xipos[body] - joint))
+
+    m1 = moment(thigh, hip) / l1
+    m2 = (moment(shank, knee) + moment(foot, knee)) / l2
+    return (l1, l2), (float(m1), float(m2)), data
+
+
+def leg_geometry(robot: Robot) -> LegGeometry:
+    """The biped's leg as the seed's 2-link leg (:func:`lumped_leg`: hip pitch axis → knee
+    axis → ankle, the foot body's origin) with the sole's centre under the ankle [m, kg]."""
+    lengths, masses, data = lumped_leg(
+        robot, tuple(f"left_{j}" for j in LEG_JOINTS), ("left_thigh", "left_shank", "left_foot")
+    )
+    ankle = data.xpos[robot.model.body("left_foot").id]
     sole = robot.foot_pose(data, "left_foot").position - ankle
-    return LegGeometry(lengths=(l1, l2), masses=(float(m1), float(m2)),
-                       sole=(float(sole[0]), float(-sole[2])))  # fmt: skip
+    return LegGeometry(lengths=lengths, masses=masses, sole=(float(sole[0]), float(-sole[2])))
 
 
 def walking_height(robot: Robot, stance_qpos, step_length: float, *, extension: float = 0.95):
