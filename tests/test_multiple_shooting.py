@@ -100,3 +100,51 @@ def test_sweep_and_cgmres_follow_the_same_solution(ocp):
     b = closed_loop(ocp, MultipleShootingSweep(ocp, FIXED, **kw), S["x0"], dt=S["dt"], t_final=2.0)
     # Measured 2e-9: both sit on the same stationary point to within their own residuals.
     assert np.abs(a.u - b.u).max() <= 1e-6
+
+
+@pytest.mark.parametrize(
+    ("cls", "label", "counts"),
+    [
+        (MultipleShootingCGMRES, "multiple-shooting C/GMRES", "n_div, gmres_iterations and "),
+        (MultipleShootingSweep, "the multiple-shooting sweep", "n_div and "),
+    ],
+)
+def test_refusals_name_the_method_and_its_counts(ocp, cls, label, counts):
+    first_order = compile_ocp(vdp(), second_order=False)
+    with pytest.raises(SolverError) as exc:
+        cls(first_order, FIXED, n_div=10, dt=0.05)
+    assert str(exc.value) == (
+        f"vdp: {label} needs an unconstrained problem with second-order kernels"
+    )
+    with pytest.raises(SolverError) as exc:
+        cls(ocp, HorizonSchedule(0.5, "exponential"), n_div=10, dt=0.05)
+    assert str(exc.value) == f"{label} takes a fixed horizon only"
+    for bad in ({"n_div": 0}, {"substeps": 0}):
+        with pytest.raises(SolverError) as exc:
+            cls(ocp, FIXED, **{"n_div": 10, "dt": 0.05, **bad})
+        assert str(exc.value) == counts + "substeps must be ≥ 1"
+    with pytest.raises(SolverError) as exc:
+        cls(ocp, FIXED, n_div=10, dt=0.0)
+    assert str(exc.value) == "dt must be positive, got 0.0"
+
+
+def test_both_methods_share_one_kernel_module_per_substep_count(ocp):
+    a = MultipleShootingCGMRES(ocp, FIXED, n_div=10, dt=0.05, substeps=2)
+    b = MultipleShootingSweep(ocp, FIXED, n_div=10, dt=0.05, substeps=2)
+    c = MultipleShootingSweep(ocp, FIXED, n_div=10, dt=0.05, substeps=3)
+    assert a._gauss_newton is b._gauss_newton
+    assert c._gauss_newton is not b._gauss_newton
+
+
+@pytest.mark.parametrize("cls", [MultipleShootingCGMRES, MultipleShootingSweep])
+def test_reset_makes_the_next_update_initialise_again(ocp, cls):
+    solver = cls(ocp, FIXED, n_div=10, dt=0.05)
+    x0 = np.array(S["x0"])
+    u_first = solver.update(0.0, x0)
+    solver.update(0.05, x0)
+    solver.reset()
+    assert solver.status == SolverStatus.NOT_STARTED
+    solver.U[:] = 0.0  # the same start as the first initialisation
+    # Gauss–Newton from the same U at the same (t, x): the first update again, to the bit.
+    np.testing.assert_array_equal(solver.update(0.0, x0), u_first)
+    assert solver.status == SolverStatus.OK

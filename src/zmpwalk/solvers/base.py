@@ -154,6 +154,16 @@ class ParameterTrack:
         return params
 
 
+def check_grid(dt: float, **counts: int) -> None:
+    """Refuse a non-positive count (named in the message, in order) or sampling period ``dt``."""
+    if any(n < 1 for n in counts.values()):
+        *rest, last = counts
+        names = f"{', '.join(rest)} and {last}" if rest else last
+        raise SolverError(f"{names} must be ≥ 1")
+    if not dt > 0:
+        raise SolverError(f"dt must be positive, got {dt}")
+
+
 def check_state(x, nx: int) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.shape != (nx,):

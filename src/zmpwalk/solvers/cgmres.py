@@ -41,21 +41,21 @@ method does, divergence included.
 
 from __future__ import annotations
 
-import inspect
 import math
-import textwrap
 
 import numba
 import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers._kernel_cache import cached_kernels, import_generated, kernel_source
 from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
     ParamsFn,
     RecedingHorizonSolver,
     SolverStatus,
+    check_grid,
     check_state,
     horizon_at,
 )
@@ -442,49 +442,16 @@ nb = nu + nc
 """
 
 
-def _kernel_body() -> str:
-    """The kernels' source: ``_build_kernels`` from its first kernel to its return, dedented,
-    cached by numba (module docstring of :func:`_build_kernels`)."""
-    lines = inspect.getsource(_build_kernels).splitlines()
-    first = next(i for i, line in enumerate(lines) if line.strip().startswith("@numba.njit"))
-    last = max(i for i, line in enumerate(lines) if line.strip().startswith("return residual"))
-    body = textwrap.dedent("\n".join(lines[first:last]))
-    return body.replace("@numba.njit(cache=False)", "@numba.njit(cache=True)") + "\n"
-
-
 def _load_kernels(ocp: CompiledOcp, substeps: int):
-    """(residual, step, zero_horizon, newton) of one problem from its generated module, written
-    once per machine into the OCP cache directory (atomically) and imported."""
-    import hashlib
-    import importlib.util
-    import os
-    import sys
-    import tempfile
-
-    from zmpwalk.ocp import cache_dir
-
+    """(residual, step, zero_horizon, newton) of one problem and sub-step count, from the
+    generated module of ``_build_kernels``'s body (see ``solvers/_kernel_cache.py``)."""
     module = ocp.kernels.f.py_func.__module__  # the problem's generated module (compile_ocp)
     preconditionable = ocp.nc == 0 and hasattr(ocp.kernels, "hxx")
     source = _KERNEL_HEADER.format(
         name=ocp.name, substeps=substeps, module=module, nx=ocp.nx, nu=ocp.nu, nc=ocp.nc,
         preconditionable=preconditionable,
-    ) + "\n\n" + _kernel_body()  # fmt: skip
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    name = f"zmpwalk._cgmres_{ocp.name}_{key}"
-    if name in sys.modules:
-        generated = sys.modules[name]
-    else:
-        path = cache_dir() / f"cgmres_{ocp.name}_{key}.py"
-        if not path.is_file():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(source)
-            os.replace(tmp, path)
-        spec = importlib.util.spec_from_file_location(name, path)
-        generated = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(generated)
-        sys.modules[name] = generated
+    ) + "\n\n" + kernel_source(_build_kernels, "return residual")  # fmt: skip
+    generated = import_generated("cgmres", ocp.name, source)
     return generated.residual, generated.step, generated.zero_horizon, generated.newton
 
 
@@ -543,10 +510,7 @@ class CGMRES(RecedingHorizonSolver):
         fallback: bool = False,
         max_residual: float = math.inf,
     ):
-        if n_div < 1 or gmres_iterations < 1:
-            raise SolverError("n_div and gmres_iterations must be ≥ 1")
-        if not dt > 0:
-            raise SolverError(f"dt must be positive, got {dt}")
+        check_grid(dt, n_div=n_div, gmres_iterations=gmres_iterations)
         self.ocp = ocp
         self.horizon = horizon
         self.n_div = int(n_div)
@@ -560,10 +524,9 @@ class CGMRES(RecedingHorizonSolver):
         if substeps < 1:
             raise SolverError(f"substeps must be ≥ 1, got {substeps}")
         self.substeps = int(substeps)
-        key = ("cgmres", self.substeps)
-        if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _load_kernels(ocp, self.substeps)
-        self._residual, self._step, self._zero_horizon, self._newton = ocp._solver_cache[key]
+        self._residual, self._step, self._zero_horizon, self._newton = cached_kernels(
+            ocp, ("cgmres", self.substeps), lambda: _load_kernels(ocp, self.substeps)
+        )
         if preconditioner not in ("none", "gauss-newton"):
             raise SolverError(
                 f"preconditioner {preconditioner!r}: expected 'none' or 'gauss-newton'"

@@ -43,21 +43,22 @@ max-norms of R_x and R_λ of the same update.
 
 from __future__ import annotations
 
-import inspect
+import abc
 import math
-import textwrap
 
 import numba
 import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers._kernel_cache import cached_kernels, import_generated, kernel_source
 from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
     ParamsFn,
     RecedingHorizonSolver,
     SolverStatus,
+    check_grid,
     check_state,
 )
 
@@ -480,50 +481,135 @@ M = {substeps}
 """
 
 
-def _kernel_body() -> str:
-    """``_build_kernels`` from its first kernel to its return, dedented, cached by numba."""
-    lines = inspect.getsource(_build_kernels).splitlines()
-    first = next(i for i, line in enumerate(lines) if line.strip().startswith("@numba.njit"))
-    last = max(i for i, line in enumerate(lines) if line.strip().startswith("return step"))
-    body = textwrap.dedent("\n".join(lines[first:last]))
-    return body.replace("@numba.njit(cache=False)", "@numba.njit(cache=True)") + "\n"
-
-
 def _load_kernels(ocp: CompiledOcp, substeps: int):
-    """The kernels' generated module for one problem and sub-step count: written once per
-    machine into the OCP cache directory (atomically) and imported, so numba's disk cache
-    holds the machine code and a new process does not compile them again."""
-    import hashlib
-    import importlib.util
-    import os
-    import sys
-    import tempfile
-
-    from zmpwalk.ocp import cache_dir
-
+    """The kernels' generated module for one problem and sub-step count, from the body of
+    ``_build_kernels`` (see ``solvers/_kernel_cache.py``)."""
     module = ocp.kernels.f.py_func.__module__  # the problem's generated module (compile_ocp)
     source = _KERNEL_HEADER.format(
         name=ocp.name, substeps=substeps, module=module, nx=ocp.nx, nu=ocp.nu
-    ) + "\n\n" + _kernel_body()  # fmt: skip
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    name = f"zmpwalk._mscgmres_{ocp.name}_{key}"
-    if name in sys.modules:
-        return sys.modules[name]
-    path = cache_dir() / f"mscgmres_{ocp.name}_{key}.py"
-    if not path.is_file():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
-    generated = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(generated)
-    sys.modules[name] = generated
-    return generated
+    ) + "\n\n" + kernel_source(_build_kernels, "return step")  # fmt: skip
+    return import_generated("mscgmres", ocp.name, source)
 
 
-class MultipleShootingCGMRES(RecedingHorizonSolver):
+class _MultipleShooting(RecedingHorizonSolver):
+    """What both multiple-shooting methods share (this module's and ``mssweep.py``'s).
+
+    The refusals, the unknowns U, X, Λ with the work arrays of the residuals and of the
+    Riccati factors, the kernels (one module for both methods), the Gauss–Newton
+    initialisation and an update's bookkeeping. A subclass names itself in ``_label`` (the
+    refusals' subject) and advances its unknowns in :meth:`_advance`.
+    """
+
+    _label = "a multiple-shooting method"
+
+    def __init__(
+        self,
+        ocp: CompiledOcp,
+        horizon: HorizonSchedule,
+        *,
+        n_div: int,
+        dt: float,
+        zeta: float | None,
+        h: float,
+        substeps: int,
+        params: ParamsFn | None,
+        tol: float,
+        init_iterations: int,
+        init_tol: float,
+        **counts: int,
+    ):
+        """Arguments as the subclasses document them; ``counts``: the subclass's further
+        counts that must be ≥ 1 (named between n_div and substeps in the refusal)."""
+        if ocp.nc or not hasattr(ocp.kernels, "hxx"):
+            raise SolverError(
+                f"{ocp.name}: {self._label} needs an unconstrained problem with second-order "
+                "kernels"
+            )
+        if horizon.growth != "fixed":
+            raise SolverError(f"{self._label} takes a fixed horizon only")
+        check_grid(dt, n_div=n_div, **counts, substeps=substeps)
+        self.ocp = ocp
+        self.horizon = horizon
+        self.n_div = int(n_div)
+        self.dt = float(dt)
+        self.zeta = float(1.0 / dt if zeta is None else zeta)
+        self.h = float(h)
+        self.substeps = int(substeps)
+        self.tol = float(tol)
+        self.init_iterations = int(init_iterations)
+        self.init_tol = float(init_tol)
+        self._kernels = cached_kernels(
+            ocp, ("mscgmres", self.substeps), lambda: _load_kernels(ocp, self.substeps)
+        )
+        self._gauss_newton = self._kernels.gauss_newton
+        N, nx, nu = self.n_div, ocp.nx, ocp.nu
+        self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
+        self.U = np.zeros((N, nu))
+        self.X = np.zeros((N + 1, nx))
+        self.Lmd = np.zeros((N + 1, nx))
+        self._Rx = np.zeros((N, nx))
+        self._Rl = np.zeros((N + 1, nx))
+        self._Fu = np.zeros((N, nu))
+        self._Xd = np.zeros((N + 1, nx))
+        self._Ud = np.zeros((N, nu))
+        # Riccati factors of the Gauss–Newton model: the initialisation's (both methods), and
+        # the condensing's and preconditioner's of C/GMRES
+        self._A = np.zeros((N, nx, nx))
+        self._B = np.zeros((N, nx, nu))
+        self._Qi = np.zeros((N, nu, nu))
+        self._Qux = np.zeros((N, nu, nx))
+        self._K = np.zeros((N, nu, nx))
+        self._u = np.zeros(nu)
+        self._initialised = False
+        self.state_residual = math.nan
+        self.costate_residual = math.nan
+        self.init_residual = math.nan
+        self.init_iterations_used = 0
+        self._start_report(math.nan)
+
+    def reset(self) -> None:
+        """Forget the solution: the next update re-initialises."""
+        self._initialised = False
+        self.status = SolverStatus.NOT_STARTED
+
+    def initialise(self, t: float, x) -> None:
+        """Gauss–Newton on the full horizon at (t, x) from the current U; X, Λ consistent."""
+        x = check_state(x, self.ocp.nx)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        self.X[0] = x
+        err, its = self._gauss_newton(
+            self.U, self.X, self.Lmd, P, self.n_div, T / (self.n_div * self.substeps),
+            T / self.n_div, self.init_iterations, self.init_tol, self._Fu, self._A, self._B,
+            self._Qi, self._Qux, self._K,
+        )  # fmt: skip
+        if not math.isfinite(err):
+            raise SolverError(f"{self.ocp.name}: Gauss–Newton initialisation diverged")
+        self.init_residual, self.init_iterations_used = float(err), int(its)
+        self._initialised = True
+
+    def update(self, t: float, x) -> np.ndarray:
+        """Advance the solution over one sampling period from (t, x); return the first input."""
+        x = check_state(x, self.ocp.nx)
+        if not self._initialised:
+            self.initialise(t, x)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        err, iterations = self._advance(x, T, P)
+        self._report(t, T, err, iterations, self.tol)
+        return self._u.copy()
+
+    @abc.abstractmethod
+    def _advance(self, x: np.ndarray, T: float, P: np.ndarray) -> tuple[float, int]:
+        """Advance U, X, Λ over dt from the state x (horizon T, stage parameters P (N+1, np)),
+        the first input into ``_u`` and the gaps into the residual attributes. Returns (the
+        reported residual, inner iterations)."""
+
+    def _first_input(self) -> np.ndarray:
+        return self._u
+
+
+class MultipleShootingCGMRES(_MultipleShooting):
     """Multiple-shooting C/GMRES with closed-loop condensing (see the module docstring).
 
     Args:
@@ -549,6 +635,7 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
 
     name = "cgmres"
     variant = "multiple-shooting, closed-loop condensing"
+    _label = "multiple-shooting C/GMRES"
 
     def __init__(
         self,
@@ -566,82 +653,37 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         init_iterations: int = 500,
         init_tol: float = 1e-6,
     ):
-        if ocp.nc or not hasattr(ocp.kernels, "hxx"):
-            raise SolverError(
-                f"{ocp.name}: multiple-shooting C/GMRES needs an unconstrained problem with "
-                "second-order kernels"
-            )
-        if horizon.growth != "fixed":
-            raise SolverError("multiple-shooting C/GMRES takes a fixed horizon only")
-        if n_div < 1 or gmres_iterations < 1 or substeps < 1:
-            raise SolverError("n_div, gmres_iterations and substeps must be ≥ 1")
-        if not dt > 0:
-            raise SolverError(f"dt must be positive, got {dt}")
-        self.ocp = ocp
-        self.horizon = horizon
-        self.n_div = int(n_div)
-        self.dt = float(dt)
-        self.zeta = float(1.0 / dt if zeta is None else zeta)
+        super().__init__(
+            ocp,
+            horizon,
+            n_div=n_div,
+            dt=dt,
+            zeta=zeta,
+            h=h,
+            substeps=substeps,
+            params=params,
+            tol=tol,
+            init_iterations=init_iterations,
+            init_tol=init_tol,
+            gmres_iterations=gmres_iterations,
+        )
         self.kmax = int(gmres_iterations)
-        self.h = float(h)
-        self.substeps = int(substeps)
-        self.tol = float(tol)
-        self.init_iterations = int(init_iterations)
-        self.init_tol = float(init_tol)
-        key = ("mscgmres", self.substeps)  # one kernel module for both methods
-        if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _load_kernels(ocp, self.substeps)
-        kernels = ocp._solver_cache[key]
-        self._step, self._gauss_newton = kernels.step, kernels.gauss_newton
-        self._residuals = kernels.residuals
+        self._step = self._kernels.step
+        self._residuals = self._kernels.residuals
         N, nx, nu = self.n_div, ocp.nx, ocp.nu
-        self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
-        self.U = np.zeros((N, nu))
-        self.X = np.zeros((N + 1, nx))
-        self.Lmd = np.zeros((N + 1, nx))
-        self._Vd = np.zeros((N, nu))
-        self._Rx = np.zeros((N, nx))
-        self._Rl = np.zeros((N + 1, nx))
-        self._Fu = np.zeros((N, nu))
-        self._Xd = np.zeros((N + 1, nx))
+        self._Vd = np.zeros((N, nu))  # V̇ of the last update, GMRES's warm start
         self._Ld = np.zeros((N + 1, nx))
-        self._Ud = np.zeros((N, nu))
-        self._A = np.zeros((N, nx, nx))
-        self._B = np.zeros((N, nx, nu))
-        self._Qi = np.zeros((N, nu, nu))
-        self._Qux = np.zeros((N, nu, nx))
-        self._K = np.zeros((N, nu, nx))
         self._Vb = np.zeros((self.kmax + 1, N, nu))
-        self._u = np.zeros(nu)
-        self._initialised = False
-        self.state_residual = math.nan
-        self.costate_residual = math.nan
-        self.init_residual = math.nan
-        self.init_iterations_used = 0
-        self._start_report(math.nan)
 
     def reset(self) -> None:
         """Forget the solution: the next update re-initialises."""
-        self._initialised = False
+        super().reset()
         self._Vd[:] = 0.0
-        self.status = SolverStatus.NOT_STARTED
 
     def initialise(self, t: float, x) -> None:
         """Gauss–Newton on the full horizon at (t, x) from the current U; X, Λ consistent."""
-        x = check_state(x, self.ocp.nx)
-        T = self.horizon(t)
-        P = self._params.at(t, T, self.n_div)
-        self.X[0] = x
-        err, its = self._gauss_newton(
-            self.U, self.X, self.Lmd, P, self.n_div, T / (self.n_div * self.substeps),
-            T / self.n_div, self.init_iterations, self.init_tol, self._Fu, self._A, self._B,
-            self._Qi, self._Qux, self._K,
-        )  # fmt: skip
-        if not math.isfinite(err):
-            raise SolverError(f"{self.ocp.name}: Gauss–Newton initialisation diverged")
-        self.init_residual, self.init_iterations_used = float(err), int(its)
+        super().initialise(t, x)
         self._Vd[:] = 0.0
-        self._initialised = True
 
     def warm_start(self, U) -> None:
         """Inputs (N, nu) or (N*nu,) from which the next initialisation starts."""
@@ -651,13 +693,7 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         self.U[:] = U.reshape(self.U.shape)
         self._initialised = False
 
-    def update(self, t: float, x) -> np.ndarray:
-        """Advance the solution over one sampling period from (t, x); return the first input."""
-        x = check_state(x, self.ocp.nx)
-        if not self._initialised:
-            self.initialise(t, x)
-        T = self.horizon(t)
-        P = self._params.at(t, T, self.n_div)
+    def _advance(self, x: np.ndarray, T: float, P: np.ndarray) -> tuple[float, int]:
         try:
             err, ex, el, iters = self._step(
                 self.U, self.X, self.Lmd, self._Vd, x, P, self.n_div,
@@ -668,12 +704,8 @@ class MultipleShootingCGMRES(RecedingHorizonSolver):
         except np.linalg.LinAlgError:  # a singular or non-finite Riccati factorisation
             err, ex, el, iters = math.inf, math.inf, math.inf, 0
         self.state_residual, self.costate_residual = float(ex), float(el)
-        self._report(t, T, err, iters, self.tol)
-        return self._u.copy()
+        return err, iters
 
     def predicted(self) -> tuple[np.ndarray, np.ndarray]:
         """The current shooting states (N+1, nx) and inputs (N, nu), after the last update."""
         return self.X.copy(), self.U.copy()
-
-    def _first_input(self) -> np.ndarray:
-        return self._u

@@ -41,22 +41,14 @@ import math
 
 import numpy as np
 
-from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
-from zmpwalk.solvers.base import (
-    HorizonSchedule,
-    ParameterTrack,
-    ParamsFn,
-    RecedingHorizonSolver,
-    SolverStatus,
-    check_state,
-)
-from zmpwalk.solvers.mscgmres import _load_kernels
+from zmpwalk.solvers.base import HorizonSchedule, ParamsFn
+from zmpwalk.solvers.mscgmres import _MultipleShooting
 
 __all__ = ["MultipleShootingSweep"]
 
 
-class MultipleShootingSweep(RecedingHorizonSolver):
+class MultipleShootingSweep(_MultipleShooting):
     """Backward-sweep continuation in multiple-shooting form (see the module docstring).
 
     Args:
@@ -79,6 +71,7 @@ class MultipleShootingSweep(RecedingHorizonSolver):
 
     name = "sweep"
     variant = "multiple-shooting, Riccati form"
+    _label = "the multiple-shooting sweep"
 
     def __init__(
         self,
@@ -95,91 +88,30 @@ class MultipleShootingSweep(RecedingHorizonSolver):
         init_iterations: int = 500,
         init_tol: float = 1e-6,
     ):
-        if ocp.nc or not hasattr(ocp.kernels, "hxx"):
-            raise SolverError(
-                f"{ocp.name}: the multiple-shooting sweep needs an unconstrained problem with "
-                "second-order kernels"
-            )
-        if horizon.growth != "fixed":
-            raise SolverError("the multiple-shooting sweep takes a fixed horizon only")
-        if n_div < 1 or substeps < 1:
-            raise SolverError("n_div and substeps must be ≥ 1")
-        if not dt > 0:
-            raise SolverError(f"dt must be positive, got {dt}")
-        self.ocp = ocp
-        self.horizon = horizon
-        self.n_div = int(n_div)
-        self.dt = float(dt)
-        self.zeta = float(1.0 / dt if zeta is None else zeta)
-        self.h = float(h)
-        self.substeps = int(substeps)
-        self.tol = float(tol)
-        self.init_iterations = int(init_iterations)
-        self.init_tol = float(init_tol)
-        key = ("mscgmres", self.substeps)  # one kernel module for both methods
-        if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _load_kernels(ocp, self.substeps)
-        kernels = ocp._solver_cache[key]
-        self._gauss_newton, self._sweep = kernels.gauss_newton, kernels.sweep_step
+        super().__init__(
+            ocp,
+            horizon,
+            n_div=n_div,
+            dt=dt,
+            zeta=zeta,
+            h=h,
+            substeps=substeps,
+            params=params,
+            tol=tol,
+            init_iterations=init_iterations,
+            init_tol=init_tol,
+        )
+        self._sweep = self._kernels.sweep_step
         N, nx, nu = self.n_div, ocp.nx, ocp.nu
-        self._params = ParameterTrack(ocp.np, ocp.default_params, params, N + 1)
-        self.U = np.zeros((N, nu))
-        self.X = np.zeros((N + 1, nx))
-        self.Lmd = np.zeros((N + 1, nx))
-        self._Rx = np.zeros((N, nx))
-        self._Rl = np.zeros((N + 1, nx))
-        self._Fu = np.zeros((N, nu))
         self._S = np.zeros((N + 1, nx, nx))
         self._c = np.zeros((N + 1, nx))
         self._E = np.zeros((N, nu, nx))
         self._e = np.zeros((N, nu))
         self._Phx = np.zeros((N, nx, nx))
         self._Phu = np.zeros((N, nx, nu))
-        self._Xd = np.zeros((N + 1, nx))
-        self._Ud = np.zeros((N, nu))
-        # Gauss–Newton work arrays of the initialisation
-        self._A = np.zeros((N, nx, nx))
-        self._B = np.zeros((N, nx, nu))
-        self._Qi = np.zeros((N, nu, nu))
-        self._Qux = np.zeros((N, nu, nx))
-        self._K = np.zeros((N, nu, nx))
-        self._u = np.zeros(nu)
-        self._initialised = False
         self.transversality_error = math.nan
-        self.state_residual = math.nan
-        self.costate_residual = math.nan
-        self.init_residual = math.nan
-        self.init_iterations_used = 0
-        self._start_report(math.nan)
 
-    def reset(self) -> None:
-        """Forget the solution: the next update re-initialises."""
-        self._initialised = False
-        self.status = SolverStatus.NOT_STARTED
-
-    def initialise(self, t: float, x) -> None:
-        """Gauss–Newton on the full horizon at (t, x) from the current U; X, Λ consistent."""
-        x = check_state(x, self.ocp.nx)
-        T = self.horizon(t)
-        P = self._params.at(t, T, self.n_div)
-        self.X[0] = x
-        err, its = self._gauss_newton(
-            self.U, self.X, self.Lmd, P, self.n_div, T / (self.n_div * self.substeps),
-            T / self.n_div, self.init_iterations, self.init_tol, self._Fu, self._A, self._B,
-            self._Qi, self._Qux, self._K,
-        )  # fmt: skip
-        if not math.isfinite(err):
-            raise SolverError(f"{self.ocp.name}: Gauss–Newton initialisation diverged")
-        self.init_residual, self.init_iterations_used = float(err), int(its)
-        self._initialised = True
-
-    def update(self, t: float, x) -> np.ndarray:
-        """Advance the solution over one sampling period from (t, x); return the first input."""
-        x = check_state(x, self.ocp.nx)
-        if not self._initialised:
-            self.initialise(t, x)
-        T = self.horizon(t)
-        P = self._params.at(t, T, self.n_div)
+    def _advance(self, x: np.ndarray, T: float, P: np.ndarray) -> tuple[float, int]:
         try:
             tr, err, ex, el = self._sweep(
                 self.U, self.X, self.Lmd, x, P, self.n_div, T / (self.n_div * self.substeps),
@@ -190,8 +122,4 @@ class MultipleShootingSweep(RecedingHorizonSolver):
             tr, err, ex, el = math.inf, math.inf, math.inf, math.inf
         self.transversality_error = float(tr)
         self.state_residual, self.costate_residual = float(ex), float(el)
-        self._report(t, T, err, 0, self.tol)
-        return self._u.copy()
-
-    def _first_input(self) -> np.ndarray:
-        return self._u
+        return err, 0

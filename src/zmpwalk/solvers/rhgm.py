@@ -43,6 +43,7 @@ import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers._kernel_cache import cached_kernels
 from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
@@ -248,10 +249,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
 
 
 def _kernels(ocp: CompiledOcp, substeps: int):
-    key = ("gradient", substeps)
-    if key not in ocp._solver_cache:
-        ocp._solver_cache[key] = _build_kernels(ocp, substeps)
-    return ocp._solver_cache[key]
+    return cached_kernels(ocp, ("gradient", substeps), lambda: _build_kernels(ocp, substeps))
 
 
 class RHGM(RecedingHorizonSolver):

@@ -65,6 +65,7 @@ import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers._kernel_cache import cached_kernels
 from zmpwalk.solvers.base import (
     HorizonSchedule,
     ParameterTrack,
@@ -303,10 +304,7 @@ class BackwardSweep(RecedingHorizonSolver):
             raise SolverError(f"newton_steps must be ≥ 0, got {newton_steps}")
         self.newton_steps = int(newton_steps)
         self.newton_tol = float(0.1 * tol if newton_tol is None else newton_tol)
-        key = ("sweep",)
-        if key not in ocp._solver_cache:
-            ocp._solver_cache[key] = _build_kernels(ocp)
-        self._step = ocp._solver_cache[key]
+        self._step = cached_kernels(ocp, ("sweep",), lambda: _build_kernels(ocp))
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
         self.lmd = np.zeros(ocp.nx)  # λ(t) = λ*(t, 0)
         self._z = np.zeros(ocp.nu + ocp.nc)  # [u, ρ] at τ = 0 (Newton warm start)
