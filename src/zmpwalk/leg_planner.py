@@ -1,27 +1,33 @@
-"""The seed's swing-leg RHC (§4) in the walking loop: the swing foot's joint plan every tick.
+"""The seed's swing-leg RHC (§4) in the walking loop: the swing legs' joint plans every tick.
 
-During each single-support phase, :class:`SwingLegRhc` solves the seed's own swing-leg model
-(:func:`zmpwalk.models.swing_leg.swing_leg_model`: the sagittal CoG with the ZMP input and one
-2-link leg appended, its hip receiving the CoG acceleration, the foot kept above the floor by
-the slack variable; Table 3's 10 states and 6 inputs, the nonlinear leg of eq. 4.15 by default)
-by C/GMRES, with Table 3's horizon (T_f = 0.1 s, 5 divisions, ζ = 450), in the walking
-direction's vertical plane. Its references come from the CoG RHC's plan (the CoG, its velocity
-and the ZMP along the horizon) and from the swing path (the leg's joint angles that put the
-ankle on it, by inverse kinematics from the planned hip). It re-plans from the measured leg
-every tick; at each lift-off it is re-initialised on its full horizon by Newton–GMRES.
+During each swing, :class:`SwingLegRhc` solves the seed's own swing-leg model
+(:func:`zmpwalk.models.swing_leg.swing_leg_model`: the sagittal CoG with the ZMP input and the
+swinging legs appended as 2-link legs, their hips receiving the CoG acceleration, each foot
+kept above the floor by its slack variable; for one leg Table 3's 10 states and 6 inputs) by
+C/GMRES, with Table 3's horizon (T_f = 0.1 s, 5 divisions, ζ = 450) growing from 0 at each
+lift-off as the seed's T(t), in the walking direction's vertical plane. The biped appends its
+swing leg, the trot its swinging diagonal pair (front leg, then rear). The leg is the linear
+case of Table 3 (joint accelerations as inputs): with the nonlinear one (torques, eq. 4.15)
+the first updates diverged at the weights the loop needs.
+
+Its references come from the CoG RHC's plan (the CoG, its velocity and acceleration; the ZMP
+of that motion) and from the swing path (the joint angles, rates and accelerations that put
+each leg's end on it, by inverse kinematics from the planned hip). It re-plans from the
+measured legs every tick.
 
 Why a second RHC and not the legs appended to the 3D CoG RHC: the CoG needs a horizon of
 about a step (1 s, 25 ms stages) and the leg Table 3's 0.1 s (a 0.6 s swing is 24 of the CoG's
 stages wide); the 3D point mass with both legs appended (18 states, 11 inputs, 4 constraints,
 tried first) took 0.8 ms per update and its residual did not settle at 10 GMRES iterations.
-The coupling is the seed's: the leg's masses do not enter the CoG equations, so the leg sees
-the CoG's motion and the CoG does not see the leg (here the CoG part of the leg's model is held
-to the CoG RHC's plan by its weights).
+The coupling is the seed's: the legs' masses do not enter the CoG equations, so a leg sees the
+CoG's motion and the CoG does not see the leg (here the CoG part of the leg model is held to
+the CoG RHC's plan by its weights).
 
-The tracker takes the plan's first input: the leg's Θ̈ = f(x, u)'s joint rows (the model's
-forward dynamics of the torques) and its hip acceleration (u_x, u_z − g) give the ankle's
-acceleration in the plane (:meth:`SwingLegRhc.ankle_acceleration`); the foot's lateral motion
-and its yaw stay on the gait's path (the leg is planar, as the seed's).
+The tracker takes the plan's first input: each leg's Θ̈ (the model's joint rows of f(x, u))
+gives its end's acceleration relative to the hip in the plane, J(Θ) Θ̈ + J̇ Θ̇
+(:meth:`SwingLegRhc.end_acceleration`), which the tracker imposes on the foot relative to the
+hip; the foot's lateral motion and its yaw stay on the gait's path (the leg is planar, as the
+seed's).
 """
 
 from __future__ import annotations
