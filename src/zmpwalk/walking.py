@@ -680,7 +680,6 @@ class WalkingController:
         rhc.measure(math.atan2(rot[3], rot[0]), com, points[:1], points[1:], vels[:1],
                     vels[1:], self.ground)  # fmt: skip
         phase, height, sole = self._phase, self.gait.swing_height, rhc.legs[0].sole
-
         p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
 
         def path(times):
