@@ -298,17 +298,17 @@ class SwingLegRhc:
         c, s = math.cos(yaw), math.sin(yaw)
         self.heading = (c, s)
         self.plane = float(plane)
-        hips, ends = np.atleast_2d(hips), np.atleast_2d(ends)
+        hips, ends = np.atleast_2d(hips), np.atleast_2d(ends)  # (n, 3) each
         hip_vels, end_vels = np.atleast_2d(hip_vels), np.atleast_2d(end_vels)
         x, n = self.x, self.n
         hip_f = c * hips[:, 0] + s * hips[:, 1]
-        cog_f = float(np.mean(hip_f - self.hip_offsets[:, 0]))
-        cog_z = float(np.mean(hips[:, 2] - self.hip_offsets[:, 1]))
+        cog_f = float((hip_f - self.hip_offsets[:, 0]).mean())
+        cog_z = float((hips[:, 2] - self.hip_offsets[:, 1]).mean())
         self.shift[:] = (cog_f - (c * com[0] + s * com[1]), cog_z - com[2])
         x[0] = cog_f
         x[1] = cog_z - self.plane - self.floor
-        x[2 + 2 * n] = float(np.mean(c * hip_vels[:, 0] + s * hip_vels[:, 1]))
-        x[3 + 2 * n] = float(np.mean(hip_vels[:, 2]))
+        x[2 + 2 * n] = float((c * hip_vels[:, 0] + s * hip_vels[:, 1]).mean())
+        x[3 + 2 * n] = float(hip_vels[:, 2].mean())
         for k, leg in enumerate(self.legs):
             d = ends[k] - hips[k]
             v = end_vels[k] - hip_vels[k]
@@ -327,7 +327,8 @@ class SwingLegRhc:
 
     def _params(self, times) -> NDArray[np.float64]:
         times = np.asarray(times, dtype=float)
-        p = np.tile(self._base, (len(times), 1))
+        p = np.empty((len(times), len(self._base)))
+        p[:] = self._base
         lay = self._layout
         c, s = self.heading
         plan_t, states, inputs = self._plan
@@ -344,10 +345,10 @@ class SwingLegRhc:
         # the joint angles that put each end point on its path from the planned hip, at times
         # and DELTA before and after: their rates and accelerations by central differences
         # (the accelerations are the joint inputs' references: no lag behind the path)
-        shifts = np.repeat(np.array([-DELTA, 0.0, DELTA]), len(times))  # the three at once
-        ends = self._paths(np.tile(times, 3) + shifts)  # (3K, n, 3)
-        hip_f = np.tile(cog_f, 3) + shifts * np.tile(vel_f, 3)
-        hip_z = np.tile(cog_z, 3) + shifts * np.tile(vel_z, 3)
+        K = len(times)  # the three times at once: before, now, after
+        ends = self._paths(np.concatenate((times - DELTA, times, times + DELTA)))  # (3K, n, 3)
+        hip_f = np.concatenate((cog_f - DELTA * vel_f, cog_f, cog_f + DELTA * vel_f))
+        hip_z = np.concatenate((cog_z - DELTA * vel_z, cog_z, cog_z + DELTA * vel_z))
         xf, uf = lay["xf"].start, lay["uf"].start
         p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
         p[:, xf + 2 + 2 * self.n], p[:, xf + 3 + 2 * self.n] = vel_f, vel_z
@@ -355,7 +356,7 @@ class SwingLegRhc:
             rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - (hip_f + self.hip_offsets[k, 0])
             rel_z = ends[:, k, 2] - lift - (hip_z + self.hip_offsets[k, 1])
             angles = np.array(leg_angles_many(rel_f, rel_z, leg.lengths, leg.knee))
-            before, now, after = np.split(angles, 3, axis=1)  # (2, K) each
+            before, now, after = angles[:, :K], angles[:, K : 2 * K], angles[:, 2 * K :]
             i, j = xf + self._th[k], xf + self._w[k]
             p[:, i : i + 2] = now.T
             p[:, j : j + 2] = ((after - before) / (2.0 * DELTA)).T
@@ -417,6 +418,8 @@ class SwingLegRhc:
     def joint_accelerations(self) -> NDArray[np.float64]:
         """(n, 2) Θ̈ [rad/s²] of the last plan's first input: the model's joint rows of
         f(x, u) (the forward dynamics of the torques, eq. 4.15, or u_θ itself)."""
+        if not self.settings.nonlinear:  # the linear leg's inputs are its accelerations
+            return np.stack([self.u[self._ut], self.u[self._ut + 1]], axis=1)
         f = self.ocp.dynamics(self.x, self.u)  # f does not depend on the parameters
         return np.stack([f[self._w], f[self._w + 1]], axis=1)
 

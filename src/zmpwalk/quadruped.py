@@ -506,7 +506,8 @@ class QuadrupedController:
         rhc = self.swing_rhc
         c, s = rhc.heading
         n = np.array([-s, c, 0.0])
-        plane = np.eye(3) - np.outer(n, n)
+        # the projector onto the heading's vertical plane, I − n nᵀ
+        plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])
         rows = slice(3 * k, 3 * k + 3)
         self._jac[rows] -= plane @ self._leg_jacs[slot, 0]
         self._jac_dot[rows] -= plane @ self._hip_jac_dots[slot]

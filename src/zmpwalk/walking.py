@@ -697,7 +697,8 @@ class WalkingController:
         acceleration in those mixed rows (``_jac`` and ``_jac_dot`` are changed in place)."""
         c, s = self.swing_rhc.heading
         n = np.array([-s, c, 0.0])
-        plane = np.eye(3) - np.outer(n, n)  # projector onto the heading's vertical plane
+        # the projector onto the heading's vertical plane, I − n nᵀ
+        plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])
         rows = slice(6 * swing, 6 * swing + 3)
         self._jac[rows] -= plane @ self._leg_jacs[0]
         self._jac_dot[rows] -= plane @ self._hip_jac_dot
