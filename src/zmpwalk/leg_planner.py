@@ -400,6 +400,23 @@ class SwingLegRhc:
         # lift-off (T ≈ 0) it is myopic and its residual still settling
         self.ready = self.solver.horizon(t) >= self.settings.min_horizon - 1e-12
 
+    def warm_up(self) -> None:
+        """Compile the solver's kernels (numba, on their first call) outside the loop: one
+        update of a leg hanging under its hip, then forget it (counters included)."""
+        n = self.n
+        o = self.hip_offsets
+        hips = np.column_stack((o[:, 0], np.zeros(n), 1.0 + o[:, 1]))  # the CoG at 1 m
+        reach = 0.8 * sum(self.legs[0].lengths)
+        ends = hips - np.array([0.0, 0.0, reach])
+        self.measure(0.0, (0.0, 0.0, 1.0), hips, ends, np.zeros((n, 3)), np.zeros((n, 3)), 0.0)
+        plan = local_plan(0.0, (0.0, 0.0, 1.0), np.zeros(3), np.zeros(3), self.settings.horizon)
+        self.update(0.0, 0.0, lambda times: np.broadcast_to(ends, (len(times), n, 3)), plan)
+        self.solver.reset()
+        self._key = None
+        self.active = self.ready = False
+        self.fallbacks = 0
+        self.opt_error = self.solve_time = math.nan
+
     def idle(self) -> None:
         """No swing this tick (double support): no plan, nothing to report."""
         self.opt_error = self.solve_time = math.nan

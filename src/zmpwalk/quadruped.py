@@ -683,6 +683,7 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
         # iterations (residual median 0.17, p99 2.8; with 20: 0.58, 13)
         settings = SwingLegSettings(margin=0.01, torque=0.01, gmres_iterations=30)
         swing_rhc = SwingLegRhc([geometry, geometry], offsets, dt=period, settings=settings)
+        swing_rhc.warm_up()
     return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground,
                                swing_rhc=swing_rhc)  # fmt: skip
 

@@ -214,6 +214,7 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
             hip = data.xanchor[robot.model.joint("left_hip_pitch").id] - com
             swing_rhc = SwingLegRhc([leg_geometry(robot)], [(float(hip[0]), float(hip[2]))],
                                     dt=period)  # fmt: skip
+            swing_rhc.warm_up()
     else:
         planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
