@@ -43,16 +43,6 @@ def _runs(name, method):
     return [p + method for p in prefixes]
 
 
-# Known failures, measured (case, method, check) -> reason; strict, so a fix flags itself.
-KNOWN_FAILURES: dict[tuple[str, str, str], str] = {}
-
-
-def _expect(request, name, method, check):
-    reason = KNOWN_FAILURES.get((name, method, check))
-    if reason:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
-
-
 @pytest.mark.parametrize("name", CASES)
 def test_run_directory_has_every_method_and_a_figure(cases, name):
     name, out, data, _ = cases(name)
@@ -87,9 +77,8 @@ def zmp_hold_error(t, x, u, axis, difference="forward"):
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("name", CASES)
-def test_zmp_from_logged_velocities_matches_u_zmp(cases, name, method, request):
+def test_zmp_from_logged_velocities_matches_u_zmp(cases, name, method):
     name, _, data, _ = cases(name)
-    _expect(request, name, method, "zmp")
     axes = [(0, 2, 3, 5, 3), (1, 2, 4, 5, 4)] if name in POINT_MASS_CASES else [(0, 1, 4, 5, 2)]
     for run in _runs(name, method):
         t, x, u = data[f"{run}/t"], data[f"{run}/x"], data[f"{run}/u"]
@@ -101,9 +90,8 @@ def test_zmp_from_logged_velocities_matches_u_zmp(cases, name, method, request):
 @pytest.mark.parametrize("check", ["clearance", "slack", "residual"])
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("name", LEG_CASES)
-def test_swing_foot_clearance_slack_and_residual(cases, name, method, check, request):
+def test_swing_foot_clearance_slack_and_residual(cases, name, method, check):
     name, _, data, _ = cases(name)
-    _expect(request, name, method, check)
     failures = []
     for run in _runs(name, method):
         x, err = data[f"{run}/x"], data[f"{run}/opt_error"]
@@ -119,9 +107,8 @@ def test_swing_foot_clearance_slack_and_residual(cases, name, method, check, req
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_tuned_swing_leg_reaches_the_target_pose(cases, method, request):
+def test_tuned_swing_leg_reaches_the_target_pose(cases, method):
     name, _, data, _ = cases("swing-leg-tuned")
-    _expect(request, name, method, "pose")
     xf = np.array(TABLE_3["xf"][:4])
     for run in _runs(name, method):
         err = np.abs(data[f"{run}/x"][-1, :4] - xf).max()
@@ -179,11 +166,10 @@ def _segment_distance(point, a, b):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_biped_zmp_stays_a_centimetre_inside_the_planned_support(cases, method, request):
+def test_biped_zmp_stays_a_centimetre_inside_the_planned_support(cases, method):
     from zmpwalk.legged_reproductions import BIPED_ZMP_SETTINGS, biped_zmp_gait
 
     _, _, data, _ = cases("biped-zmp")
-    _expect(request, "biped-zmp", method, "margin")
     gait = biped_zmp_gait(BIPED_ZMP_SETTINGS)
     t, u = data[f"{method}/t"], data[f"{method}/u"]
     assert np.isfinite(u).all(), f"{method} diverged"
@@ -229,11 +215,10 @@ def test_biped_zmp_reports_the_sway_per_step(cases):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_trot_zmp_runs_along_the_diagonal_support_segments(cases, method, request):
+def test_trot_zmp_runs_along_the_diagonal_support_segments(cases, method):
     from zmpwalk.legged_reproductions import TROT_ZMP_SETTINGS, trot_zmp_gait
 
     _, _, data, _ = cases("trot-zmp")
-    _expect(request, "trot-zmp", method, "segment")
     gait = trot_zmp_gait(TROT_ZMP_SETTINGS)
     assert sum(len(p.stance) == 2 for p in gait.phases) >= 6
     t, u = data[f"{method}/t"], data[f"{method}/u"]
@@ -252,11 +237,10 @@ def test_trot_zmp_runs_along_the_diagonal_support_segments(cases, method, reques
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("name", ["biped-zmp", "trot-zmp"])
-def test_walk_cog_keeps_its_height_and_stays_over_the_plan(cases, name, method, request):
+def test_walk_cog_keeps_its_height_and_stays_over_the_plan(cases, name, method):
     from zmpwalk import legged_reproductions as lr
 
     _, _, data, _ = cases(name)
-    _expect(request, name, method, "cog")
     s = lr.BIPED_ZMP_SETTINGS if name == "biped-zmp" else lr.TROT_ZMP_SETTINGS
     gait = lr.biped_zmp_gait(s) if name == "biped-zmp" else lr.trot_zmp_gait(s)
     t, x = data[f"{method}/t"], data[f"{method}/x"]
