@@ -53,6 +53,7 @@ __all__ = [
     "ankle_path",
     "leg_angles",
     "local_plan",
+    "relative_swing_task",
 ]
 
 DELTA = 2e-3  # [s] the time step of the joint references' differences
@@ -196,6 +197,27 @@ def ankle_path(
     out[:, 1] -= sole[0] * np.sin(yaw)
     out[:, 2] += sole[1]
     return out
+
+
+def relative_swing_task(heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path, rel_acc):
+    """A swing foot's task rows and targets with their sagittal part relative to the hip.
+
+    In the vertical plane of ``heading`` (cos, sin) the foot's position rows ``jac`` and
+    ``jac_dot`` (3, nv) become the foot's less the hip's (``hip_jac``, ``hip_jac_dot``),
+    changed in place, and their target is the plan's relative acceleration ``rel_acc`` (3,)
+    with no PD there (the swing-leg RHC re-plans from the measured leg each tick); across the
+    plane the foot stays on ``path`` (position, velocity, acceleration (3,) each). ``point``
+    (3,) is the foot's measured point. Returns the rows' target position, velocity and
+    acceleration."""
+    c, s = heading
+    n = np.array([-s, c, 0.0])
+    plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])  # I − n nᵀ
+    jac -= plane @ hip_jac
+    jac_dot -= plane @ hip_jac_dot
+    velocity = jac @ qvel
+    pos, vel, acc = path
+    return (point + n * (n @ (pos - point)), velocity + n * (n @ (vel - velocity)),
+            rel_acc + n * (n @ acc))  # fmt: skip
 
 
 class SwingLegRhc:

@@ -45,7 +45,13 @@ from numpy.typing import NDArray
 from zmpwalk._walking_kernels import contact_feet, torques
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, SwingLegSettings, swing_positions
+from zmpwalk.leg_planner import (
+    LegGeometry,
+    SwingLegRhc,
+    SwingLegSettings,
+    relative_swing_task,
+    swing_positions,
+)
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import Plan, RhcPlanner
@@ -498,23 +504,16 @@ class QuadrupedController:
         rhc.update(t, self.gait.phases[i].start, paths, self.planner.plan_states(t))
 
     def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
-        """Foot k's swing task with its sagittal part from the swing-leg RHC's slot: the
-        foot's acceleration relative to its hip in the heading's vertical plane (its rows of
-        ``_jac`` and ``_jac_dot`` less the hip's there, changed in place), no PD in that
-        plane; across it the foot stays on its path. ``target`` (3, 3): position, velocity,
+        """Foot k's swing task with its sagittal part from the swing-leg RHC's slot, relative
+        to its hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and
+        ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
         acceleration, replaced in place."""
-        rhc = self.swing_rhc
-        c, s = rhc.heading
-        n = np.array([-s, c, 0.0])
-        # the projector onto the heading's vertical plane, I − n nᵀ
-        plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])
         rows = slice(3 * k, 3 * k + 3)
-        self._jac[rows] -= plane @ self._leg_jacs[slot, 0]
-        self._jac_dot[rows] -= plane @ self._hip_jac_dots[slot]
-        velocity = self._jac[rows] @ self._data.qvel
-        target[0] = point + n * (n @ (target[0] - point))
-        target[1] = velocity + n * (n @ (target[1] - velocity))
-        target[2] = rhc.end_acceleration(slot) + n * (n @ target[2])
+        target[:] = relative_swing_task(
+            self.swing_rhc.heading, self._jac[rows], self._jac_dot[rows],
+            self._leg_jacs[slot, 0], self._hip_jac_dots[slot], self._data.qvel, point, target,
+            self.swing_rhc.end_acceleration(slot),
+        )  # fmt: skip
 
     def _heading(self, i: int, t: float) -> float:
         """The trunk's yaw: the phase's heading, blended to the next phase's over the phase."""
@@ -578,10 +577,7 @@ class QuadrupedController:
                     for slot, name in enumerate(pair):
                         k = self._foot[name]
                         if k in free:
-                            f = free.index(k)
-                            target = swing[:, f].copy()
-                            self._legged_swing(slot, k, target, points[k])
-                            swing[:, f] = target
+                            self._legged_swing(slot, k, swing[:, free.index(k)], points[k])
         heading = self._heading(i, t)
         c, s = math.cos(heading), math.sin(heading)
         rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

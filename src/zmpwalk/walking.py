@@ -57,7 +57,13 @@ from zmpwalk._walking_kernels import (
     torques,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, ankle_path, local_plan
+from zmpwalk.leg_planner import (
+    LegGeometry,
+    SwingLegRhc,
+    ankle_path,
+    local_plan,
+    relative_swing_task,
+)
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -689,24 +695,15 @@ class WalkingController:
         rhc.update(t, phase.start, path, plan)
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
-        """The swing foot's task with its sagittal part from the swing-leg RHC: in the
-        heading's vertical plane the sole's acceleration *relative to the hip* is the plan's
-        (J(Θ) Θ̈ + J̇ Θ̇: the swing foot's rows of J and J̇ less the hip's, in that plane),
-        with no PD there (the RHC re-plans from the measured leg each tick); across the
-        plane the foot stays on its path. Returns the task's target position, velocity and
-        acceleration in those mixed rows (``_jac`` and ``_jac_dot`` are changed in place)."""
-        c, s = self.swing_rhc.heading
-        n = np.array([-s, c, 0.0])
-        # the projector onto the heading's vertical plane, I − n nᵀ
-        plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])
+        """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
+        the hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and ``_jac_dot``
+        are changed in place)."""
         rows = slice(6 * swing, 6 * swing + 3)
-        self._jac[rows] -= plane @ self._leg_jacs[0]
-        self._jac_dot[rows] -= plane @ self._hip_jac_dot
-        velocity = self._jac[rows] @ self._qvel
-        pos = point + n * (n @ (pos - point))
-        vel = velocity + n * (n @ (vel - velocity))
-        acc = self.swing_rhc.end_acceleration(0) + n * (n @ acc)
-        return pos, vel, acc
+        return relative_swing_task(
+            self.swing_rhc.heading, self._jac[rows], self._jac_dot[rows], self._leg_jacs[0],
+            self._hip_jac_dot, self._qvel, point, (pos, vel, acc),
+            self.swing_rhc.end_acceleration(0),
+        )  # fmt: skip
 
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
         """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, on
