@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._planner_kernels import ankle_positions, swing_params, swing_path
 from zmpwalk.gait import Phase
 from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
@@ -125,9 +126,11 @@ def leg_angles(rel, rel_vel, lengths, knee: float = -1.0) -> tuple[float, float,
     """(θ1, θ2, θ̇1, θ̇2) of a 2-link leg whose end is at ``rel`` (forward, up) from the
     hip, moving at ``rel_vel`` [m, m/s]; θ1 from the horizontal; ``knee`` as
     :class:`LegGeometry`'s (−1: knee forward, θ2 ≤ 0)."""
-    th1, th2 = leg_angles_many(np.array([rel[0]]), np.array([rel[1]]), lengths, knee)
-    th1, th2 = float(th1[0]), float(th2[0])
     l1, l2 = lengths
+    f, u = float(rel[0]), float(rel[1])
+    cos2 = (f * f + u * u - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    th2 = math.copysign(1.0, knee) * math.acos(min(max(cos2, -1.0), 1.0 - 1e-9))
+    th1 = math.atan2(u, f) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
     s1, c1 = math.sin(th1), math.cos(th1)
     s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
     # rel_dot = J Θ̇, J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]]
@@ -171,12 +174,8 @@ def swing_positions(p0, p1, start: float, duration: float, times, height: float)
     """(K, 3) positions along the trackers' swing path at times, and the blend (K,): from p0
     to p1 (3,) by a minimum-jerk blend b(s) of s = (t − start) / duration (clamped to [0, 1]),
     plus height · sin²(π s) upwards (``walking.swing_path``, ``QuadrupedController``'s)."""
-    s = np.clip((np.asarray(times, dtype=float) - start) / duration, 0.0, 1.0)
-    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-    p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
-    pos = p0 + blend[:, None] * (p1 - p0)
-    pos[:, 2] += height * np.sin(np.pi * s) ** 2
-    return pos, blend
+    return swing_path(np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), float(start),
+                      float(duration), np.asarray(times, dtype=float), float(height))  # fmt: skip
 
 
 def ankle_path(
@@ -190,13 +189,12 @@ def ankle_path(
     a, b = phase.swing_from, phase.swing_to
     p0 = (a.position[0], a.position[1], ground) if start is None else start
     yaw0 = a.yaw if start_yaw is None else start_yaw
-    out, blend = swing_positions(p0, (*b.position, ground), phase.start, phase.duration, times,
-                                 swing_height)  # fmt: skip
-    yaw = yaw0 + blend * (b.yaw - yaw0)
-    out[:, 0] -= sole[0] * np.cos(yaw)
-    out[:, 1] -= sole[0] * np.sin(yaw)
-    out[:, 2] += sole[1]
-    return out
+    end = np.array((*b.position, ground), dtype=float)
+    return ankle_positions(
+        np.asarray(p0, dtype=float), end, phase.start, phase.duration,
+        np.asarray(times, dtype=float), float(swing_height), float(yaw0), float(b.yaw),
+        float(sole[0]), float(sole[1]),
+    )  # fmt: skip
 
 
 def relative_swing_task(heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path, rel_acc):
@@ -283,6 +281,8 @@ class SwingLegRhc:
         base[lay["uf"]] = uf
         base[lay["baumgarte"]] = np.tile([st.baumgarte**2, 2.0 * st.baumgarte], n)
         self._base = base
+        self._lengths = np.array([g.lengths for g in legs], dtype=float)  # (n, 2)
+        self._knees = np.array([g.knee for g in legs], dtype=float)
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
         self.floor = legs[0].sole[1] - st.margin
@@ -348,46 +348,25 @@ class SwingLegRhc:
     # ------------------------------------------------------------------ references
 
     def _params(self, times) -> NDArray[np.float64]:
+        """(K, np) stage parameters at times (K,): the CoG RHC's plan in the heading plane
+        (x_f of the CoG, u_f of its accelerations and of the ZMP of its motion), the joint
+        angles that put each end point on its path from the planned hip in x_f(Θ), their
+        rates (central differences over ±DELTA) in x_f(Θ̇) and accelerations in u_f(u_θ): no
+        lag behind the path. One compiled call (:func:`zmpwalk._planner_kernels.swing_params`)
+        besides the paths'."""
         times = np.asarray(times, dtype=float)
-        p = np.empty((len(times), len(self._base)))
-        p[:] = self._base
-        lay = self._layout
         c, s = self.heading
         plan_t, states, inputs = self._plan
         lift = self.plane + self.floor
-        cog_f = np.interp(times, plan_t, c * states[:, 0] + s * states[:, 1]) + self.shift[0]
-        cog_z = np.interp(times, plan_t, states[:, 2]) - lift + self.shift[1]
-        vel_f = np.interp(times, plan_t, c * states[:, 3] + s * states[:, 4])
-        vel_z = np.interp(times, plan_t, states[:, 5])
-        acc_f = np.interp(times, plan_t[:-1], c * inputs[:, 0] + s * inputs[:, 1])
-        u_z = np.interp(times, plan_t[:-1], inputs[:, 2])
-        # the ZMP of the planned CoG motion (x − z ẍ / (z̈ + g)), whatever the CoG RHC's model
-        height = np.interp(times, plan_t, states[:, 2]) - self.plane
-        zmp_f = cog_f - self.shift[0] - height * acc_f / u_z
-        # the joint angles that put each end point on its path from the planned hip, at times
-        # and DELTA before and after: their rates and accelerations by central differences
-        # (the accelerations are the joint inputs' references: no lag behind the path)
-        K = len(times)  # the three times at once: before, now, after
-        ends = self._paths(np.concatenate((times - DELTA, times, times + DELTA)))  # (3K, n, 3)
-        hip_f = np.concatenate((cog_f - DELTA * vel_f, cog_f, cog_f + DELTA * vel_f))
-        hip_z = np.concatenate((cog_z - DELTA * vel_z, cog_z, cog_z + DELTA * vel_z))
-        xf, uf = lay["xf"].start, lay["uf"].start
-        p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
-        p[:, xf + 2 + 2 * self.n], p[:, xf + 3 + 2 * self.n] = vel_f, vel_z
-        for k, leg in enumerate(self.legs):
-            rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - (hip_f + self.hip_offsets[k, 0])
-            rel_z = ends[:, k, 2] - lift - (hip_z + self.hip_offsets[k, 1])
-            angles = np.array(leg_angles_many(rel_f, rel_z, leg.lengths, leg.knee))
-            before, now, after = angles[:, :K], angles[:, K : 2 * K], angles[:, 2 * K :]
-            i, j = xf + self._th[k], xf + self._w[k]
-            p[:, i : i + 2] = now.T
-            p[:, j : j + 2] = ((after - before) / (2.0 * DELTA)).T
-            m = uf + self._ut[k]
-            p[:, m : m + 2] = ((after - 2.0 * now + before) / (DELTA * DELTA)).T
-        p[:, xf + self._d] = 0.0  # the slack's references (no Q on d)
-        p[:, xf + self._d + 1] = 0.0
-        p[:, uf + 0], p[:, uf + 1], p[:, uf + 2] = acc_f, u_z, zmp_f
-        return p
+        ends = np.ascontiguousarray(
+            self._paths(np.concatenate((times - DELTA, times, times + DELTA))), dtype=float
+        )  # (3K, n, 3): before, now, after
+        lay = self._layout
+        return swing_params(
+            times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
+            ends, self.hip_offsets, self._lengths, self._knees, lay["xf"].start,
+            lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ update
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._planner_kernels import cog_params
 from zmpwalk.gait import BipedGait
 from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
@@ -220,7 +221,8 @@ class RhcPlanner:
         ):  # fmt: skip
             base[idx[name]] = value
         self._base = base
-        self._ix = (idx["uf_u_zmp_x"], idx["uf_u_zmp_y"], idx["xf_x"], idx["xf_y"])
+        self._cols = np.array([idx["uf_u_zmp_x"], idx["uf_u_zmp_y"], idx["xf_x"], idx["xf_y"],
+                               idx["xf_z"]])  # fmt: skip
         self._iz = idx["xf_z"]
         self.solver = CGMRES(
             self.ocp,
@@ -264,13 +266,14 @@ class RhcPlanner:
         self.solver.reset()
 
     def _params(self, times) -> NDArray[np.float64]:
-        zmp = self.track(times)
-        p = np.tile(self._base, (len(zmp), 1))
-        a, b, c, d = self._ix
-        p[:, a] = p[:, c] = zmp[:, 0]
-        p[:, b] = p[:, d] = zmp[:, 1]
-        p[:, self._iz] = self.height(times)
-        if self.track.ground is not None:
+        """(K, np) stage parameters at times (K,): the ZMP target in u_f(u_zmp) and x_f(x, y),
+        the height profile in x_f(z) (one compiled call: :mod:`zmpwalk._planner_kernels`)."""
+        track, height = self.track, self.height
+        p = cog_params(
+            np.asarray(times, dtype=float), self._base, track.t, track._x, track._y,
+            self._cols, height.stand, height.walk, height.ramp_end,
+        )  # fmt: skip
+        if track.ground is not None:
             p[:, self._iz] += self.track.ground_at(times) - self._plane
         return p
 

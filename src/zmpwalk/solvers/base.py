@@ -129,6 +129,21 @@ def horizon_rate_at(code: int, t_max: float, rate: float, t0: float, t: float) -
     return t_max * rate * math.exp(-rate * s)
 
 
+@numba.njit(cache=True)
+def _node_times(t: float, horizon: float, n_div: int) -> np.ndarray:
+    """(n_div + 1,) t + np.linspace(0, horizon, n_div + 1), as numpy computes it, in one
+    compiled call (numpy's costs some microseconds, twice per update)."""
+    out = np.zeros(n_div + 1)
+    if n_div > 0:
+        step = horizon / n_div
+        for i in range(n_div + 1):
+            out[i] = i * step
+        out[n_div] = horizon
+    for i in range(n_div + 1):
+        out[i] += t
+    return out
+
+
 # A stage-parameter provider: absolute times (N+1,) -> parameters (N+1, np).
 ParamsFn = Callable[[np.ndarray], np.ndarray]
 
@@ -145,7 +160,7 @@ class ParameterTrack:
         """Parameters at the nodes t + i T/N, i = 0..N, (N+1, np)."""
         if self.provider is None:
             return self.constant[: n_div + 1]
-        times = t + np.linspace(0.0, horizon, n_div + 1)
+        times = _node_times(t, horizon, n_div)
         params = np.ascontiguousarray(self.provider(times), dtype=float)
         if params.shape != (n_div + 1, self.np):
             raise SolverError(

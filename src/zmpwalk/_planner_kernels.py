@@ -1,0 +1,155 @@
+"""Compiled stage parameters of the planners' RHCs (numba).
+
+The C/GMRES update itself is compiled (:mod:`zmpwalk.solvers.cgmres`); its stage parameters
+along the horizon, twice per update (at t and t + h), were numpy: some fifty small calls
+each (interpolations, stacks, tiles, arccos of a handful of values), whose per-call overhead
+cost four times the solver's own update. These kernels compute the same numbers in one call:
+
+- :func:`cog_params`: :meth:`zmpwalk.planner.RhcPlanner._params` on flat ground (the gait's
+  ZMP target as the ZMP's and the CoG's reference, the CoG height profile);
+- :func:`swing_params`: :meth:`zmpwalk.leg_planner.SwingLegRhc._params` (the CoG RHC's plan
+  in the heading plane, the ZMP of its motion, the joint angles that put each leg's end on
+  its path, their rates and accelerations by central differences);
+- :func:`swing_path` and :func:`ankle_positions`: :func:`zmpwalk.leg_planner.swing_positions`
+  (minimum-jerk blend plus sin² lift) and :func:`~zmpwalk.leg_planner.ankle_path`.
+
+The formulas are the numpy versions', term for term (the tests compare them). No MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _height(t, stand, walk, ramp_end):
+    if ramp_end <= 0.0:
+        return walk
+    s = min(max(t / ramp_end, 0.0), 1.0)
+    return stand + (walk - stand) * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+@numba.njit(cache=True)
+def cog_params(times, base, track_t, track_x, track_y, cols, stand, walk, ramp_end):
+    """(K, np) the CoG RHC's stage parameters at times (K,): ``base`` (np,) with the ZMP
+    target (track_t, track_x, track_y: the table, less the multibody offset) in the columns
+    ``cols`` = (u_zmp_x, u_zmp_y, x_f x, x_f y, x_f z) and the height profile (stand, walk,
+    ramp_end: :class:`~zmpwalk.planner.HeightProfile`) in x_f z."""
+    K = times.shape[0]
+    p = np.empty((K, base.shape[0]))
+    x = np.interp(times, track_t, track_x)
+    y = np.interp(times, track_t, track_y)
+    for k in range(K):
+        p[k, :] = base
+        p[k, cols[0]] = x[k]
+        p[k, cols[2]] = x[k]
+        p[k, cols[1]] = y[k]
+        p[k, cols[3]] = y[k]
+        p[k, cols[4]] = _height(times[k], stand, walk, ramp_end)
+    return p
+
+
+@numba.njit(cache=True)
+def swing_path(p0, p1, start, duration, times, height):
+    """(K, 3) positions and (K,) blend of :func:`zmpwalk.leg_planner.swing_positions`."""
+    K = times.shape[0]
+    pos = np.empty((K, 3))
+    blend = np.empty(K)
+    for k in range(K):
+        s = min(max((times[k] - start) / duration, 0.0), 1.0)
+        b = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        blend[k] = b
+        for i in range(3):
+            pos[k, i] = p0[i] + b * (p1[i] - p0[i])
+        lift = math.sin(math.pi * s)
+        pos[k, 2] += height * lift * lift
+    return pos, blend
+
+
+@numba.njit(cache=True)
+def ankle_positions(p0, p1, start, duration, times, height, yaw0, yaw1, sole_f, sole_z):
+    """(K, 3) :func:`zmpwalk.leg_planner.ankle_path`: the sole centre on :func:`swing_path`
+    from p0 to p1 (3,), the ankle ``sole_f`` behind it along the yaw blended from yaw0 to
+    yaw1 and ``sole_z`` above it."""
+    pos, blend = swing_path(p0, p1, start, duration, times, height)
+    for k in range(times.shape[0]):
+        yaw = yaw0 + blend[k] * (yaw1 - yaw0)
+        pos[k, 0] -= sole_f * math.cos(yaw)
+        pos[k, 1] -= sole_f * math.sin(yaw)
+        pos[k, 2] += sole_z
+    return pos
+
+
+@numba.njit(cache=True)
+def swing_params(
+    times, base, plan_t, states, inputs, c, s, shift, plane, lift, ends, hip_offsets,
+    lengths, knees, xf, uf, th, w, d, ut, delta,
+):  # fmt: skip
+    """(K, np) the swing-leg RHC's stage parameters at times (K,) (see
+    :meth:`zmpwalk.leg_planner.SwingLegRhc._params` for the meaning of each).
+
+    plan_t (M,), states (M, 6), inputs (M − 1, 5): the CoG RHC's plan; (c, s) the heading;
+    shift (2,) the model CoG's offset from the plan; ``plane`` the ground height and ``lift``
+    the floor the model's heights are above; ends (3K, n, 3) each leg's path at times − δ,
+    times, times + δ; hip_offsets (n, 2), lengths (n, 2), knees (n,) the legs; xf, uf the
+    first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and u_θ1 columns.
+    """
+    K = times.shape[0]
+    M = plan_t.shape[0]
+    n = hip_offsets.shape[0]
+    fwd = np.empty(M)
+    vfw = np.empty(M)
+    afw = np.empty(M - 1)
+    for m in range(M):
+        fwd[m] = c * states[m, 0] + s * states[m, 1]
+        vfw[m] = c * states[m, 3] + s * states[m, 4]
+    for m in range(M - 1):
+        afw[m] = c * inputs[m, 0] + s * inputs[m, 1]
+    cog_f = np.interp(times, plan_t, fwd) + shift[0]
+    z = np.interp(times, plan_t, np.ascontiguousarray(states[:, 2]))
+    vel_f = np.interp(times, plan_t, vfw)
+    vel_z = np.interp(times, plan_t, np.ascontiguousarray(states[:, 5]))
+    acc_f = np.interp(times, plan_t[:-1], afw)
+    u_z = np.interp(times, plan_t[:-1], np.ascontiguousarray(inputs[:, 2]))
+    p = np.empty((K, base.shape[0]))
+    angles = np.empty((3, 2))
+    for k in range(K):
+        p[k, :] = base
+        cz = z[k] - lift + shift[1]
+        height = z[k] - plane
+        p[k, xf + 0] = cog_f[k]
+        p[k, xf + 1] = cz
+        p[k, xf + 2 + 2 * n] = vel_f[k]
+        p[k, xf + 3 + 2 * n] = vel_z[k]
+        for j in range(n):
+            l1, l2 = lengths[j, 0], lengths[j, 1]
+            sign = math.copysign(1.0, knees[j])
+            for r in range(3):  # before, now, after
+                e = ends[r * K + k, j]
+                dt = (r - 1) * delta
+                hip_f = cog_f[k] + dt * vel_f[k]
+                hip_z = cz + dt * vel_z[k]
+                rel_f = c * e[0] + s * e[1] - (hip_f + hip_offsets[j, 0])
+                rel_z = e[2] - lift - (hip_z + hip_offsets[j, 1])
+                cos2 = (rel_f**2 + rel_z**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+                th2 = sign * math.acos(min(max(cos2, -1.0), 1.0 - 1e-9))
+                angles[r, 0] = math.atan2(rel_z, rel_f) - math.atan2(
+                    l2 * math.sin(th2), l1 + l2 * math.cos(th2)
+                )
+                angles[r, 1] = th2
+            for q in range(2):
+                p[k, xf + th[j] + q] = angles[1, q]
+                p[k, xf + w[j] + q] = (angles[2, q] - angles[0, q]) / (2.0 * delta)
+                p[k, uf + ut[j] + q] = (angles[2, q] - 2.0 * angles[1, q] + angles[0, q]) / (
+                    delta * delta
+                )
+            p[k, xf + d[j]] = 0.0  # the slack's references (no Q on d)
+            p[k, xf + d[j] + 1] = 0.0
+        p[k, uf + 0] = acc_f[k]
+        p[k, uf + 1] = u_z[k]
+        # the ZMP of the planned CoG motion (x − z ẍ / (z̈ + g)), whatever the CoG RHC's model
+        p[k, uf + 2] = cog_f[k] - shift[0] - height * acc_f[k] / u_z[k]
+    return p

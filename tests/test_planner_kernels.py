@@ -1,0 +1,184 @@
+"""The planners' compiled stage parameters against the numpy formulas they replaced.
+
+Each reference below is the numpy version that ran before the kernels of
+:mod:`zmpwalk._planner_kernels` (kept here, not in the package): the same numbers, from
+elementwise numpy calls.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from zmpwalk.gait import plan_biped_walk
+from zmpwalk.leg_planner import (
+    DELTA,
+    LegGeometry,
+    SwingLegRhc,
+    ankle_path,
+    leg_angles,
+    local_plan,
+    swing_positions,
+)
+from zmpwalk.planner import HeightProfile, RhcPlanner, ZmpTrack
+from zmpwalk.solvers.base import _node_times
+
+# rounding only: the kernels evaluate the same expressions, in a different order in places
+# (a + (−δ) v for a − δ v) and with libm's transcendental functions instead of numpy's
+TOL = 1e-12
+
+
+def ref_swing_positions(p0, p1, start, duration, times, height):
+    s = np.clip((np.asarray(times, dtype=float) - start) / duration, 0.0, 1.0)
+    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    pos = p0 + blend[:, None] * (p1 - p0)
+    pos[:, 2] += height * np.sin(np.pi * s) ** 2
+    return pos, blend
+
+
+def ref_leg_angles_many(forward, up, lengths, knee):
+    l1, l2 = lengths
+    cos2 = (forward**2 + up**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    th2 = math.copysign(1.0, knee) * np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
+    th1 = np.arctan2(up, forward) - np.arctan2(l2 * np.sin(th2), l1 + l2 * np.cos(th2))
+    return th1, th2
+
+
+def ref_swing_params(rhc: SwingLegRhc, times):
+    """SwingLegRhc._params as numpy (the version before the kernel)."""
+    times = np.asarray(times, dtype=float)
+    p = np.empty((len(times), len(rhc._base)))
+    p[:] = rhc._base
+    lay = rhc._layout
+    c, s = rhc.heading
+    plan_t, states, inputs = rhc._plan
+    lift = rhc.plane + rhc.floor
+    cog_f = np.interp(times, plan_t, c * states[:, 0] + s * states[:, 1]) + rhc.shift[0]
+    cog_z = np.interp(times, plan_t, states[:, 2]) - lift + rhc.shift[1]
+    vel_f = np.interp(times, plan_t, c * states[:, 3] + s * states[:, 4])
+    vel_z = np.interp(times, plan_t, states[:, 5])
+    acc_f = np.interp(times, plan_t[:-1], c * inputs[:, 0] + s * inputs[:, 1])
+    u_z = np.interp(times, plan_t[:-1], inputs[:, 2])
+    height = np.interp(times, plan_t, states[:, 2]) - rhc.plane
+    zmp_f = cog_f - rhc.shift[0] - height * acc_f / u_z
+    K = len(times)
+    ends = rhc._paths(np.concatenate((times - DELTA, times, times + DELTA)))
+    hip_f = np.concatenate((cog_f - DELTA * vel_f, cog_f, cog_f + DELTA * vel_f))
+    hip_z = np.concatenate((cog_z - DELTA * vel_z, cog_z, cog_z + DELTA * vel_z))
+    xf, uf = lay["xf"].start, lay["uf"].start
+    p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
+    p[:, xf + 2 + 2 * rhc.n], p[:, xf + 3 + 2 * rhc.n] = vel_f, vel_z
+    for k, leg in enumerate(rhc.legs):
+        rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - (hip_f + rhc.hip_offsets[k, 0])
+        rel_z = ends[:, k, 2] - lift - (hip_z + rhc.hip_offsets[k, 1])
+        angles = np.array(ref_leg_angles_many(rel_f, rel_z, leg.lengths, leg.knee))
+        before, now, after = angles[:, :K], angles[:, K : 2 * K], angles[:, 2 * K :]
+        i, j = xf + rhc._th[k], xf + rhc._w[k]
+        p[:, i : i + 2] = now.T
+        p[:, j : j + 2] = ((after - before) / (2.0 * DELTA)).T
+        m = uf + rhc._ut[k]
+        p[:, m : m + 2] = ((after - 2.0 * now + before) / (DELTA * DELTA)).T
+    p[:, xf + rhc._d] = 0.0
+    p[:, xf + rhc._d + 1] = 0.0
+    p[:, uf + 0], p[:, uf + 1], p[:, uf + 2] = acc_f, u_z, zmp_f
+    return p
+
+
+@pytest.mark.parametrize("n_div", [0, 1, 5, 40])
+def test_node_times_are_numpys_linspace_bit_for_bit(n_div):
+    rng = np.random.default_rng(n_div)
+    for t, horizon in rng.uniform(0.0, 20.0, (200, 2)) * (1.0, 0.1):
+        expected = t + np.linspace(0.0, horizon, n_div + 1)
+        np.testing.assert_array_equal(_node_times(t, horizon, n_div), expected)
+
+
+def test_swing_positions_match_numpy():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        p0, p1 = rng.normal(size=3), rng.normal(size=3)
+        start, duration, height = rng.uniform(0, 5), rng.uniform(0.2, 1.0), rng.uniform(0, 0.1)
+        times = start + rng.uniform(-0.3, duration + 0.3, 17)  # clamped at both ends too
+        got, blend = swing_positions(p0, p1, start, duration, times, height)
+        want, want_blend = ref_swing_positions(p0, p1, start, duration, times, height)
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+        np.testing.assert_allclose(blend, want_blend, rtol=0, atol=TOL)
+
+
+def _walk():
+    return plan_biped_walk(n_steps=4, step_length=0.25, step_width=0.2, turn_deg=12.0,
+                           single_support=0.6, double_support=0.1)  # fmt: skip
+
+
+def test_ankle_path_matches_numpy():
+    gait = _walk()
+    sole = (0.03, 0.04)
+    for phase in [p for p in gait.phases if p.swing_to is not None]:
+        times = phase.start + np.linspace(-0.05, phase.duration + 0.05, 23)
+        start, yaw0 = np.array([0.1, -0.05, 0.01]), 0.3
+        got = ankle_path(phase, times, 0.01, 0.05, sole, start, yaw0)
+        b = phase.swing_to
+        want, blend = ref_swing_positions(start, (*b.position, 0.01), phase.start,
+                                          phase.duration, times, 0.05)  # fmt: skip
+        yaw = yaw0 + blend * (b.yaw - yaw0)
+        want[:, 0] -= sole[0] * np.cos(yaw)
+        want[:, 1] -= sole[0] * np.sin(yaw)
+        want[:, 2] += sole[1]
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+def test_leg_angles_match_numpy():
+    lengths = (0.3, 0.28)
+    rng = np.random.default_rng(2)
+    for knee in (-1.0, 1.0):
+        for rel in rng.uniform((-0.3, -0.55), (0.3, -0.2), (50, 2)):
+            th1, th2, _, _ = leg_angles(rel, (0.1, -0.2), lengths, knee)
+            r1, r2 = ref_leg_angles_many(np.array([rel[0]]), np.array([rel[1]]), lengths, knee)
+            assert abs(th1 - r1[0]) < TOL and abs(th2 - r2[0]) < TOL
+
+
+def test_cog_params_match_numpy():
+    gait = _walk()
+    track = ZmpTrack(gait)
+    height = HeightProfile(0.95, 0.9, 0.5)
+    planner = RhcPlanner(track, height=height, dt=0.002, horizon=1.0, n_div=40)
+    times = np.linspace(0.0, gait.duration + 0.3, 97)  # past the end of the table too
+    got = planner._params(times)
+    zmp = np.stack([np.interp(times, track.t, track._x), np.interp(times, track.t, track._y)],
+                   axis=-1)  # fmt: skip
+    want = np.tile(planner._base, (len(times), 1))
+    a, b, c, d, z = planner._cols
+    want[:, a] = want[:, c] = zmp[:, 0]
+    want[:, b] = want[:, d] = zmp[:, 1]
+    want[:, z] = height(times)
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_swing_params_match_numpy(n_legs):
+    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
+            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
+    offsets = [(0.05 * k, -0.1) for k in range(n_legs)]
+    rhc = SwingLegRhc(legs, offsets, dt=0.002)
+    rng = np.random.default_rng(3)
+    yaw = 0.4
+    c, s = math.cos(yaw), math.sin(yaw)
+    com = np.array([0.2, 0.1, 0.85])
+    hips = np.array([com + np.array([c * o[0], s * o[0], o[1]]) for o in offsets])
+    ends = hips + np.array([0.05 * c, 0.05 * s, -0.5])
+    rhc.measure(yaw, com, hips, ends, rng.normal(0, 0.1, (n_legs, 3)),
+                rng.normal(0, 0.1, (n_legs, 3)), 0.01)  # fmt: skip
+    acc = rng.normal(0, 0.5, 3)
+    rhc._plan = local_plan(1.0, com, (0.3, 0.05, 0.0), acc, 0.1)
+    path0 = ends + rng.normal(0, 0.01, ends.shape)
+
+    def paths(times):
+        return path0[None] + (times[:, None, None] - 1.0) * np.array([0.4 * c, 0.4 * s, 0.1])
+
+    rhc._paths = paths
+    times = 1.0 + np.linspace(0.0, 0.1, 6)
+    # rounding of the angles (1e-16) over DELTA² (4e-6) in the accelerations' column
+    np.testing.assert_allclose(rhc._params(times), ref_swing_params(rhc, times),
+                               rtol=0, atol=1e-9)  # fmt: skip
