@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from zmpwalk._planner_kernels import line_params
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
     DELTA,
@@ -182,3 +183,26 @@ def test_swing_params_match_numpy(n_legs):
     # rounding of the angles (1e-16) over DELTA² (4e-6) in the accelerations' column
     np.testing.assert_allclose(rhc._params(times), ref_swing_params(rhc, times),
                                rtol=0, atol=1e-9)  # fmt: skip
+
+
+def test_line_params_match_numpy():
+    rng = np.random.default_rng(4)
+    G, t0 = 500, 0.2
+    table = rng.normal(size=(G, 5))
+    base = rng.normal(size=12)
+    cols, xf, iz = np.array([3, 4, 5, 6, 7]), np.array([0, 1]), 9
+    times = t0 + rng.uniform(-0.1, G * 1e-3 + 0.1, 41)  # clamped at both ends too
+    got = line_params(times, base, t0, table, cols, xf, iz, 0.95, 0.9, 0.5)
+    # LinePlanner._line and _params as numpy (the version before the kernel)
+    pos = np.clip((times - t0) / 1e-3, 0.0, G - 1.0)
+    i = np.minimum(pos.astype(np.int64), G - 2)
+    w = (pos - i)[:, None]
+    line = (1.0 - w) * table[i] + w * table[i + 1]
+    norm = np.hypot(line[:, 2], line[:, 3])
+    line[:, 2] /= norm
+    line[:, 3] /= norm
+    want = np.tile(base, (len(times), 1))
+    want[:, cols] = line
+    want[:, xf] = line[:, :2]
+    want[:, iz] = HeightProfile(0.95, 0.9, 0.5)(times)
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL)

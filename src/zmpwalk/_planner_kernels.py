@@ -153,3 +153,32 @@ def swing_params(
         # the ZMP of the planned CoG motion (x − z ẍ / (z̈ + g)), whatever the CoG RHC's model
         p[k, uf + 2] = cog_f[k] - shift[0] - height * acc_f[k] / u_z[k]
     return p
+
+
+@numba.njit(cache=True)
+def line_params(times, base, t0, table, line_cols, xf_cols, iz, stand, walk, ramp_end):
+    """(K, np) the trot's line RHC's stage parameters at times (K,)
+    (:meth:`zmpwalk.quadruped.LinePlanner._params`): ``base`` (np,) with the line (point a,
+    unit direction d, freedom m: ``table`` (G, 5) on the uniform 1 ms grid from t0,
+    interpolated linearly, d renormalised) in ``line_cols`` (5,), its point in the CoG
+    target ``xf_cols`` (2,) and the height profile in column ``iz``."""
+    K = times.shape[0]
+    G = table.shape[0]
+    p = np.empty((K, base.shape[0]))
+    row = np.empty(5)
+    for k in range(K):
+        pos = min(max((times[k] - t0) / 1e-3, 0.0), G - 1.0)
+        i = min(int(pos), G - 2)
+        w = pos - i
+        for j in range(5):
+            row[j] = (1.0 - w) * table[i, j] + w * table[i + 1, j]
+        norm = math.hypot(row[2], row[3])
+        row[2] /= norm
+        row[3] /= norm
+        p[k, :] = base
+        for j in range(5):
+            p[k, line_cols[j]] = row[j]
+        p[k, xf_cols[0]] = row[0]
+        p[k, xf_cols[1]] = row[1]
+        p[k, iz] = _height(times[k], stand, walk, ramp_end)
+    return p
