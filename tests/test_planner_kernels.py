@@ -21,8 +21,10 @@ from zmpwalk.leg_planner import (
     ankle_path,
     leg_angles,
     local_plan,
+    relative_swing_task,
     swing_positions,
 )
+from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.planner import HeightProfile, RhcPlanner, ZmpTrack
 from zmpwalk.solvers.base import _node_times
 
@@ -206,3 +208,88 @@ def test_line_params_match_numpy():
     want[:, xf] = line[:, :2]
     want[:, iz] = HeightProfile(0.95, 0.9, 0.5)(times)
     np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+
+
+def ref_measure(rhc: SwingLegRhc, yaw, com, hips, ends, hip_vels, end_vels, plane):
+    """SwingLegRhc.measure as numpy and per-leg Python (the version before the kernel)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    x, n = np.zeros(rhc.ocp.nx), rhc.n
+    hip_f = c * hips[:, 0] + s * hips[:, 1]
+    cog_f = float((hip_f - rhc.hip_offsets[:, 0]).mean())
+    cog_z = float((hips[:, 2] - rhc.hip_offsets[:, 1]).mean())
+    shift = np.array([cog_f - (c * com[0] + s * com[1]), cog_z - com[2]])
+    x[0] = cog_f
+    x[1] = cog_z - plane - rhc.floor
+    x[2 + 2 * n] = float((c * hip_vels[:, 0] + s * hip_vels[:, 1]).mean())
+    x[3 + 2 * n] = float(hip_vels[:, 2].mean())
+    for k, leg in enumerate(rhc.legs):
+        d = ends[k] - hips[k]
+        v = end_vels[k] - hip_vels[k]
+        l1, l2 = leg.lengths
+        f, u, vf, vz = c * d[0] + s * d[1], d[2], c * v[0] + s * v[1], v[2]
+        th1, th2 = (float(a[0]) for a in ref_leg_angles_many(np.array([f]), np.array([u]),
+                                                             leg.lengths, leg.knee))  # fmt: skip
+        j11 = -l1 * math.sin(th1) - l2 * math.sin(th1 + th2)
+        j12 = -l2 * math.sin(th1 + th2)
+        j21 = l1 * math.cos(th1) + l2 * math.cos(th1 + th2)
+        j22 = l2 * math.cos(th1 + th2)
+        w1, w2 = np.linalg.solve([[j11, j12], [j21, j22]], [vf, vz])
+        i, j, m = rhc._th[k], rhc._w[k], rhc._d[k]
+        x[i], x[i + 1], x[j], x[j + 1] = th1, th2, w1, w2
+        h = x[1] + rhc.hip_offsets[k, 1] + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)
+        h_dot = x[3 + 2 * n] + l1 * math.cos(th1) * w1 + l2 * math.cos(th1 + th2) * (w1 + w2)
+        x[m] = math.sqrt(max(h, 1e-4))
+        x[m + 1] = h_dot / (2.0 * x[m])
+    return x, shift
+
+
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_measure_matches_numpy(n_legs):
+    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
+            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
+    offsets = [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)]
+    rhc = SwingLegRhc(legs, offsets, dt=0.002)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        yaw = rng.uniform(-math.pi, math.pi)
+        com = rng.normal(size=3) + np.array([0.0, 0.0, 0.85])
+        hips = com + rng.normal(0, 0.1, (n_legs, 3))
+        ends = hips + rng.uniform((-0.2, -0.2, -0.55), (0.2, 0.2, -0.3), (n_legs, 3))
+        hv, ev = rng.normal(0, 0.3, (2, n_legs, 3))
+        rhc.measure(yaw, com, hips, ends, hv, ev, 0.02)
+        x, shift = ref_measure(rhc, yaw, com, hips, ends, hv, ev, 0.02)
+        # the rates by a 2×2 solve in the reference, by the closed-form inverse in the kernel
+        np.testing.assert_allclose(rhc.x, x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(rhc.shift, shift, rtol=0, atol=TOL)
+
+
+def test_local_plan_and_relative_task_match_numpy():
+    rng = np.random.default_rng(6)
+    com, vel, acc = rng.normal(size=(3, 3))
+    times, states, inputs = local_plan(2.0, com, vel, acc, 0.1)
+    tau = np.linspace(0.0, 0.1, 6)
+    np.testing.assert_array_equal(times, 2.0 + tau)
+    want = np.hstack([com + tau[:, None] * vel + 0.5 * tau[:, None] ** 2 * acc,
+                      vel + tau[:, None] * acc])  # fmt: skip
+    np.testing.assert_allclose(states, want, rtol=0, atol=TOL)
+    np.testing.assert_allclose(inputs[:, :3], np.tile(acc + np.array([0.0, 0.0, GRAVITY]), (5, 1)),
+                               rtol=0, atol=TOL)  # fmt: skip
+    assert not inputs[:, 3:].any()
+    nv = 18
+    jac, jac_dot, hip_jac, hip_jac_dot = rng.normal(size=(4, 3, nv))
+    qvel = rng.normal(size=nv)
+    point, pos, pvel, pacc, rel_acc = rng.normal(size=(5, 3))
+    yaw = 0.7
+    c, s = math.cos(yaw), math.sin(yaw)
+    j, jd = jac.copy(), jac_dot.copy()
+    got = relative_swing_task((c, s), j, jd, hip_jac, hip_jac_dot, qvel, point,
+                              (pos, pvel, pacc), rel_acc)  # fmt: skip
+    n = np.array([-s, c, 0.0])
+    plane = np.eye(3) - np.outer(n, n)
+    np.testing.assert_allclose(j, jac - plane @ hip_jac, rtol=0, atol=TOL)
+    np.testing.assert_allclose(jd, jac_dot - plane @ hip_jac_dot, rtol=0, atol=TOL)
+    velocity = j @ qvel
+    want = (point + n * (n @ (pos - point)), velocity + n * (n @ (pvel - velocity)),
+            rel_acc + n * (n @ pacc))  # fmt: skip
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=TOL)

@@ -182,3 +182,113 @@ def line_params(times, base, t0, table, line_cols, xf_cols, iz, stand, walk, ram
         p[k, xf_cols[1]] = row[1]
         p[k, iz] = _height(times[k], stand, walk, ramp_end)
     return p
+
+
+@numba.njit(cache=True)
+def leg_angles(f, u, vf, vz, l1, l2, knee):
+    """(θ1, θ2, θ̇1, θ̇2) of :func:`zmpwalk.leg_planner.leg_angles` for the end at (f, u)
+    moving at (vf, vz) from the hip, links l1, l2, knee sign ``knee``."""
+    cos2 = (f * f + u * u - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    th2 = math.copysign(1.0, knee) * math.acos(min(max(cos2, -1.0), 1.0 - 1e-9))
+    th1 = math.atan2(u, f) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
+    s1, c1 = math.sin(th1), math.cos(th1)
+    s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
+    # rel_dot = J Θ̇, J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]]
+    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    det = j11 * j22 - j12 * j21  # = l1 l2 sin θ2: the bent knee keeps it away from 0
+    return th1, th2, (j22 * vf - j12 * vz) / det, (-j21 * vf + j11 * vz) / det
+
+
+@numba.njit(cache=True)
+def swing_state(
+    x, shift, c, s, com, hips, ends, hip_vels, end_vels, plane, floor, hip_offsets, lengths,
+    knees, th, w, d,
+):  # fmt: skip
+    """The swing-leg model's state into x (:meth:`zmpwalk.leg_planner.SwingLegRhc.measure`)
+    and the model CoG's offset from the measured CoM into shift (2,): the heading (c, s);
+    com (3,); hips, ends, hip_vels, end_vels (n, 3) world; the ground ``plane`` and the
+    ``floor`` under the model's heights; the legs (hip_offsets, lengths (n, 2), knees (n,))
+    and their θ1, θ̇1 and d columns th, w, d (n,)."""
+    n = hips.shape[0]
+    cog_f = cog_z = vel_f = vel_z = 0.0
+    for k in range(n):
+        cog_f += c * hips[k, 0] + s * hips[k, 1] - hip_offsets[k, 0]
+        cog_z += hips[k, 2] - hip_offsets[k, 1]
+        vel_f += c * hip_vels[k, 0] + s * hip_vels[k, 1]
+        vel_z += hip_vels[k, 2]
+    cog_f /= n
+    cog_z /= n
+    shift[0] = cog_f - (c * com[0] + s * com[1])
+    shift[1] = cog_z - com[2]
+    x[0] = cog_f
+    x[1] = cog_z - plane - floor
+    x[2 + 2 * n] = vel_f / n
+    x[3 + 2 * n] = vel_z / n
+    for k in range(n):
+        d0, d1, d2 = ends[k, 0] - hips[k, 0], ends[k, 1] - hips[k, 1], ends[k, 2] - hips[k, 2]
+        v0 = end_vels[k, 0] - hip_vels[k, 0]
+        v1 = end_vels[k, 1] - hip_vels[k, 1]
+        v2 = end_vels[k, 2] - hip_vels[k, 2]
+        l1, l2 = lengths[k, 0], lengths[k, 1]
+        th1, th2, w1, w2 = leg_angles(c * d0 + s * d1, d2, c * v0 + s * v1, v2, l1, l2, knees[k])
+        i, j, m = th[k], w[k], d[k]
+        x[i], x[i + 1], x[j], x[j + 1] = th1, th2, w1, w2
+        h = x[1] + hip_offsets[k, 1] + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)
+        h_dot = x[3 + 2 * n] + l1 * math.cos(th1) * w1 + l2 * math.cos(th1 + th2) * (w1 + w2)
+        x[m] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
+        x[m + 1] = h_dot / (2.0 * x[m])
+
+
+@numba.njit(cache=True)
+def local_plan(t, com, com_vel, com_acc, horizon, nodes, gravity):
+    """:func:`zmpwalk.leg_planner.local_plan`: node times (nodes,), states (nodes, 6) and
+    inputs (nodes − 1, 5) of the CoM moving from (com, com_vel) at com_acc (3,) held."""
+    times = np.empty(nodes)
+    states = np.empty((nodes, 6))
+    inputs = np.zeros((nodes - 1, 5))
+    step = horizon / (nodes - 1)
+    for k in range(nodes):
+        tau = horizon if k == nodes - 1 else k * step
+        times[k] = t + tau
+        for i in range(3):
+            states[k, i] = com[i] + tau * com_vel[i] + 0.5 * tau * tau * com_acc[i]
+            states[k, 3 + i] = com_vel[i] + tau * com_acc[i]
+    for k in range(nodes - 1):
+        inputs[k, 0] = com_acc[0]
+        inputs[k, 1] = com_acc[1]
+        inputs[k, 2] = com_acc[2] + gravity
+    return times, states, inputs
+
+
+@numba.njit(cache=True)
+def relative_swing_task(c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, pos, vel, acc,
+                        rel_acc):  # fmt: skip
+    """:func:`zmpwalk.leg_planner.relative_swing_task` (jac, jac_dot changed in place):
+    returns the rows' target position, velocity and acceleration (3,) each."""
+    nv = jac.shape[1]
+    nrm = np.array([-s, c, 0.0])
+    plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])  # I − n nᵀ
+    for i in range(3):
+        for j in range(nv):
+            a = b = 0.0
+            for m in range(3):
+                a += plane[i, m] * hip_jac[m, j]
+                b += plane[i, m] * hip_jac_dot[m, j]
+            jac[i, j] -= a
+            jac_dot[i, j] -= b
+    velocity = np.zeros(3)
+    for i in range(3):
+        for j in range(nv):
+            velocity[i] += jac[i, j] * qvel[j]
+    dp = dv = da = 0.0
+    for i in range(3):
+        dp += nrm[i] * (pos[i] - point[i])
+        dv += nrm[i] * (vel[i] - velocity[i])
+        da += nrm[i] * acc[i]
+    out_p, out_v, out_a = np.empty(3), np.empty(3), np.empty(3)
+    for i in range(3):
+        out_p[i] = point[i] + nrm[i] * dp
+        out_v[i] = velocity[i] + nrm[i] * dv
+        out_a[i] = rel_acc[i] + nrm[i] * da
+    return out_p, out_v, out_a

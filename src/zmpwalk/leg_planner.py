@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk import _planner_kernels as _kernels
 from zmpwalk._planner_kernels import ankle_positions, swing_params, swing_path
 from zmpwalk.gait import Phase
 from zmpwalk.models.point_mass import GRAVITY
@@ -127,30 +128,8 @@ def leg_angles(rel, rel_vel, lengths, knee: float = -1.0) -> tuple[float, float,
     hip, moving at ``rel_vel`` [m, m/s]; θ1 from the horizontal; ``knee`` as
     :class:`LegGeometry`'s (−1: knee forward, θ2 ≤ 0)."""
     l1, l2 = lengths
-    f, u = float(rel[0]), float(rel[1])
-    cos2 = (f * f + u * u - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    th2 = math.copysign(1.0, knee) * math.acos(min(max(cos2, -1.0), 1.0 - 1e-9))
-    th1 = math.atan2(u, f) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
-    s1, c1 = math.sin(th1), math.cos(th1)
-    s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
-    # rel_dot = J Θ̇, J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]]
-    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
-    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
-    det = j11 * j22 - j12 * j21  # = l1 l2 sin θ2: the bent knee keeps it away from 0
-    vf, vz = float(rel_vel[0]), float(rel_vel[1])
-    return th1, th2, (j22 * vf - j12 * vz) / det, (-j21 * vf + j11 * vz) / det
-
-
-def leg_angles_many(
-    forward, up, lengths, knee: float = -1.0
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """θ1, θ2 (K,) of leg ends at (forward, up) (K,) from the hip (``knee`` as
-    :func:`leg_angles`)."""
-    l1, l2 = lengths
-    cos2 = (forward**2 + up**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    th2 = math.copysign(1.0, knee) * np.arccos(np.clip(cos2, -1.0, 1.0 - 1e-9))
-    th1 = np.arctan2(up, forward) - np.arctan2(l2 * np.sin(th2), l1 + l2 * np.cos(th2))
-    return th1, th2
+    return _kernels.leg_angles(float(rel[0]), float(rel[1]), float(rel_vel[0]),
+                               float(rel_vel[1]), float(l1), float(l2), float(knee))  # fmt: skip
 
 
 def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
@@ -160,14 +139,9 @@ def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
     inputs (nodes − 1, 5) with u_z = c̈_z + g; the ZMP columns unused). Over 0.1 s this is
     the plan to within the change of its acceleration, and costs no second evaluation of
     the CoG RHC's horizon."""
-    tau = np.linspace(0.0, horizon, nodes)
-    com, com_vel, com_acc = (np.asarray(v, dtype=float) for v in (com, com_vel, com_acc))
-    states = np.empty((nodes, 6))
-    states[:, :3] = com + tau[:, None] * com_vel + 0.5 * tau[:, None] ** 2 * com_acc
-    states[:, 3:] = com_vel + tau[:, None] * com_acc
-    inputs = np.zeros((nodes - 1, 5))
-    inputs[:, :3] = com_acc + np.array([0.0, 0.0, GRAVITY])
-    return t + tau, states, inputs
+    return _kernels.local_plan(float(t), np.asarray(com, dtype=float),
+                               np.asarray(com_vel, dtype=float), np.asarray(com_acc, dtype=float),
+                               float(horizon), int(nodes), GRAVITY)  # fmt: skip
 
 
 def swing_positions(p0, p1, start: float, duration: float, times, height: float):
@@ -208,14 +182,9 @@ def relative_swing_task(heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point
     (3,) is the foot's measured point. Returns the rows' target position, velocity and
     acceleration."""
     c, s = heading
-    n = np.array([-s, c, 0.0])
-    plane = np.array([[c * c, c * s, 0.0], [c * s, s * s, 0.0], [0.0, 0.0, 1.0]])  # I − n nᵀ
-    jac -= plane @ hip_jac
-    jac_dot -= plane @ hip_jac_dot
-    velocity = jac @ qvel
     pos, vel, acc = path
-    return (point + n * (n @ (pos - point)), velocity + n * (n @ (vel - velocity)),
-            rel_acc + n * (n @ acc))  # fmt: skip
+    return _kernels.relative_swing_task(float(c), float(s), jac, jac_dot, hip_jac, hip_jac_dot,
+                                        qvel, point, pos, vel, acc, rel_acc)  # fmt: skip
 
 
 class SwingLegRhc:
@@ -320,30 +289,13 @@ class SwingLegRhc:
         c, s = math.cos(yaw), math.sin(yaw)
         self.heading = (c, s)
         self.plane = float(plane)
-        hips, ends = np.atleast_2d(hips), np.atleast_2d(ends)  # (n, 3) each
-        hip_vels, end_vels = np.atleast_2d(hip_vels), np.atleast_2d(end_vels)
-        x, n = self.x, self.n
-        hip_f = c * hips[:, 0] + s * hips[:, 1]
-        cog_f = float((hip_f - self.hip_offsets[:, 0]).mean())
-        cog_z = float((hips[:, 2] - self.hip_offsets[:, 1]).mean())
-        self.shift[:] = (cog_f - (c * com[0] + s * com[1]), cog_z - com[2])
-        x[0] = cog_f
-        x[1] = cog_z - self.plane - self.floor
-        x[2 + 2 * n] = float((c * hip_vels[:, 0] + s * hip_vels[:, 1]).mean())
-        x[3 + 2 * n] = float(hip_vels[:, 2].mean())
-        for k, leg in enumerate(self.legs):
-            d = ends[k] - hips[k]
-            v = end_vels[k] - hip_vels[k]
-            rel, rel_vel = (c * d[0] + s * d[1], d[2]), (c * v[0] + s * v[1], v[2])
-            th1, th2, w1, w2 = leg_angles(rel, rel_vel, leg.lengths, leg.knee)
-            i, j, m = self._th[k], self._w[k], self._d[k]
-            x[i], x[i + 1], x[j], x[j + 1] = th1, th2, w1, w2
-            l1, l2 = leg.lengths
-            h = x[1] + self.hip_offsets[k, 1] + l1 * math.sin(th1) + l2 * math.sin(th1 + th2)
-            h_dot = (x[3 + 2 * n] + l1 * math.cos(th1) * w1
-                     + l2 * math.cos(th1 + th2) * (w1 + w2))  # fmt: skip
-            x[m] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
-            x[m + 1] = h_dot / (2.0 * x[m])
+        hips, ends, hip_vels, end_vels = (np.asarray(a, dtype=float).reshape(-1, 3)
+                                          for a in (hips, ends, hip_vels, end_vels))  # fmt: skip
+        _kernels.swing_state(
+            self.x, self.shift, c, s, np.asarray(com, dtype=float), hips, ends, hip_vels,
+            end_vels, self.plane, self.floor, self.hip_offsets, self._lengths, self._knees,
+            self._th, self._w, self._d,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ references
 
@@ -449,7 +401,10 @@ class SwingLegRhc:
         l1, l2 = self.legs[k].lengths
         i, j = self._th[k], self._w[k]
         th1, th2, w1, w2 = self.x[i], self.x[i + 1], self.x[j], self.x[j + 1]
-        a1, a2 = self.joint_accelerations()[k]
+        if self.settings.nonlinear:
+            a1, a2 = self.joint_accelerations()[k]
+        else:  # the linear leg's inputs are its accelerations
+            a1, a2 = self.u[self._ut[k]], self.u[self._ut[k] + 1]
         s1, c1 = math.sin(th1), math.cos(th1)
         s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
         w12 = w1 + w2
