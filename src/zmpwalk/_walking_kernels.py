@@ -4,15 +4,21 @@ The controller gathers the tick's kinematics from MuJoCo (mass matrix, bias, foo
 Jacobians, poses) and its references (planner, gait); :func:`assemble` builds the weighted
 least-squares problem in y = (q̈, λ) that the module docstring of :mod:`zmpwalk.walking`
 describes, :func:`pin_cops` pins the CoPs that left their soles, :func:`torques` turns y into
-motor commands. Compiled because the problem is small (about 57 × 30) and built from some
-hundred small blocks: as numpy calls, their per-call overhead, not the arithmetic, would be
-the controller's cost.
+motor commands, :func:`control` runs them all. Compiled because the problem is small (39 × 24
+in single support, 45 × 30 in double) and built from some hundred small blocks: as numpy
+calls, their per-call overhead, not the arithmetic, would be the controller's cost.
 
-The normal equations (AᵀA + 1e-9 I) y = Aᵀb are solved by the controller in numpy, not here:
-they are ill-conditioned (condition number about 1e15; the ridge is of the order of AᵀA's
-rounding error), so a different summation order alone (a compiled AᵀA, or LAPACK's LU from
-another build) moves the torques by about 2e-5 relative, and the closed loop amplifies that
-within a few hundred ticks. numpy's A.T @ A and solve keep the controller's arithmetic.
+The normal equations (AᵀA + 1e-9 I) y = Aᵀb are solved here too (:func:`control`: AᵀA summed
+over each row's nonzeros, then LU with partial pivoting, LAPACK's dgesv unblocked): numpy's
+A.T @ A and solve took about 16 µs a solve on single support's 39 × 24 (per-call overhead),
+and a CoP is pinned, so the problem solved twice, on most ticks; compiled, 7 µs, and the pinned
+problem re-uses the other rows' AᵀA. The system is ill-conditioned
+(condition number up to about 1e15 in double support; the ridge is of the order of AᵀA's
+rounding error), so the summation order alone moves y: against numpy's, by 4e-11 relative
+(median over biped_walk's ticks) and 3e-6 at most. The closed loop is then no longer
+bit-identical to numpy's solve (any such change is amplified within a few hundred ticks), but
+walks alike: biped_walk's forward speed 0.359 m/s, single-support ZMP margin p1 26.8 → 26.7 mm
+and tracking RMS 20.2 mm with either.
 
 No MuJoCo in here: only arrays.
 """
@@ -23,6 +29,8 @@ import math
 
 import numba
 import numpy as np
+
+RIDGE = 1e-9  # the normal equations' Tikhonov term (AᵀA + RIDGE I), about AᵀA's rounding
 
 # order of the gains vector handed to assemble (the controller builds it once)
 GAIN_FIELDS = (
@@ -65,7 +73,7 @@ def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth):
 
 
 @numba.njit(cache=True)
-def _rot_error(rot, yaw):
+def rot_error(rot, yaw):
     """(3,) world-frame rotation vector from Rz(yaw) to rot (9,), row-major.
 
     MuJoCo's mju_mat2Quat of rot · Rz(yaw)ᵀ, then mju_quat2Vel with dt = 1 (as
@@ -95,7 +103,7 @@ def _sole_target(pitch, yaw):
 @numba.njit(cache=True)
 def _rot_error_to(rot, target):
     """(3,) world-frame rotation vector from target (9,) to rot (9,), both row-major: the
-    general form of :func:`_rot_error` (whose target is R_z(yaw))."""
+    general form of :func:`rot_error` (whose target is R_z(yaw))."""
     m = np.empty(9)
     for i in range(3):
         for j in range(3):
@@ -305,7 +313,7 @@ def assemble(
         v = jac[6 * swing : 6 * swing + 6] @ qvel
         p = points[swing]
         if swing_pitch == 0.0:
-            ang = _rot_error(foot_rot[swing], swing_yaw)
+            ang = rot_error(foot_rot[swing], swing_yaw)
         else:
             ang = _rot_error_to(foot_rot[swing], _sole_target(swing_pitch, swing_yaw))
         for i in range(3):
@@ -321,7 +329,7 @@ def assemble(
         rot = foot_rot[k]
         # to 1 cm below the ground, no horizontal motion, on the ground with the heading it has
         if pitch[k] == 0.0:
-            ang = _rot_error(rot, math.atan2(rot[3], rot[0]))
+            ang = rot_error(rot, math.atan2(rot[3], rot[0]))
         else:
             ang = _rot_error_to(rot, _sole_target(pitch[k], math.atan2(rot[3], rot[0])))
         target[0] = -2 * ws * v[0]
@@ -334,7 +342,7 @@ def assemble(
     # trunk upright with the walk's heading
     omega = trunk_jr @ qvel
     jrd = trunk_jrd @ qvel
-    ang = _rot_error(trunk_rot, heading)
+    ang = rot_error(trunk_rot, heading)
     for i in range(3):
         a[r + i, :nv] = w_trunk * trunk_jr[i]
         b[r + i] = w_trunk * ((-wt * wt * ang[i] - 2 * wt * omega[i]) - jrd[i])
@@ -382,3 +390,117 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
         raw[:] = 0.0  # never send non-finite torques
     ctrl = np.minimum(np.maximum(raw, low), high)
     return ctrl, ctrl != raw, qacc
+
+
+@numba.njit(cache=True)
+def _gram(a, b, g, r, start, stop):
+    """g += A[start:stop]ᵀ A[start:stop] (upper triangle) and r += A[start:stop]ᵀ b[start:stop],
+    row by row over each row's nonzeros (most rows have a few: a zero adds nothing)."""
+    n = a.shape[1]
+    cols = np.empty(n, dtype=np.int64)
+    for i in range(start, stop):
+        row = a[i]
+        m = 0
+        for j in range(n):
+            if row[j] != 0.0:
+                cols[m] = j
+                m += 1
+        bi = b[i]
+        for p in range(m):
+            cp = cols[p]
+            v = row[cp]
+            r[cp] += v * bi
+            for q in range(p, m):
+                g[cp, cols[q]] += v * row[cols[q]]
+
+
+@numba.njit(cache=True)
+def _lu_solve(g, r):
+    """Solve g y = r (n, n) in place by LU with partial pivoting (LAPACK's dgesv, unblocked);
+    returns y (r). A zero pivot gives non-finite y (never raised: the torques check it)."""
+    n = g.shape[0]
+    for k in range(n):
+        p = k
+        best = abs(g[k, k])
+        for i in range(k + 1, n):
+            if abs(g[i, k]) > best:
+                best = abs(g[i, k])
+                p = i
+        if p != k:
+            for j in range(k, n):
+                g[k, j], g[p, j] = g[p, j], g[k, j]
+            r[k], r[p] = r[p], r[k]
+        piv = g[k, k]
+        for i in range(k + 1, n):
+            f = g[i, k] / piv
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    g[i, j] -= f * g[k, j]
+                r[i] -= f * r[k]
+    for k in range(n - 1, -1, -1):
+        s = r[k]
+        for j in range(k + 1, n):
+            s -= g[k, j] * r[j]
+        r[k] = s / g[k, k]
+    return r
+
+
+@numba.njit(cache=True)
+def _solve_gram(g0, r0, a, b, start, stop, ridge):
+    """y of (G₀ + A[start:stop]ᵀ A[start:stop] + ridge I) y = r₀ + A[start:stop]ᵀ b[start:stop]
+    (G₀ upper triangle only; g0 and r0 are left as they are)."""
+    n = g0.shape[0]
+    g = g0.copy()
+    r = r0.copy()
+    _gram(a, b, g, r, start, stop)
+    for i in range(n):
+        g[i, i] += ridge
+        for j in range(i):
+            g[i, j] = g[j, i]
+    return _lu_solve(g, r)
+
+
+@numba.njit(cache=True)
+def solve_normal(a, b, ridge):
+    """y of the normal equations (AᵀA + ridge I) y = Aᵀb (A (m, n), b (m,))."""
+    n = a.shape[1]
+    g = np.zeros((n, n))
+    r = np.zeros(n)
+    return _solve_gram(g, r, a, b, 0, a.shape[0], ridge)
+
+
+@numba.njit(cache=True)
+def control(
+    mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
+    jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
+    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
+    ground, pitch, mass, gravity, gains, gear, low, high,
+):  # fmt: skip
+    """One tick of the biped's tracking: :func:`assemble`, the normal equations
+    (AᵀA + 1e-9 I) y = Aᵀb, :func:`pin_cops` and, if it pinned any, the solve again, then
+    :func:`torques`. Arguments as :func:`assemble`'s, then gear, low, high (nu,) as
+    :func:`torques`'.
+
+    The rows other than the CoP rows are summed into AᵀA once: the pinned CoPs change only
+    those rows.
+
+    Returns:
+        ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
+    """
+    a, b, jc, cop_row, zmp_command = assemble(
+        mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
+        jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
+        zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
+        ground, pitch, mass, gravity, gains,
+    )  # fmt: skip
+    nv, n = qvel.shape[0], a.shape[1]
+    c0, c1 = cop_row[0], cop_row[0] + 2 * held.shape[0]  # the CoP rows, one block
+    g0 = np.zeros((n, n))
+    r0 = np.zeros(n)
+    _gram(a, b, g0, r0, 0, c0)
+    _gram(a, b, g0, r0, c1, a.shape[0])
+    y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+    if pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, gains[0] / mass):
+        y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+    ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
+    return ctrl, saturated, qacc, zmp_command

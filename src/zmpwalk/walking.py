@@ -48,14 +48,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import (
-    GAIN_FIELDS,
-    assemble,
-    contact_feet,
-    pin_cops,
-    sole_frames,
-    torques,
-)
+from zmpwalk._walking_kernels import GAIN_FIELDS, contact_feet, control, sole_frames
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
@@ -216,27 +209,23 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
     dur = phase.duration
     s = (t - phase.start) / dur
     # in floats, per axis: called every tick, and numpy's per-call cost would dominate
-    p0 = [float(x) for x in p0]
-    d = [target.position[0] - p0[0], target.position[1] - p0[1], ground - p0[2]]
+    x0, y0, z0 = float(p0[0]), float(p0[1]), float(p0[2])
+    dx, dy, dz = target.position[0] - x0, target.position[1] - y0, ground - z0
     if lift == 0.0:
-        b, db, ddb = _blend(s)
-        pos = [x0 + b * dx for x0, dx in zip(p0, d, strict=True)]
-        vel = [db / dur * dx for dx in d]
-        acc = [ddb / dur**2 * dx for dx in d]
+        span = dur
+        b, db, ddb = bz, dbz, ddbz = _blend(s)
     else:
         span = (1.0 - lift) * dur  # each blend's duration [s]
         b, db, ddb = _blend((s - lift) / (1.0 - lift))
         bz, dbz, ddbz = _blend(s / (1.0 - lift))
-        blends = ((b, db, ddb), (b, db, ddb), (bz, dbz, ddbz))
-        pos = [x0 + bb[0] * dx for x0, dx, bb in zip(p0, d, blends, strict=True)]
-        vel = [bb[1] / span * dx for dx, bb in zip(d, blends, strict=True)]
-        acc = [bb[2] / span**2 * dx for dx, bb in zip(d, blends, strict=True)]
     sc = min(max(s, 0.0), 1.0)
     w = math.pi / dur
-    pos[2] += height * math.sin(math.pi * sc) ** 2
-    vel[2] += height * w * math.sin(2 * math.pi * sc)
-    acc[2] += 2 * height * w * w * math.cos(2 * math.pi * sc)
-    pos, vel, acc = np.array(pos), np.array(vel), np.array(acc)
+    up = height * math.sin(math.pi * sc) ** 2  # the apex term and its rates
+    up_vel = height * w * math.sin(2 * math.pi * sc)
+    up_acc = 2 * height * w * w * math.cos(2 * math.pi * sc)
+    pos = np.array([x0 + b * dx, y0 + b * dy, z0 + bz * dz + up])
+    vel = np.array([db / span * dx, db / span * dy, dbz / span * dz + up_vel])
+    acc = np.array([ddb / span**2 * dx, ddb / span**2 * dy, ddbz / span**2 * dz + up_acc])
     return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
 
 
@@ -491,6 +480,7 @@ class WalkingController:
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
         self._geom_xpos, self._geom_xmat = data.geom_xpos, data.geom_xmat
+        self._xpos = data.xpos
         self._trunk_xpos = data.xpos[idx.trunk_body]
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
@@ -502,13 +492,23 @@ class WalkingController:
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
-        self._phase_starts = [p.start for p in gait.phases]
+        self._phase_starts = [p.start for p in gait.phases]  # (footstep changes keep them)
+        self._last_phase = len(gait.phases) - 1
+        self._nfeet = nf
+        left, right = self._side[Side.LEFT], self._side[Side.RIGHT]
+        # each phase kind's planned stance feet and swinging foot; each held set as an array
+        self._plan_of = {SupportPhase.DOUBLE: ((left, right), None),
+                         SupportPhase.LEFT: ((left,), right),
+                         SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
+        self._held_ids = {
+            held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
+        }
         track = planner.track
         self._offset_t = np.ascontiguousarray(track.t)
         self._offset_x = np.ascontiguousarray(track.offset[:, 0])
         self._offset_y = np.ascontiguousarray(track.offset[:, 1])
-        self._ridge: dict[int, NDArray[np.float64]] = {}  # n → 1e-9 I (n, n)
-        self._held: set[int] = set(range(nf))
+        self._held: tuple[int, ...] = tuple(range(nf))
+        self._phase_index = 0
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
@@ -531,6 +531,7 @@ class WalkingController:
         w[0] *= 0.5
         w[-1] = 0.5 * w[-1] + math.exp(-self._omega * adjustment.horizon)
         self._dcm_w = w / w.sum()
+        self._share_x, self._share_y = (float(v) for v in adjustment.zmp_share * self._half)
         self._step_shift: dict[int, NDArray[np.float64]] = {}  # phase → its footstep's change
         # the seed's swing-leg RHC (None: the swing foot follows its path by PD): each tick
         # of a swing it takes the swing leg's hip and ankle (positions and velocities,
@@ -544,6 +545,9 @@ class WalkingController:
             }  # fmt: skip
             self._leg_points = np.zeros((2, 3))  # hip, ankle
             self._leg_vels = np.zeros((2, 3))
+            # (1, 3) each: the hip's and the ankle's point and velocity, as the RHC takes them
+            self._leg_views = (self._leg_points[:1], self._leg_points[1:], self._leg_vels[:1],
+                               self._leg_vels[1:])  # fmt: skip
             self._leg_jacs = np.zeros((2, 3, nv))  # hip, ankle
             self._hip_jac_dot = np.zeros((3, nv))
 
@@ -553,9 +557,6 @@ class WalkingController:
         return self._stance_qpos.copy()
 
     # ------------------------------------------------------------------ kinematics helpers
-
-    def _kinematics(self) -> None:
-        control_kinematics(self.robot.model, self._data)
 
     def _frames(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
@@ -575,41 +576,38 @@ class WalkingController:
         mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, idx.trunk_body)
         return points, rot
 
-    def _in_contact(self) -> set[int]:
-        """The feet touching a ground geom (closer than 2 mm)."""
+    def _in_contact(self) -> NDArray[np.bool_]:
+        """(nfeet,) the feet touching a ground geom (closer than 2 mm)."""
         contact = self._data.contact
-        feet = contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
-                            self.robot.index.nfeet)  # fmt: skip
-        return {k for k in range(len(feet)) if feet[k]}
+        return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
+                            self._nfeet)  # fmt: skip
 
     # ------------------------------------------------------------------ schedule
 
-    def _support(self, t: float, contact: set[int]) -> tuple[list[int], int | None]:
-        """Held feet and the swinging foot (None in double support) at t."""
+    def _support(self, t: float, contact) -> tuple[NDArray[np.int64], int | None]:
+        """Held feet (nh,) and the swinging foot (None in double support) at t; ``contact``
+        (nfeet,) the feet touching the ground."""
         # the gait's phase_at, with the phase starts listed once
-        i = bisect.bisect_right(self._phase_starts, t) - 1
-        phase = self.gait.phases[min(max(i, 0), len(self.gait.phases) - 1)]
-        self._phase = phase
-        if phase.kind is SupportPhase.DOUBLE:
-            planned = [self._side[Side.LEFT], self._side[Side.RIGHT]]
-            swing = None
-        else:
-            stance_side = Side.LEFT if phase.kind is SupportPhase.LEFT else Side.RIGHT
-            planned = [self._side[stance_side]]
-            swing = self._side[stance_side.other]
-        held = [k for k in planned if k in self._held or k in contact]
+        i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
+        phase = self.gait.phases[i]
+        self._phase, self._phase_index = phase, i
+        planned, swing = self._plan_of[phase.kind]
+        held = tuple(k for k in planned if k in self._held or contact[k])
         if not held:  # never let go of everything the plan stands on
             held = planned
-        self._held = set(held)
-        return held, swing
+        self._held = held
+        return self._held_ids[held], swing
 
     def _swing_target(self, foot: int, t: float, position, rotation):
-        """Position, velocity, acceleration (3,) and yaw of the swing foot's path at t."""
+        """Position, velocity, acceleration (3,) and yaw of the swing foot's path at t, from
+        the foot's sole centre ``position`` (3,) and rotation (9,) (row-major) where it lifts
+        off."""
         phase = self._phase
-        if foot not in self._swing_start or self._swing_start[foot][2] != phase.start:
-            yaw0 = math.atan2(rotation[1, 0], rotation[0, 0])
-            self._swing_start[foot] = (np.array(position), yaw0, phase.start)
-        p0, yaw0, _ = self._swing_start[foot]
+        start = self._swing_start.get(foot)
+        if start is None or start[2] != phase.start:
+            yaw0 = math.atan2(rotation[3], rotation[0])
+            start = self._swing_start[foot] = (np.array(position), yaw0, phase.start)
+        p0, yaw0, _ = start
         lift = 0.0
         if self.terrain is not None and self.terrain.crosses_step(p0[0], phase.swing_to):
             lift = STEP_LIFT
@@ -633,19 +631,21 @@ class WalkingController:
             return
         w = self._omega
         track = self.planner.track
-        zmp = track(t + self._dcm_tau)  # (n, 2) the point mass's ZMP plan
-        ref = self._dcm_w @ zmp
-        error = com[:2] + com_vel[:2] / w - ref  # (2,) world
+        ref = self._dcm_w @ track(t + self._dcm_tau)  # (2,) of the point mass's ZMP plan
+        ex = float(com[0]) + float(com_vel[0]) / w - float(ref[0])  # the error, world
+        ey = float(com[1]) + float(com_vel[1]) / w - float(ref[1])
         stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
         c, s = math.cos(stance.yaw), math.sin(stance.yaw)
-        local = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1]])
         grow = math.exp(w * remaining)
-        at_touchdown = local * grow
-        capacity = cfg.zmp_share * self._half * (grow - 1.0)
-        residual = np.sign(at_touchdown) * np.maximum(np.abs(at_touchdown) - capacity, 0.0)
-        if np.all(np.abs(residual) < cfg.tolerance):
+        # at touchdown, in the stance foot's frame, less what the sole's ZMP takes back (in
+        # floats: most ticks end here, and numpy's per-call cost would dominate)
+        tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
+        rx = math.copysign(max(abs(tx) - self._share_x * (grow - 1.0), 0.0), tx)
+        ry = math.copysign(max(abs(ty) - self._share_y * (grow - 1.0), 0.0), ty)
+        if abs(rx) < cfg.tolerance and abs(ry) < cfg.tolerance:
             return
-        i = self.gait.phases.index(phase)
+        residual = np.array([rx, ry])
+        i = self._phase_index
         before = self._step_shift.get(i, np.zeros(2))
         total = before + residual
         total[0] = min(max(total[0], -cfg.max_shift), cfg.max_shift)
@@ -673,18 +673,21 @@ class WalkingController:
     def _plan_swing(self, t: float, swing: int, com, com_vel, acc_des) -> None:
         """Measure the swing leg (hip and ankle, and the hip's J̇) and re-plan it with the
         swing-leg RHC."""
-        model, data = self.robot.model, self._data
+        model, data, xpos, qvel = self.robot.model, self._data, self._xpos, self._qvel
         points, vels, jacs = self._leg_points, self._leg_vels, self._leg_jacs
-        for row, body in enumerate(self._leg_bodies[swing]):
-            points[row] = data.xpos[body]
-            mujoco.mj_jac(model, data, jacs[row], None, points[row], body)
-            vels[row] = jacs[row] @ self._qvel
-        hip_body = self._leg_bodies[swing][0]
+        hip_body, ankle_body = self._leg_bodies[swing]
+        points[0] = xpos[hip_body]
+        points[1] = xpos[ankle_body]
+        mujoco.mj_jac(model, data, jacs[0], None, points[0], hip_body)
+        mujoco.mj_jac(model, data, jacs[1], None, points[1], ankle_body)
+        np.dot(jacs[0], qvel, out=vels[0])
+        np.dot(jacs[1], qvel, out=vels[1])
         mujoco.mj_jacDot(model, data, self._hip_jac_dot, None, points[0], hip_body)
         rot = self._trunk_xmat
         rhc = self.swing_rhc
-        rhc.measure(math.atan2(rot[3], rot[0]), com, points[:1], points[1:], vels[:1],
-                    vels[1:], self.ground)  # fmt: skip
+        hip, ankle, hip_vel, ankle_vel = self._leg_views
+        rhc.measure(math.atan2(rot[3], rot[0]), com, hip, ankle, hip_vel, ankle_vel,
+                    self.ground)  # fmt: skip
         phase, height, sole = self._phase, self.gait.swing_height, rhc.legs[0].sole
         p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
 
@@ -711,17 +714,14 @@ class WalkingController:
         return np.array([np.interp(t, self._offset_t, self._offset_x),
                          np.interp(t, self._offset_t, self._offset_y)])  # fmt: skip
 
-    def _heading(self, t: float) -> float:
-        phase = self._phase
-        return 0.5 * (phase.left.yaw + phase.right.yaw)
-
     # ------------------------------------------------------------------ update
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
         """Motor commands at time t from the measured qpos and qvel.
 
         The schedule, references and MuJoCo kinematics here; the least-squares problem is
-        assembled, its CoPs pinned and the torques formed in :mod:`zmpwalk._walking_kernels`.
+        assembled and solved, its CoPs pinned and the torques formed in one compiled kernel
+        (:func:`zmpwalk._walking_kernels.control`).
         """
         model = self.robot.model
         idx = self.robot.index
@@ -730,7 +730,7 @@ class WalkingController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        self._kinematics()
+        control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
         com_vel = self._jcom @ qvel
@@ -765,8 +765,7 @@ class WalkingController:
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
         if swing is not None:
-            pos, vel, acc, yaw = self._swing_target(swing, t, points[swing],
-                                                    rot[swing].reshape(3, 3))  # fmt: skip
+            pos, vel, acc, yaw = self._swing_target(swing, t, points[swing], rot[swing])
             if self.swing_rhc is not None:
                 self._plan_swing(t, swing, com, com_vel, acc_des)
             if self.swing_rhc is not None and self.swing_rhc.ready:
@@ -776,29 +775,16 @@ class WalkingController:
             yaw = 0.0
             if self.swing_rhc is not None:
                 self.swing_rhc.idle()
-        held_ids = np.array(held, dtype=np.int64)
-        a, b, jc, cop_rows, self.last_zmp_command = assemble(
+        phase = self._phase
+        heading = 0.5 * (phase.left.yaw + phase.right.yaw)  # the trunk's: the feet's mean
+        ctrl, saturated, qacc, self.last_zmp_command = control(
             self._mass, self._qfrc_bias, qvel, qpos, self._damping,
             idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
-            self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held_ids,
+            self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held,
             -1 if swing is None else swing, self._half, np.asarray(zmp, dtype=float), acc_des,
-            fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, self._heading(t),
+            fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, heading,
             self._foot_ground, self._foot_pitch, self.mass, self.gravity, self._gains,
-        )  # fmt: skip
-        # the normal equations in numpy, as assembled: see the module docstring of
-        # _walking_kernels for why this solve is not compiled
-        reg = self._ridge.get(a.shape[1])
-        if reg is None:
-            reg = self._ridge[a.shape[1]] = 1e-9 * np.eye(a.shape[1])
-        y = np.linalg.solve(a.T @ a + reg, a.T @ b)
-        # a CoP that the soft rows let out of its sole (less the margin): pin it to the
-        # boundary (hard) and solve again, once
-        if pin_cops(a, b, y, model.nv, held_ids, points, rot, self._half, cop_rows,
-                    g.w_hard / self.mass):  # fmt: skip
-            y = np.linalg.solve(a.T @ a + reg, a.T @ b)
-        ctrl, saturated, qacc = torques(
-            self._mass, self._qfrc_bias, qvel, self._damping, jc, y, self._dof, self._gear,
-            self._low, self._high,
+            self._gear, self._low, self._high,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
