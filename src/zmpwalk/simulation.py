@@ -4,12 +4,15 @@ Each control tick k (t_k = k · control_period):
 
 1. the disturbances active at t_k are written to ``xfrc_applied``;
 2. the controller computes ctrl_k from the state (q_k, v_k), with its own model;
-3. ``mj_forward`` with ctrl_k, and the row k is recorded from it: state, ctrl, applied
-   forces, the contact forces and measured ZMP of *this* state and ctrl (the same-instant
-   convention of DESIGN.md §5: replaying qpos, qvel, ctrl, xfrc_applied of row k through
-   ``mj_forward`` on ``model.mjb`` reproduces its ``zmp_measured``);
-4. ``control_period / timestep`` physics steps (``mj_step``), checking MuJoCo's warning counters
-   and the accelerations after each; no sleeping.
+3. the first physics step with ctrl_k, split (``mj_step1``, ``mj_step2``), and the row k is
+   recorded: the state (read before the step), ctrl, applied forces, and, from the kinematics
+   and constraint forces the step computed before integrating, the contact forces and
+   measured ZMP of *this* state and ctrl: what ``mj_forward`` gives, without computing it a
+   second time (the same-instant convention of DESIGN.md §5: replaying qpos, qvel, ctrl,
+   xfrc_applied of row k through ``mj_forward`` on ``model.mjb`` reproduces its
+   ``zmp_measured``);
+4. the tick's other ``control_period / timestep − 1`` physics steps (``mj_step``), then
+   MuJoCo's warning counters and the accelerations are checked; no sleeping.
 
 The run stops early when the robot falls (status ``fell``: base below half its initial height
 above the ground, trunk tilted more than 45°, or a robot geom other than a foot touching the
@@ -368,10 +371,6 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
     return ids
 
 
-def _warnings(data: mujoco.MjData) -> int:
-    return int(data.warning.number.sum())
-
-
 def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
     now = np.array(data.warning.number)
     return [mujoco.mjtWarning(i).name for i in np.flatnonzero(now > before)]
@@ -484,7 +483,9 @@ def run_scenario(
     status = RunStatus.OK
     reason = ""
     last_progress = -math.inf
-    warnings0 = _warnings(data)
+    warning_counts = data.warning.number  # (mjNWARNING,) a live view of MuJoCo's counters
+    warnings_start = warning_counts.copy()
+    warnings0 = int(warnings_start.sum())
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
@@ -516,7 +517,19 @@ def run_scenario(
             else:  # data.ctrl keeps the previous tick's torques (zero before the first)
                 ctrl_rejected += 1
                 ctrl_streak += 1
-            mujoco.mj_forward(model, data)
+            # row k's state, as the controller read it (before mj_step1 checks it, and mj_step2
+            # integrates it)
+            ts["qpos"][k] = data.qpos
+            ts["qvel"][k] = data.qvel
+            # the tick's first physics step, split: mj_step1 computes the kinematics and
+            # contacts of the state, mj_step2 the constraint forces of this state and ctrl (the
+            # ones an mj_forward gives, computed once instead of twice), then integrates; what
+            # the measurement below reads (xpos, contacts, efc_force, subtree_com, cvel) stays
+            # that of t_k
+            p0 = clock()
+            mujoco.mj_step1(model, data)
+            mujoco.mj_step2(model, data)
+            p1 = clock()
             margin, other = meter(
                 ts["zmp_measured"][k], ts["contact_force_total"][k], ts["foot_force"][k],
                 ts["foot_contact"][k], ts["support_polygon"][k],
@@ -524,8 +537,6 @@ def run_scenario(
             com = robot.com_position(data)
             com_vel, angmom = robot.momentum(data)
             ts["t"][k] = t
-            ts["qpos"][k] = data.qpos
-            ts["qvel"][k] = data.qvel
             ts["ctrl"][k] = data.ctrl
             ts["xfrc_applied"][k] = data.xfrc_applied
             ts["zmp_ref"][k] = out.reference.zmp
@@ -593,9 +604,8 @@ def run_scenario(
                     else f"base {height:.3f} m above the ground (< half of {base_height0:.3f} m)"
                 )
                 break
-            before = np.array(data.warning.number)
             c2 = clock()
-            for _ in range(n_sub):
+            for _ in range(n_sub - 1):
                 mujoco.mj_step(model, data)
             c3 = clock()
             planner_s = plan.solve_time if plan is not None else 0.0
@@ -603,13 +613,13 @@ def run_scenario(
                 planner_s += swing_rhc.solve_time  # the swing-leg RHC is planning too
             stage[0] += planner_s
             stage[1] += (c1 - c0) - planner_s
-            stage[2] += c3 - c2
-            stage[3] += c2 - c1
+            stage[2] += (c3 - c2) + (p1 - p0)
+            stage[3] += (c2 - c1) - (p1 - p0)
             # MuJoCo counts warnings (and resets the state on a bad acceleration): checking the
             # counters once per tick catches every one of the tick's steps
-            if _warnings(data) != warnings0 or not np.all(np.isfinite(data.qacc)):
+            if int(warning_counts.sum()) != warnings0 or not np.all(np.isfinite(data.qacc)):
                 status = RunStatus.DIVERGED
-                names = _warning_names(data, before) or ["non-finite qacc"]
+                names = _warning_names(data, warnings_start) or ["non-finite qacc"]
                 reason = f"physics diverged between t = {t:.3f} s and {t + period:.3f} s: "
                 reason += ", ".join(names)
             if status is RunStatus.DIVERGED:
