@@ -42,7 +42,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import contact_feet, torques
+from zmpwalk._walking_kernels import RIDGE, contact_feet, rot_error, solve_normal, torques
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
 from zmpwalk.leg_planner import (
@@ -57,7 +57,7 @@ from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import Plan, RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
-from zmpwalk.tracking import PostureReference, TrackingOutput, _rot_error
+from zmpwalk.tracking import PostureReference, TrackingOutput
 from zmpwalk.walking import _blend, control_kinematics, lumped_leg
 
 __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_controller"]
@@ -224,11 +224,12 @@ def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
     ``point`` (the point itself when inside)."""
     if len(support) == 1:
         return support[0].copy()
-    if len(support) == 2:
-        a, b = support
-        ab = b - a
-        s = float(np.clip((point - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
-        return a + s * ab
+    if len(support) == 2:  # in floats: every tick of a trot, where numpy's per-call cost tells
+        (ax, ay), (bx, by) = np.asarray(support, dtype=float).tolist()
+        px, py = float(point[0]), float(point[1])
+        dx, dy = bx - ax, by - ay
+        s = min(max(((px - ax) * dx + (py - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
+        return np.array([ax + s * dx, ay + s * dy])
     hull = convex_hull(support)
     if len(hull) < 3:  # collinear feet: the segment they span
         return _project_into(point, hull[[0, -1]])
@@ -347,6 +348,28 @@ def _assemble(
     return a, b, jc
 
 
+@numba.njit(cache=True)
+def _control(
+    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+    trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp, acc_des, fz, trunk_rot,
+    heading, ground, mass, gravity, gains, gear, low, high,
+):  # fmt: skip
+    """One tick of the tracking: the trunk's rotation error from R_z(heading) (trunk_rot (9,),
+    row-major), :func:`_assemble` (swing (3, nfree, 3): the paths' positions, velocities and
+    accelerations), the normal equations (AᵀA + RIDGE I) y = Aᵀb
+    (:func:`~zmpwalk._walking_kernels.solve_normal`) and the torques; one compiled call, where
+    numpy's solve and MuJoCo's rotation helpers cost more than the problem. Returns ctrl,
+    saturated (nu,) and q̈ (nv,)."""
+    ang = rot_error(trunk_rot, heading)
+    a, b, jc = _assemble(
+        mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+        trunk_jr, trunk_jrd, points, held, free, descend, swing[0], swing[1], swing[2], zmp,
+        acc_des, fz, ang, ground, mass, gravity, gains,
+    )  # fmt: skip
+    y = solve_normal(a, b, RIDGE)
+    return torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
+
+
 class QuadrupedController:
     """Planner + floating-base computed torque for a point-foot quadruped (module docstring).
 
@@ -396,14 +419,36 @@ class QuadrupedController:
         self._jac_dot = np.zeros((3 * nf, nv))
         self._trunk_jr = np.zeros((3, nv))
         self._trunk_jrd = np.zeros((3, nv))
-        self._radius = model.geom_size[list(idx.contact_geoms), 0].copy()
+        self._contact_geoms = np.asarray(idx.contact_geoms, dtype=np.int64)
+        self._radius = model.geom_size[self._contact_geoms, 0].copy()
+        self._nfeet = nf
+        # views made once (each attribute access of an MjData array makes a new one): the
+        # state, the geoms' positions, the trunk's pose and CoM, each foot's J and J̇ rows
+        data = self._data
+        self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
+        self._geom_xpos = data.geom_xpos
+        self._trunk_xpos = data.xpos[idx.trunk_body]
+        self._trunk_xmat = data.xmat[idx.trunk_body]
+        self._com = data.subtree_com[idx.base_body]
+        self._damping = model.dof_damping
+        self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
+                           for k in range(nf)]  # fmt: skip
+        # per phase: the planned stance feet and each swing foot's foothold (the next
+        # phase's position of it), looked up every tick
+        phases = gait.phases
+        self._planned = [tuple(self._foot[n] for n in p.stance) for p in phases]
+        self._footholds = [
+            {n: tuple(float(v) for v in phases[min(i + 1, len(phases) - 1)].foot(n))
+             for n in p.swing}
+            for i, p in enumerate(phases)
+        ]  # fmt: skip
+        self._ids: dict[tuple[int, ...], NDArray[np.int64]] = {}  # feet → as an array
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
-        self._held: set[int] = set(range(nf))
+        self._held: tuple[int, ...] = tuple(range(nf))
         self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
-        self._ridge: dict[int, NDArray[np.float64]] = {}
         self._gains = np.array([getattr(gains, f) for f in _GAIN_FIELDS], dtype=float)
         self.last_plan = None
         self.swing_rhc = swing_rhc
@@ -428,44 +473,52 @@ class QuadrupedController:
         at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv) and the trunk's rotational
         ones into ``_trunk_jr`` / ``_trunk_jrd``."""
         model, data, idx = self.robot.model, self._data, self.robot.index
-        points = data.geom_xpos[list(idx.contact_geoms)].copy()
+        points = self._geom_xpos[self._contact_geoms]
         points[:, 2] -= self._radius
-        for k in range(idx.nfeet):
-            rows = slice(3 * k, 3 * k + 3)
-            mujoco.mj_jac(model, data, self._jac[rows], None, points[k], idx.foot_bodies[k])
-            mujoco.mj_jacDot(model, data, self._jac_dot[rows], None, points[k],
-                             idx.foot_bodies[k])  # fmt: skip
+        for k, (jp, jpd) in enumerate(self._jac_views):
+            body = idx.foot_bodies[k]
+            mujoco.mj_jac(model, data, jp, None, points[k], body)
+            mujoco.mj_jacDot(model, data, jpd, None, points[k], body)
         trunk = idx.trunk_body
-        mujoco.mj_jac(model, data, None, self._trunk_jr, data.xpos[trunk], trunk)
-        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, data.xpos[trunk], trunk)
+        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
+        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
         return points
 
-    def _in_contact(self) -> set[int]:
+    def _in_contact(self) -> NDArray[np.bool_]:
+        """(nfeet,) the feet touching a ground geom (closer than 2 mm)."""
         contact = self._data.contact
-        feet = contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
-                            self.robot.index.nfeet)  # fmt: skip
-        return {k for k in range(len(feet)) if feet[k]}
+        return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
+                            self._nfeet)  # fmt: skip
+
+    def _as_ids(self, feet: tuple[int, ...]) -> NDArray[np.int64]:
+        """The feet as an array (made once per set of feet)."""
+        ids = self._ids.get(feet)
+        if ids is None:
+            ids = self._ids[feet] = np.array(feet, dtype=np.int64)
+        return ids
 
     def _swing_target(self, k: int, name: str, i: int, t: float, point: NDArray):
-        """Position, velocity, acceleration (3,) of foot k's swing path in phase i at t."""
+        """Position, velocity, acceleration (3,) each of foot k's swing path in phase i at t
+        (in floats: every tick of every swing foot, where numpy's per-call cost would tell)."""
         phase = self.gait.phases[i]
-        if k not in self._swing_start or self._swing_start[k][1] != phase.start:
-            self._swing_start[k] = (point.copy(), phase.start)
-        p0 = self._swing_start[k][0]
-        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
-        target = np.array([*nxt.foot(name), self.ground])
+        start = self._swing_start.get(k)
+        if start is None or start[1] != phase.start:
+            start = self._swing_start[k] = (point.copy(), phase.start)
+        x0, y0, z0 = start[0].tolist()
+        tx, ty = self._footholds[i][name]
+        dx, dy, dz = tx - x0, ty - y0, self.ground - z0
         dur = phase.duration
         s = (t - phase.start) / dur
         b, db, ddb = _blend(s)
-        d = target - p0
-        pos, vel, acc = p0 + b * d, db / dur * d, ddb / dur**2 * d
         sc = min(max(s, 0.0), 1.0)
         w = math.pi / dur
         h = self.gait.swing_height
-        pos[2] += h * math.sin(math.pi * sc) ** 2
-        vel[2] += h * w * math.sin(2 * math.pi * sc)
-        acc[2] += 2 * h * w * w * math.cos(2 * math.pi * sc)
-        return pos, vel, acc
+        v, a = db / dur, ddb / dur**2
+        return (
+            (x0 + b * dx, y0 + b * dy, z0 + b * dz + h * math.sin(math.pi * sc) ** 2),
+            (v * dx, v * dy, v * dz + h * w * math.sin(2 * math.pi * sc)),
+            (a * dx, a * dy, a * dz + 2 * h * w * w * math.cos(2 * math.pi * sc)),
+        )
 
     def _swing_positions(self, k: int, name: str, i: int, times) -> NDArray[np.float64]:
         """(K, 3) foot k's swing path (:meth:`_swing_target`'s) at times, its positions only
@@ -527,19 +580,19 @@ class QuadrupedController:
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
         """Motor commands at time t from the measured qpos and qvel."""
         model, data, idx, g = self.robot.model, self._data, self.robot.index, self.gains
-        data.qpos[:] = state.qpos
-        data.qvel[:] = state.qvel
-        qpos, qvel = data.qpos, data.qvel
+        qpos, qvel = self._qpos, self._qvel
+        qpos[:] = state.qpos
+        qvel[:] = state.qvel
         control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
-        com = data.subtree_com[idx.base_body].copy()
+        com = self._com.copy()
         com_vel = self._jcom @ qvel
         i = self.gait.phase_index(t)
         phase = self.gait.phases[i]
         contact = self._in_contact()
-        planned = [self._foot[n] for n in phase.stance]
-        held = [k for k in planned if k in self._held or k in contact] or planned
-        self._held = set(held)
+        planned = self._planned[i]
+        held = tuple(k for k in planned if k in self._held or contact[k]) or planned
+        self._held = held
         mujoco.mj_fullM(model, data, self._mass)
         points = self._points()
         plan = self.planner.update(t, com, com_vel)
@@ -549,18 +602,18 @@ class QuadrupedController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        nv, nh = model.nv, len(held)
-        free = [k for k in range(idx.nfeet) if k not in self._held]
-        n = nv + 3 * nh
+        free = tuple(k for k in range(self._nfeet) if k not in held)
+        held_ids = self._as_ids(held)
         fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
         zmp_ref = plan.zmp
-        zmp = _project_into(np.asarray(zmp_ref, dtype=float), points[held, :2])
+        zmp = _project_into(np.asarray(zmp_ref, dtype=float), points[held_ids, :2])
         nfree = len(free)
         descend = np.ones(nfree, dtype=np.bool_)
         swing = np.zeros((3, nfree, 3))  # position, velocity, acceleration of each path
+        footholds = self._footholds[i]
         for f, k in enumerate(free):
             name = self._name[k]
-            if name in phase.swing:
+            if name in footholds:  # swinging (else a planned stance foot not landed yet)
                 descend[f] = False
                 swing[:, f] = self._swing_target(k, name, i, t, points[k])
         if self.swing_rhc is not None:
@@ -578,26 +631,12 @@ class QuadrupedController:
                         k = self._foot[name]
                         if k in free:
                             self._legged_swing(slot, k, swing[:, free.index(k)], points[k])
-        heading = self._heading(i, t)
-        c, s = math.cos(heading), math.sin(heading)
-        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        ang = _rot_error(data.xmat[idx.trunk_body].reshape(3, 3), rz)
-        bias = data.qfrc_bias
-        dof = idx.actuator_dof
-        a, b, jc = _assemble(
-            self._mass, bias, model.dof_damping, qvel, qpos, idx.base_dof, dof,
-            idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot, self._trunk_jr,
-            self._trunk_jrd, points, np.array(held, dtype=np.int64),
-            np.array(free, dtype=np.int64), descend, swing[0], swing[1], swing[2], zmp,
-            acc_des, fz, ang, self.ground, self.mass, self.gravity, self._gains,
-        )  # fmt: skip
-        reg = self._ridge.get(n)
-        if reg is None:
-            reg = self._ridge[n] = 1e-9 * np.eye(n)
-        y = np.linalg.solve(a.T @ a + reg, a.T @ b)
-        ctrl, saturated, qacc = torques(
-            self._mass, bias, qvel, model.dof_damping, jc, y, dof, idx.actuator_gear,
-            self._low, self._high,
+        ctrl, saturated, qacc = _control(
+            self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
+            idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
+            self._trunk_jr, self._trunk_jrd, points, held_ids, self._as_ids(free), descend, swing,
+            zmp, acc_des, fz, self._trunk_xmat, self._heading(i, t), self.ground, self.mass,
+            self.gravity, self._gains, idx.actuator_gear, self._low, self._high,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
