@@ -167,6 +167,7 @@ class LinePlanner(RhcPlanner):
         tables += [smooth(c) for c in line.T]
         self._t0 = float(grid[0])
         self._table = np.stack(tables, axis=-1)  # (G, 5) on the uniform 1 ms grid
+        self._rows = self._table.tolist()  # the same, for one row at a time
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
@@ -215,8 +216,19 @@ class LinePlanner(RhcPlanner):
     def update(self, t: float, com, com_vel) -> Plan:
         """Re-plan from the measured CoM position and velocity (world frame) at time t."""
         plan = super().update(t, com, com_vel)  # its "zmp" is the first input's (s, e)
-        s, e = plan.zmp
-        return dataclasses.replace(plan, zmp=self._zmp(self._line([t]), s, e)[0])
+        s, e = plan.zmp.tolist()
+        # the line at t (_line's interpolation) and the ZMP (_zmp's) in floats: on one row,
+        # numpy's per-call cost was most of this update's own time
+        rows = self._rows
+        pos = min(max((t - self._t0) / 1e-3, 0.0), len(rows) - 1.0)
+        i = min(int(pos), len(rows) - 2)
+        w = pos - i
+        lo, hi = rows[i], rows[i + 1]
+        ax, ay, dx, dy, m = ((1.0 - w) * lo[k] + w * hi[k] for k in range(5))
+        norm = math.hypot(dx, dy)
+        dx, dy = dx / norm, dy / norm
+        zmp = np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
+        return dataclasses.replace(plan, zmp=zmp)
 
 
 def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
