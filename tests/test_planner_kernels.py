@@ -69,14 +69,27 @@ def ref_swing_params(rhc: SwingLegRhc, times):
     zmp_f = cog_f - rhc.shift[0] - height * acc_f / u_z
     K = len(times)
     ends = rhc._paths(np.concatenate((times - DELTA, times, times + DELTA)))
-    hip_f = np.concatenate((cog_f - DELTA * vel_f, cog_f, cog_f + DELTA * vel_f))
-    hip_z = np.concatenate((cog_z - DELTA * vel_z, cog_z, cog_z + DELTA * vel_z))
+    # each hip from its measured position and velocity, moved as the plan moves the CoG
+    t0 = np.array([rhc._t])
+    plan_f = c * states[:, 0] + s * states[:, 1]
+    plan_vf = c * states[:, 3] + s * states[:, 4]
+    f0, z0 = np.interp(t0, plan_t, plan_f)[0], np.interp(t0, plan_t, states[:, 2])[0]
+    vf0, vz0 = np.interp(t0, plan_t, plan_vf)[0], np.interp(t0, plan_t, states[:, 5])[0]
+    tau = times - rhc._t
     xf, uf = lay["xf"].start, lay["uf"].start
     p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
     p[:, xf + 2 + 2 * rhc.n], p[:, xf + 3 + 2 * rhc.n] = vel_f, vel_z
+    x, n = rhc.x, rhc.n
+    hips = x[0:2] + rhc.hip_offsets + rhc._hip_dev
+    hip_vels = x[2 + 2 * n : 4 + 2 * n] + rhc._hip_vel_dev
     for k, leg in enumerate(rhc.legs):
-        rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - (hip_f + rhc.hip_offsets[k, 0])
-        rel_z = ends[:, k, 2] - lift - (hip_z + rhc.hip_offsets[k, 1])
+        dvf, dvz = hip_vels[k, 0] - vf0, hip_vels[k, 1] - vz0
+        hf = hips[k, 0] + np.interp(times, plan_t, plan_f) - f0 + dvf * tau
+        hz = hips[k, 1] + np.interp(times, plan_t, states[:, 2]) - z0 + dvz * tau
+        hip_f = np.concatenate((hf - DELTA * (vel_f + dvf), hf, hf + DELTA * (vel_f + dvf)))
+        hip_z = np.concatenate((hz - DELTA * (vel_z + dvz), hz, hz + DELTA * (vel_z + dvz)))
+        rel_f = c * ends[:, k, 0] + s * ends[:, k, 1] - hip_f
+        rel_z = ends[:, k, 2] - lift - hip_z
         angles = np.array(ref_leg_angles_many(rel_f, rel_z, leg.lengths, leg.knee))
         before, now, after = angles[:, :K], angles[:, K : 2 * K], angles[:, 2 * K :]
         i, j = xf + rhc._th[k], xf + rhc._w[k]
@@ -181,6 +194,13 @@ def test_swing_params_match_numpy(n_legs):
         return path0[None] + (times[:, None, None] - 1.0) * np.array([0.4 * c, 0.4 * s, 0.1])
 
     rhc._paths = paths
+    rhc._t = 1.0
+    # the model's hips plus the measured deviations are the measured hips (forward and up
+    # above the model's floor)
+    lift = 0.01 + rhc.floor
+    model = rhc.x[0:2] + rhc.hip_offsets + rhc._hip_dev
+    np.testing.assert_allclose(model[:, 0], c * hips[:, 0] + s * hips[:, 1], atol=TOL)
+    np.testing.assert_allclose(model[:, 1], hips[:, 2] - lift, atol=TOL)
     times = 1.0 + np.linspace(0.0, 0.1, 6)
     # rounding of the angles (1e-16) over DELTA² (4e-6) in the accelerations' column
     np.testing.assert_allclose(rhc._params(times), ref_swing_params(rhc, times),
@@ -293,3 +313,35 @@ def test_local_plan_and_relative_task_match_numpy():
             rel_acc + n * (n @ pacc))  # fmt: skip
     for a, b in zip(got, want, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+
+
+def test_swing_references_put_each_end_on_its_path_from_its_measured_hip():
+    """At the measurement's time the reference angles' forward kinematics from each leg's
+    measured hip (not the model's rigid one on the CoG plan) is the path's point: the foot
+    lands where and as the path does, whatever the trunk does to the hips."""
+    legs = [LegGeometry(lengths=(0.25, 0.25), masses=(1.2, 0.3), sole=(0.0, 0.025), knee=1.0)
+            for _ in range(2)]  # fmt: skip
+    offsets = [(0.2, -0.05), (-0.2, -0.05)]
+    rhc = SwingLegRhc(legs, offsets, dt=0.002)
+    yaw = -0.3
+    c, s = math.cos(yaw), math.sin(yaw)
+    com = np.array([0.5, -0.2, 0.42])
+    # the trunk pitched: the front hip 3 cm lower and the rear 3 cm higher than the model's
+    hips = np.array([com + np.array([0.2 * c, 0.2 * s, -0.08]),
+                     com + np.array([-0.2 * c, -0.2 * s, -0.02])])  # fmt: skip
+    ends = hips + np.array([0.03 * c, 0.03 * s, -0.35])
+    rhc.measure(yaw, com, hips, ends, np.zeros((2, 3)), np.zeros((2, 3)), 0.0)
+    rhc._plan = local_plan(2.0, com, (0.0, 0.0, 0.0), np.zeros(3), 0.1)
+    target = ends + np.array([0.02 * c, 0.02 * s, 0.01])
+    rhc._paths = lambda times: np.broadcast_to(target, (len(times), 2, 3))
+    rhc._t = 2.0
+    p = rhc._params(np.array([2.0]))[0]
+    xf = rhc._layout["xf"].start
+    for k, leg in enumerate(rhc.legs):
+        th1, th2 = p[xf + rhc._th[k]], p[xf + rhc._th[k] + 1]
+        l1, l2 = leg.lengths
+        f = l1 * math.cos(th1) + l2 * math.cos(th1 + th2)
+        z = l1 * math.sin(th1) + l2 * math.sin(th1 + th2)
+        rel = target[k] - hips[k]
+        # exact IK from the measured hip: rounding only
+        assert abs(f - (c * rel[0] + s * rel[1])) < 1e-9 and abs(z - rel[2]) < 1e-9

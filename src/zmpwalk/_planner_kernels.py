@@ -86,7 +86,7 @@ def ankle_positions(p0, p1, start, duration, times, height, yaw0, yaw1, sole_f, 
 @numba.njit(cache=True)
 def swing_params(
     times, base, plan_t, states, inputs, c, s, shift, plane, lift, ends, hip_offsets,
-    lengths, knees, xf, uf, th, w, d, ut, delta,
+    lengths, knees, xf, uf, th, w, d, ut, delta, t0, hips, hip_vels,
 ):  # fmt: skip
     """(K, np) the swing-leg RHC's stage parameters at times (K,) (see
     :meth:`zmpwalk.leg_planner.SwingLegRhc._params` for the meaning of each).
@@ -95,7 +95,13 @@ def swing_params(
     shift (2,) the model CoG's offset from the plan; ``plane`` the ground height and ``lift``
     the floor the model's heights are above; ends (3K, n, 3) each leg's path at times − δ,
     times, times + δ; hip_offsets (n, 2), lengths (n, 2), knees (n,) the legs; xf, uf the
-    first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and u_θ1 columns.
+    first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and u_θ1 columns;
+    t0 the time of the measurement, hips and hip_vels (n, 2) each hip's measured position
+    (forward, up above ``lift``) and velocity then: the joint references are taken from each
+    hip moved from there as the plan moves the CoG (with the measured velocity's difference
+    from the plan's held), so each end follows its path in the world whatever the trunk
+    does to its hip (from the CoG plan's hips the feet landed at 0.1 m/s, the trot's at
+    0.75 m/s, and a calf struck the ground).
     """
     K = times.shape[0]
     M = plan_t.shape[0]
@@ -116,6 +122,11 @@ def swing_params(
     u_z = np.interp(times, plan_t[:-1], np.ascontiguousarray(inputs[:, 2]))
     p = np.empty((K, base.shape[0]))
     angles = np.empty((3, 2))
+    # the plan's CoG at the measurement
+    f0 = np.interp(np.array([t0]), plan_t, fwd)[0]
+    z0 = np.interp(np.array([t0]), plan_t, np.ascontiguousarray(states[:, 2]))[0]
+    vf0 = np.interp(np.array([t0]), plan_t, vfw)[0]
+    vz0 = np.interp(np.array([t0]), plan_t, np.ascontiguousarray(states[:, 5]))[0]
     for k in range(K):
         p[k, :] = base
         cz = z[k] - lift + shift[1]
@@ -127,13 +138,15 @@ def swing_params(
         for j in range(n):
             l1, l2 = lengths[j, 0], lengths[j, 1]
             sign = math.copysign(1.0, knees[j])
+            dvf, dvz = hip_vels[j, 0] - vf0, hip_vels[j, 1] - vz0
+            tau = times[k] - t0
+            base_f = hips[j, 0] + (cog_f[k] - shift[0] - f0) + dvf * tau
+            base_z = hips[j, 1] + (z[k] - z0) + dvz * tau
             for r in range(3):  # before, now, after
                 e = ends[r * K + k, j]
                 dt = (r - 1) * delta
-                hip_f = cog_f[k] + dt * vel_f[k]
-                hip_z = cz + dt * vel_z[k]
-                rel_f = c * e[0] + s * e[1] - (hip_f + hip_offsets[j, 0])
-                rel_z = e[2] - lift - (hip_z + hip_offsets[j, 1])
+                rel_f = c * e[0] + s * e[1] - (base_f + dt * (vel_f[k] + dvf))
+                rel_z = e[2] - lift - (base_z + dt * (vel_z[k] + dvz))
                 cos2 = (rel_f**2 + rel_z**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
                 th2 = sign * math.acos(min(max(cos2, -1.0), 1.0 - 1e-9))
                 angles[r, 0] = math.atan2(rel_z, rel_f) - math.atan2(

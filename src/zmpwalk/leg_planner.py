@@ -252,6 +252,11 @@ class SwingLegRhc:
         self._base = base
         self._lengths = np.array([g.lengths for g in legs], dtype=float)  # (n, 2)
         self._knees = np.array([g.knee for g in legs], dtype=float)
+        # each hip's measured position and velocity (forward, up) less the model's rigid hip
+        # on its CoG (zero for one leg; for a pair, what the trunk's pitch and roll move)
+        self._hip_dev = np.zeros((n, 2))
+        self._hip_vel_dev = np.zeros((n, 2))
+        self._t = 0.0  # the time of the measurement
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
         self.floor = legs[0].sole[1] - st.margin
@@ -296,6 +301,18 @@ class SwingLegRhc:
             end_vels, self.plane, self.floor, self.hip_offsets, self._lengths, self._knees,
             self._th, self._w, self._d,
         )  # fmt: skip
+        rigid, rigid_vel = self._model_hips()
+        lift = self.plane + self.floor
+        self._hip_dev[:, 0] = c * hips[:, 0] + s * hips[:, 1] - rigid[:, 0]
+        self._hip_dev[:, 1] = hips[:, 2] - lift - rigid[:, 1]
+        self._hip_vel_dev[:, 0] = c * hip_vels[:, 0] + s * hip_vels[:, 1] - rigid_vel[:, 0]
+        self._hip_vel_dev[:, 1] = hip_vels[:, 2] - rigid_vel[:, 1]
+
+    def _model_hips(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(n, 2) each hip's position (forward, up above the model's floor) and velocity in
+        the model's state: its CoG plus the leg's offset."""
+        x, n = self.x, self.n
+        return x[0:2] + self.hip_offsets, np.tile(x[2 + 2 * n : 4 + 2 * n], (n, 1))
 
     # ------------------------------------------------------------------ references
 
@@ -314,10 +331,12 @@ class SwingLegRhc:
             self._paths(np.concatenate((times - DELTA, times, times + DELTA))), dtype=float
         )  # (3K, n, 3): before, now, after
         lay = self._layout
+        hips, hip_vels = self._model_hips()
         return swing_params(
             times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
             ends, self.hip_offsets, self._lengths, self._knees, lay["xf"].start,
-            lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA,
+            lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA, self._t,
+            hips + self._hip_dev, hip_vels + self._hip_vel_dev,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ update
@@ -331,6 +350,7 @@ class SwingLegRhc:
         exact. ``ready`` says whether the plan may drive the legs."""
         self._plan = plan
         self._paths = paths
+        self._t = float(t)
         if key != self._key:  # a new swing (a footstep adjustment keeps the key)
             self._key = key
             self.solver.horizon = replace(self.solver.horizon, t0=float(key))
