@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -693,6 +694,11 @@ class Robot:
         self.index = _index(model, source)
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, STAND_KEY)
         self._stand_key = int(key)
+        # foot_positions' inputs: each foot's contact geom and its depth below the geom's centre
+        # (the sole's half height, or the sphere's radius)
+        self._contact_geoms = np.array(self.index.contact_geoms, dtype=np.int64)
+        column = 2 if self.index.foot_kind is FootKind.SOLE else 0
+        self._foot_depth = model.geom_size[self._contact_geoms, column].copy()
 
     @property
     def family(self) -> str:
@@ -750,19 +756,10 @@ class Robot:
             data: MuJoCo data with current kinematics.
             out: Optional (nfeet, 3) array to write into (the control loop's log row).
         """
-        idx = self.index
         if out is None:
-            out = np.empty((idx.nfeet, 3))
-        xpos, xmat, size = data.geom_xpos, data.geom_xmat, self.model.geom_size
-        sole = idx.foot_kind is FootKind.SOLE
-        for k, g in enumerate(idx.contact_geoms):
-            x, y, z = xpos[g].tolist()
-            if sole:  # minus the sole's z axis (rot[:, 2]) times its half height
-                h = float(size[g, 2])
-                _, _, r0, _, _, r1, _, _, r2 = xmat[g].tolist()
-                out[k] = (x - r0 * h, y - r1 * h, z - r2 * h)
-            else:  # minus (0, 0, radius)
-                out[k] = (x - 0.0, y - 0.0, z - float(size[g, 0]))
+            out = np.empty((self.index.nfeet, 3))
+        _foot_points(data.geom_xpos, data.geom_xmat, self._contact_geoms, self._foot_depth,
+                     self.index.foot_kind is FootKind.SOLE, out)  # fmt: skip
         return out
 
     def sole_corners(self, data: mujoco.MjData, foot: int | str) -> NDArray[np.float64]:
@@ -811,6 +808,23 @@ class Robot:
                     f"unknown foot {foot!r}: expected one of {', '.join(self.foot_names)}"
                 ) from None
         return int(foot)
+
+
+@numba.njit(cache=True)
+def _foot_points(geom_xpos, geom_xmat, geoms, depth, sole, out):
+    """Robot.foot_pose's positions of every foot into out (nfeet, 3), the same operations:
+    each geom's centre minus its z axis (sole) or minus e_z (sphere) times depth (nfeet,)."""
+    for k in range(geoms.shape[0]):
+        g = geoms[k]
+        h = depth[k]
+        if sole:  # minus the sole's z axis (rot[:, 2]) times its half height
+            out[k, 0] = geom_xpos[g, 0] - geom_xmat[g, 2] * h
+            out[k, 1] = geom_xpos[g, 1] - geom_xmat[g, 5] * h
+            out[k, 2] = geom_xpos[g, 2] - geom_xmat[g, 8] * h
+        else:  # minus (0, 0, radius)
+            out[k, 0] = geom_xpos[g, 0] - 0.0
+            out[k, 1] = geom_xpos[g, 1] - 0.0
+            out[k, 2] = geom_xpos[g, 2] - h
 
 
 def foot_names(family: str) -> Sequence[str]:

@@ -43,6 +43,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 
 from zmpwalk import metrics as metrics_mod
@@ -371,6 +372,21 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
     return ids
 
 
+@numba.njit(cache=True)
+def _all_finite(x: np.ndarray) -> bool:
+    """``np.isfinite(x).all()`` in one compiled call (numpy's costs ~3 µs a tick)."""
+    for v in x.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) -> bool:
+    """No MuJoCo warning since the start (their count still ``warnings0``) and a finite qacc."""
+    return warning_counts.sum() == warnings0 and _all_finite(qacc)
+
+
 def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
     now = np.array(data.warning.number)
     return [mujoco.mjtWarning(i).name for i in np.flatnonzero(now > before)]
@@ -486,6 +502,17 @@ def run_scenario(
     warning_counts = data.warning.number  # (mjNWARNING,) a live view of MuJoCo's counters
     warnings_start = warning_counts.copy()
     warnings0 = int(warnings_start.sum())
+    # live views of what the loop reads every tick
+    qacc = data.qacc
+    base = idx.base_body
+    subtree_com, subtree_linvel = data.subtree_com, data.subtree_linvel
+    subtree_angmom = data.subtree_angmom
+    # the measurement's compiled parts, compiled (or loaded from numba's cache) before the clock
+    meter(np.empty(2), np.empty(3), np.empty((nf, 3)), np.empty(nf, dtype=bool),
+          np.empty((POLYGON_SIZE, 2)))  # fmt: skip
+    robot.foot_positions(data)
+    _all_finite(data.ctrl)
+    _physics_ok(warning_counts, warnings0, qacc)
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
@@ -511,7 +538,7 @@ def run_scenario(
             c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             c1 = clock()
-            if np.isfinite(out.ctrl).all():
+            if _all_finite(out.ctrl):
                 data.ctrl[:] = out.ctrl
                 ctrl_streak = 0
             else:  # data.ctrl keeps the previous tick's torques (zero before the first)
@@ -534,9 +561,11 @@ def run_scenario(
                 ts["zmp_measured"][k], ts["contact_force_total"][k], ts["foot_force"][k],
                 ts["foot_contact"][k], ts["support_polygon"][k],
             )  # fmt: skip
-            com = robot.com_position(data)
-            com_vel, angmom = robot.momentum(data)
-            ts["t"][k] = t
+            # robot.com_position and robot.momentum, read into the logs
+            mujoco.mj_subtreeVel(model, data)
+            ts["cog"][k] = subtree_com[base]
+            ts["com_velocity"][k] = subtree_linvel[base]
+            ts["angular_momentum"][k] = subtree_angmom[base]
             ts["ctrl"][k] = data.ctrl
             ts["xfrc_applied"][k] = data.xfrc_applied
             ts["zmp_ref"][k] = out.reference.zmp
@@ -559,13 +588,10 @@ def run_scenario(
                 n_horizon += 1
             ts["zmp_margin"][k] = margin
             ts["cog_ref"][k] = out.reference.com
-            ts["cog"][k] = com
             robot.foot_positions(data, out=ts["foot_position"][k])
-            ts["com_velocity"][k] = com_vel
-            ts["angular_momentum"][k] = angmom
             if dist_bodies:
                 f = data.xfrc_applied[:, :3]
-                arm = data.xipos - com
+                arm = data.xipos - subtree_com[base]
                 ts["external_force"][k] = f.sum(axis=0)
                 ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + data.xfrc_applied[
                     :, 3:
@@ -617,7 +643,7 @@ def run_scenario(
             stage[3] += (c2 - c1) - (p1 - p0)
             # MuJoCo counts warnings (and resets the state on a bad acceleration): checking the
             # counters once per tick catches every one of the tick's steps
-            if int(warning_counts.sum()) != warnings0 or not np.all(np.isfinite(data.qacc)):
+            if not _physics_ok(warning_counts, warnings0, qacc):
                 status = RunStatus.DIVERGED
                 names = _warning_names(data, warnings_start) or ["non-finite qacc"]
                 reason = f"physics diverged between t = {t:.3f} s and {t + period:.3f} s: "
@@ -631,6 +657,7 @@ def run_scenario(
     wall = time.perf_counter() - wall0
     n_done = k + 1
     ts = {key: value[:n_done] for key, value in ts.items()}
+    ts["t"][:] = np.arange(n_done) * period  # = k * period, row by row
     # Robot.trunk_tilt in degrees and the count of saturated motors, for every tick at once
     # (elementwise, so the same values as per tick)
     tilt_rad = np.arccos(np.clip(trunk_z[:n_done], -1.0, 1.0))

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -292,18 +293,21 @@ class ZmpMeter:
     The control loop logs, per tick, the ZMP, its margin, the total and per-foot ground forces,
     the contact flags and the support polygon. This computes exactly those, with the same
     numbers as :func:`measure` bit for bit (a run's log must not depend on which path computed
-    it), but without a FootContact, SupportPolygon or ZmpMeasurement per tick nor a Python
-    call per contact beyond ``mj_contactForce``. Every value goes through the same
-    floating-point operations in the same order as in :func:`measure`:
+    it), in two compiled calls and one numpy call a tick instead of a FootContact,
+    SupportPolygon and ZmpMeasurement and a Python call per contact. Every value goes through
+    the same floating-point operations in the same order as in :func:`measure`:
 
-    * ``frame.T @ f`` batched over the contacts (numpy's matmul calls the same BLAS gemv for
-      each item of a stack as for one matrix);
-    * the moments, sums (contact by contact, from 0) and ZMP on Python floats, which are the
-      same IEEE operations as numpy's float64 scalars;
+    * ``mj_contactForce`` as MuJoCo computes it (:func:`_contact_forces`: the pyramid's rows
+      summed, or the elliptic cone's copied); ``frame.T @ f`` batched over the contacts by
+      numpy (its matmul calls the same BLAS gemv for each item of a stack as for one matrix:
+      a compiled product could round differently, e.g. with or without FMA);
+    * the moments, sums (contact by contact, from 0), ZMP, hull (the same monotone chain) and
+      inside margin (the same edge distances) in :func:`_flat_measurement`, with the IEEE
+      operations of :func:`measure`'s Python and numpy float64 scalars (numba fuses no
+      multiply-add unless asked to);
     * ``n · v`` with the plane normal ``n = e_z`` read as ``v_z`` (the other BLAS terms are
-      ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot;
-    * the hull by the same monotone chain, on Python floats, and the inside margin by the same
-      edge distances.
+      ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot between
+      :func:`_wrench_sums` and :func:`_support`, the two halves of the flat kernel.
 
     Whatever is off that common path (a non-finite wrench, a degenerate or borderline support,
     a ZMP outside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
@@ -330,24 +334,33 @@ class ZmpMeter:
         self._plane = plane
         self._threshold = threshold
         self._limit = threshold * robot.weight()  # as measure() computes it
-        self._nfeet = idx.nfeet
         ground = set(idx.ground_geoms)
-        self._ground = [g in ground for g in range(model.ngeom)]
-        self._foot_of_geom = idx.foot_of_body[model.geom_bodyid].tolist()  # (ngeom,)
-        self._p0 = np.asarray(plane.point, dtype=float)
-        self._p0_list = self._p0.tolist()
-        self._normal = np.asarray(plane.normal, dtype=float)
-        self._normal_list = self._normal.tolist()
-        self._flat = self._normal_list == [0.0, 0.0, 1.0]
+        self._ground = np.array([g in ground for g in range(model.ngeom)], dtype=np.bool_)
+        self._foot_of_geom = idx.foot_of_body[model.geom_bodyid].astype(np.int64)  # (ngeom,)
+        self._p0 = np.asarray(plane.point, dtype=float).copy()
+        self._normal = np.asarray(plane.normal, dtype=float).copy()
+        self._flat = self._normal.tolist() == [0.0, 0.0, 1.0]
+        self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         # condim ≤ 3 everywhere and no explicit pairs: every contact has dim ≤ 3, no torque
         self._torque_free = model.npair == 0 and int(model.geom_condim.max(initial=1)) <= 3
-        self._f6 = np.zeros((0, 6))  # (capacity, 6) mj_contactForce results, grown on demand
-        self._f6_rows: list[NDArray[np.float64]] = []
+        self._nfeet = idx.nfeet
+        self._totals = np.zeros(6)  # total force (3,) and moment about p0 (3,)
+        self._fn = np.zeros(idx.nfeet + 1)  # non-flat plane: n·F per foot, then the total's
+        self._grow(8)
+
+    def _grow(self, n: int) -> None:
+        """Scratch arrays for n contacts (grown on demand, so a tick allocates nothing)."""
+        self._capacity = n
+        self._f6 = np.zeros((n, 6))  # mj_contactForce per contact
+        self._zero_torque = np.zeros((n, 3))  # the torque of torque-free contacts: +0
+        self._points = np.zeros((n, 2))  # the feet's contact points, in contact order
+        self._point_foot = np.zeros(n, dtype=np.int64)
+        self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
 
     def plane_height(self, point: NDArray[np.float64]) -> float:
         """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
         if self._flat:
-            h = float(point[2]) - self._p0_list[2]  # (point − p0)_z
+            h = float(point[2]) - float(self._p0[2])  # (point − p0)_z
             if h != 0.0 and math.isfinite(h):  # else the sign of the BLAS dot's zero, or NaN
                 return h
         return float(self._normal @ (point - self._p0))
@@ -373,109 +386,96 @@ class ZmpMeter:
             The ZMP's margin [m] in the support polygon (NaN without a ZMP), and whether a robot
             geom that is not part of a foot touches the ground (a fall).
         """
-        model, data = self._model, self._data
-        nfeet = self._nfeet
-        tfx = tfy = tfz = tmx = tmy = tmz = 0.0
-        ff = [[0.0, 0.0, 0.0] for _ in range(nfeet)]
-        points: list[list[tuple[float, float]]] = [[] for _ in range(nfeet)]
-        other = False
+        data = self._data
         ncon = data.ncon
-        rows: list[int] = []
+        if ncon > self._capacity:
+            self._grow(max(ncon, 2 * self._capacity))
+        con = data.contact
+        f6 = self._f6[:ncon]
         if ncon:
-            con = data.contact
-            ground = self._ground
-            feet: list[int] = []
-            flip: list[bool] = []
-            for i, (g0, g1) in enumerate(con.geom.tolist()):
-                if ground[g0] and not ground[g1]:
-                    rows.append(i)
-                    feet.append(self._foot_of_geom[g1])
-                    flip.append(False)
-                elif ground[g1] and not ground[g0]:
-                    rows.append(i)
-                    feet.append(self._foot_of_geom[g0])
-                    flip.append(True)  # the robot's geom is geom 0: it gets −f
-        n = len(rows)
-        if n:
-            if len(self._f6) < n:
-                self._f6 = np.zeros((max(n, 2 * len(self._f6)), 6))
-                self._f6_rows = list(self._f6)
-            f6_rows = self._f6_rows
-            for j, i in enumerate(rows):
-                mujoco.mj_contactForce(model, data, i, f6_rows[j])
-            f6 = self._f6[:n]
-            frame, pos = (con.frame, con.pos) if n == ncon else (con.frame[rows], con.pos[rows])
-            frame_t = frame.reshape(n, 3, 3).transpose(0, 2, 1)  # (n, 3, 3)
-            f = np.matmul(frame_t, f6[:, :3, None])[:, :, 0].tolist()  # (n, 3) force on geom 1
-            if self._torque_free:  # mj_contactForce left f6[:, 3:] = 0: frame.T @ 0 is +0
-                tau = [(0.0, 0.0, 0.0)] * n
-            else:
-                tau = np.matmul(frame_t, f6[:, 3:, None])[:, :, 0].tolist()
-            p0x, p0y, p0z = self._p0_list
-            for (fx, fy, fz), (ux, uy, uz), (px, py, pz), k, neg in zip(
-                f, tau, pos.tolist(), feet, flip, strict=True
-            ):
-                if neg:
-                    fx, fy, fz, ux, uy, uz = -fx, -fy, -fz, -ux, -uy, -uz
-                rx = px - p0x
-                ry = py - p0y
-                rz = pz - p0z
-                tfx += fx
-                tfy += fy
-                tfz += fz
-                tmx += (ry * fz - rz * fy) + ux  # (c.pos − p0) × f + τ
-                tmy += (rz * fx - rx * fz) + uy
-                tmz += (rx * fy - ry * fx) + uz
-                if k < 0:
-                    other = True
-                    continue
-                fk = ff[k]
-                fk[0] += fx
-                fk[1] += fy
-                fk[2] += fz
-                points[k].append((px, py))
-            if not all(map(math.isfinite, (tfx, tfy, tfz, tmx, tmy, tmz))):
-                return self._general(zmp, force, foot_force, in_contact, polygon)
-        flat = self._flat
-        support: list[tuple[float, float]] = []
-        for k in range(nfeet):
-            fk = ff[k]
-            fn = fk[2] if flat else float(self._normal @ np.array(fk))
-            on = fn > self._limit
-            in_contact[k] = on
-            if on:
-                support.extend(points[k])
-        foot_force[:] = ff
-        force[:] = (tfx, tfy, tfz)
-        # zmp_on_plane: p = p0 + n × M_0 / (n·F), kept only for n·F > 0
-        fn = tfz if flat else float(self._normal @ np.array([tfx, tfy, tfz]))
-        finite = False
-        zx = zy = math.nan
-        if fn > 0.0 and math.isfinite(fn):
-            n0, n1, n2 = self._normal_list
-            p0x, p0y, p0z = self._p0_list
-            zx = p0x + (n1 * tmz - n2 * tmy) / fn
-            zy = p0y + (n2 * tmx - n0 * tmz) / fn
-            zz = p0z + (n0 * tmy - n1 * tmx) / fn
-            finite = math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz)
-        zmp[0] = zx
-        zmp[1] = zy
-        hull, is_polygon = _hull(support)
-        if hull is None:  # a borderline degenerate hull: decide it as convex_hull does
-            vertices = geometry.convex_hull(np.array(support).reshape(-1, 2))
-            hull, is_polygon = vertices.tolist(), False
-        m = min(len(hull), len(polygon))
-        if m:
-            polygon[:m] = hull[:m]
-        polygon[m:] = np.nan
-        if not finite:
-            return math.nan, other
-        margin = _inside_margin(zx, zy, hull) if is_polygon else None
-        if margin is None:
-            margin = geometry.signed_margin(
-                np.array([zx, zy]), np.array(hull, dtype=float).reshape(-1, 2)
+            _contact_forces(
+                data.efc_force, con.efc_address, con.dim, con.friction, self._pyramidal, f6
             )
-        return float(margin), other
+            frame_t = con.frame.reshape(ncon, 3, 3).transpose(0, 2, 1)  # (ncon, 3, 3)
+            f = np.matmul(frame_t, f6[:, :3, None])[:, :, 0]  # (ncon, 3) force on geom 1
+            if self._torque_free:  # mj_contactForce left f6[:, 3:] = 0: frame.T @ 0 is +0
+                tau = self._zero_torque[:ncon]
+            else:
+                tau = np.matmul(frame_t, f6[:, 3:, None])[:, :, 0]
+        else:
+            f = tau = self._zero_torque[:0]
+        totals, scratch = self._totals, self._scratch
+        if self._flat:
+            margin, other, code, n_support, n_hull = _flat_measurement(
+                con.geom,
+                con.pos,
+                f,
+                tau,
+                self._ground,
+                self._foot_of_geom,
+                self._p0,
+                self._normal,
+                self._limit,
+                self._points,
+                self._point_foot,
+                scratch,
+                totals,
+                force,
+                foot_force,
+                in_contact,
+                zmp,
+                polygon,
+            )
+        else:
+            n_points, other, code = _wrench_sums(
+                con.geom,
+                con.pos,
+                f,
+                tau,
+                self._ground,
+                self._foot_of_geom,
+                self._p0,
+                self._points,
+                self._point_foot,
+                totals,
+                force,
+                foot_force,
+            )
+            margin, n_support, n_hull = math.nan, 0, 0
+            if code == _OK:
+                fn, normal = self._fn, self._normal
+                for k in range(self._nfeet):
+                    fn[k] = float(normal @ foot_force[k])
+                fn[-1] = float(normal @ totals[:3])
+                margin, code, n_support, n_hull = _support(
+                    self._points[:n_points],
+                    self._point_foot[:n_points],
+                    foot_force,
+                    totals,
+                    fn,
+                    False,
+                    normal,
+                    self._p0,
+                    self._limit,
+                    scratch,
+                    in_contact,
+                    zmp,
+                    polygon,
+                )
+        if code == _OK:
+            return margin, other
+        if code == _NON_FINITE:
+            return self._general(zmp, force, foot_force, in_contact, polygon)
+        if code == _MARGIN:  # the ZMP on or outside the polygon's boundary, or a point or
+            hull = scratch[2, :n_hull].copy()  # segment support
+        else:  # a degenerate hull's area near its threshold: convex_hull decides
+            hull = geometry.convex_hull(scratch[0, :n_support].copy())
+            m = min(len(hull), len(polygon))
+            polygon[:m] = hull[:m]
+            polygon[m:] = np.nan
+            if code == _BORDERLINE_NO_ZMP:
+                return math.nan, other
+        return float(geometry.signed_margin(zmp.copy(), hull)), other
 
     def _general(self, zmp, force, foot_force, in_contact, polygon) -> tuple[float, bool]:
         meas = measure(self._robot, self._data, self._plane, self._threshold)
@@ -487,91 +487,348 @@ class ZmpMeter:
         return meas.margin, meas.other_contact
 
 
+# the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
+# area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
+# margin left to geometry.signed_margin (the ZMP not strictly inside a polygon)
+_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
 
 
-def _chain(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """One half of the monotone chain (geometry.convex_hull's ``half``), cross inlined."""
-    tol = _EPS * _EPS
-    chain: list[tuple[float, float]] = []
-    for r in seq:
-        bx, by = r
-        while len(chain) >= 2:
-            ox, oy = chain[-2]
-            ax, ay = chain[-1]
-            if (ax - ox) * (by - oy) - (ay - oy) * (bx - ox) > tol:
-                break
-            chain.pop()
-        chain.append(r)
-    return chain
+@numba.njit(cache=True)
+def _contact_forces(efc_force, efc_address, dim, friction, pyramidal, out):
+    """``mj_contactForce`` of every contact into out (ncon, 6), the same operations.
+
+    efc_force (nefc,), efc_address (ncon,), dim (ncon,), friction (ncon, 5): MuJoCo's; a
+    pyramidal cone's force is decoded as ``mju_decodePyramid`` does (normal: the pyramid's
+    2(dim − 1) rows summed from 0; tangent i: (row 2i − row 2i+1) μ_i), an elliptic one copied.
+    """
+    for i in range(out.shape[0]):
+        for j in range(6):
+            out[i, j] = 0.0
+        a = efc_address[i]
+        d = dim[i]
+        if a < 0:
+            continue
+        if not pyramidal:
+            for j in range(d):
+                out[i, j] = efc_force[a + j]
+        elif d == 1:
+            out[i, 0] = efc_force[a]
+        else:
+            s = 0.0
+            for j in range(2 * (d - 1)):
+                s += efc_force[a + j]
+            out[i, 0] = s
+            for j in range(d - 1):
+                out[i, j + 1] = (efc_force[a + 2 * j] - efc_force[a + 2 * j + 1]) * friction[i, j]
 
 
-def _hull(points: list[tuple[float, float]]) -> tuple[list | None, bool]:
-    """geometry.convex_hull on Python floats, for the loop's few contact points.
+@numba.njit(cache=True)
+def _wrench_sums(
+    geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
+):
+    """The robot's ground contacts summed: total force and moment about p0, per-foot forces.
+
+    geom (ncon, 2), pos (ncon, 3): the contacts; f, tau (ncon, 3): their world force and torque
+    on geom 1; ground (ngeom,) bool, foot_of_geom (ngeom,) (−1: not a foot). Writes totals (6,)
+    (force, moment), force (3,), foot_force (nfeet, 3), and the feet's contact points xy into
+    points with their foot in point_foot.
 
     Returns:
-        The hull's vertices (the same, in the same order) and whether it is a polygon (≥ 3
-        vertices); (None, False) when the area test that tells a polygon from a segment is too
-        close to its threshold to be decided without numpy's own summation.
+        The number of points, whether a robot geom other than a foot touches the ground, and
+        _OK or _NON_FINITE (the totals).
     """
-    if not points:
-        return [], False
-    p = sorted(points)  # = lexsort by x then y; stable like it, so ties keep their order
-    q = [p[0]]
-    ax, ay = p[0]
-    for b in p[1:]:
-        bx, by = b
+    nfeet = foot_force.shape[0]
+    for k in range(nfeet):
+        foot_force[k, 0] = 0.0
+        foot_force[k, 1] = 0.0
+        foot_force[k, 2] = 0.0
+    tfx = tfy = tfz = tmx = tmy = tmz = 0.0
+    p0x, p0y, p0z = p0[0], p0[1], p0[2]
+    other = False
+    n = 0
+    for i in range(geom.shape[0]):
+        g0, g1 = geom[i, 0], geom[i, 1]
+        if ground[g0] and not ground[g1]:
+            k, neg = foot_of_geom[g1], False
+        elif ground[g1] and not ground[g0]:
+            k, neg = foot_of_geom[g0], True  # the robot's geom is geom 0: it gets −f
+        else:
+            continue
+        fx, fy, fz = f[i, 0], f[i, 1], f[i, 2]
+        ux, uy, uz = tau[i, 0], tau[i, 1], tau[i, 2]
+        if neg:
+            fx, fy, fz, ux, uy, uz = -fx, -fy, -fz, -ux, -uy, -uz
+        px, py = pos[i, 0], pos[i, 1]
+        rx = px - p0x
+        ry = py - p0y
+        rz = pos[i, 2] - p0z
+        tfx += fx
+        tfy += fy
+        tfz += fz
+        tmx += (ry * fz - rz * fy) + ux  # (c.pos − p0) × f + τ
+        tmy += (rz * fx - rx * fz) + uy
+        tmz += (rx * fy - ry * fx) + uz
+        if k < 0:
+            other = True
+            continue
+        foot_force[k, 0] += fx
+        foot_force[k, 1] += fy
+        foot_force[k, 2] += fz
+        points[n, 0] = px
+        points[n, 1] = py
+        point_foot[n] = k
+        n += 1
+    totals[0], totals[1], totals[2] = tfx, tfy, tfz
+    totals[3], totals[4], totals[5] = tmx, tmy, tmz
+    force[0], force[1], force[2] = tfx, tfy, tfz
+    finite = True
+    for j in range(6):
+        finite = finite and math.isfinite(totals[j])
+    return n, other, _OK if finite else _NON_FINITE
+
+
+@numba.njit(cache=True)
+def _support(
+    points,
+    point_foot,
+    foot_force,
+    totals,
+    fn,
+    flat,
+    normal,
+    p0,
+    limit,
+    scratch,
+    in_contact,
+    zmp,
+    polygon,
+):
+    """Contact flags, support hull, ZMP and its inside margin, from :func:`_wrench_sums`.
+
+    fn (nfeet + 1,): n·F of each foot and of the total, read only if not flat (else the z
+    components are those dots); scratch (3, n, 2): support points, sorted points, hull.
+
+    Returns:
+        The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN), the numbers
+        of support points and hull vertices (in scratch[0] and scratch[2]).
+    """
+    nfeet = foot_force.shape[0]
+    support = scratch[0]
+    ns = 0
+    for k in range(nfeet):
+        on = (foot_force[k, 2] if flat else fn[k]) > limit
+        in_contact[k] = on
+        if on:
+            for j in range(points.shape[0]):
+                if point_foot[j] == k:
+                    support[ns, 0] = points[j, 0]
+                    support[ns, 1] = points[j, 1]
+                    ns += 1
+    # zmp_on_plane: p = p0 + n × M_0 / (n·F), kept only for n·F > 0
+    f_n = totals[2] if flat else fn[nfeet]
+    tmx, tmy, tmz = totals[3], totals[4], totals[5]
+    finite = False
+    zx = zy = math.nan
+    if f_n > 0.0 and math.isfinite(f_n):
+        n0, n1, n2 = normal[0], normal[1], normal[2]
+        zx = p0[0] + (n1 * tmz - n2 * tmy) / f_n
+        zy = p0[1] + (n2 * tmx - n0 * tmz) / f_n
+        zz = p0[2] + (n0 * tmy - n1 * tmx) / f_n
+        finite = math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz)
+    zmp[0] = zx
+    zmp[1] = zy
+    hull = scratch[2]
+    nh, is_polygon = _hull(support[:ns], scratch[1], hull)
+    if nh < 0:
+        return math.nan, _BORDERLINE if finite else _BORDERLINE_NO_ZMP, ns, 0
+    m = min(nh, polygon.shape[0])
+    for j in range(m):
+        polygon[j, 0] = hull[j, 0]
+        polygon[j, 1] = hull[j, 1]
+    for j in range(m, polygon.shape[0]):
+        polygon[j, 0] = math.nan
+        polygon[j, 1] = math.nan
+    if not finite:
+        return math.nan, _OK, ns, nh
+    margin = _inside_margin(zx, zy, hull[:nh]) if is_polygon else math.nan
+    return margin, _OK if margin == margin else _MARGIN, ns, nh
+
+
+@numba.njit(cache=True)
+def _flat_measurement(
+    geom,
+    pos,
+    f,
+    tau,
+    ground,
+    foot_of_geom,
+    p0,
+    normal,
+    limit,
+    points,
+    point_foot,
+    scratch,
+    totals,
+    force,
+    foot_force,
+    in_contact,
+    zmp,
+    polygon,
+):
+    """:func:`_wrench_sums` then :func:`_support` on a plane of normal e_z (``normal``, as
+    the plane gives it: its zeros' signs kept), in one call.
+
+    Returns:
+        margin, other contact, outcome (with _NON_FINITE), support points, hull vertices.
+    """
+    n, other, code = _wrench_sums(
+        geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
+    )
+    if code != _OK:
+        return math.nan, other, code, 0, 0
+    margin, code, ns, nh = _support(
+        points[:n],
+        point_foot[:n],
+        foot_force,
+        totals,
+        totals,
+        True,
+        normal,
+        p0,
+        limit,
+        scratch,
+        in_contact,
+        zmp,
+        polygon,
+    )
+    return margin, other, code, ns, nh
+
+
+@numba.njit(cache=True)
+def _chain(q, n, reverse, out):
+    """One half of the monotone chain (geometry.convex_hull's ``half``) of q[:n] (forwards
+    or reversed) into out; returns its length."""
+    tol = _EPS * _EPS
+    m = 0
+    for i in range(n):
+        r = n - 1 - i if reverse else i
+        bx, by = q[r, 0], q[r, 1]
+        while m >= 2:
+            ox, oy = out[m - 2, 0], out[m - 2, 1]
+            ax, ay = out[m - 1, 0], out[m - 1, 1]
+            if (ax - ox) * (by - oy) - (ay - oy) * (bx - ox) > tol:
+                break
+            m -= 1
+        out[m, 0] = bx
+        out[m, 1] = by
+        m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def _hull(points, q, hull):
+    """geometry.convex_hull for the loop's few contact points.
+
+    points (n, 2); q, hull: (≥ n + 1, 2) scratch and output.
+
+    Returns:
+        The number of hull vertices (the same, in the same order, in hull) and whether it is
+        a polygon (≥ 3 vertices); (−1, False) when the area test that tells a polygon from a
+        segment is too close to its threshold to be decided without numpy's own summation.
+    """
+    n = points.shape[0]
+    if n == 0:
+        return 0, False
+    # sorted by x then y (np.lexsort's order; an insertion sort is stable like it)
+    for i in range(n):
+        x, y = points[i, 0], points[i, 1]
+        j = i
+        while j > 0 and (q[j - 1, 0] > x or (q[j - 1, 0] == x and q[j - 1, 1] > y)):
+            q[j, 0] = q[j - 1, 0]
+            q[j, 1] = q[j - 1, 1]
+            j -= 1
+        q[j, 0] = x
+        q[j, 1] = y
+    # near-duplicates (closer than _EPS to the previous point) dropped, in place
+    nq = 1
+    ax, ay = q[0, 0], q[0, 1]
+    for i in range(1, n):
+        bx, by = q[i, 0], q[i, 1]
         dx = bx - ax
         dy = by - ay
         if math.sqrt(dx * dx + dy * dy) > _EPS:
-            q.append(b)
+            q[nq, 0] = bx
+            q[nq, 1] = by
+            nq += 1
         ax, ay = bx, by
-    if len(q) <= 2:
-        return q, False
-    hull = _chain(q)[:-1] + _chain(q[::-1])[:-1]
-    ends = [q[0], q[-1]]
-    if len(hull) <= 2:
-        return ends, False
-    ys = [v[1] for v in q]
-    y_low, y_high = min(ys), max(ys)
-    threshold = _EPS * max(q[-1][0] - q[0][0], y_high - y_low)
+    if nq <= 2:
+        for i in range(nq):
+            hull[i, 0] = q[i, 0]
+            hull[i, 1] = q[i, 1]
+        return nq, False
+    lower = _chain(q, nq, False, hull) - 1
+    upper = np.empty((nq, 2))
+    n_upper = _chain(q, nq, True, upper) - 1
+    for i in range(n_upper):
+        hull[lower + i, 0] = upper[i, 0]
+        hull[lower + i, 1] = upper[i, 1]
+    m = lower + n_upper
+    if m <= 2:  # the ends
+        hull[1, 0] = q[nq - 1, 0]
+        hull[1, 1] = q[nq - 1, 1]
+        hull[0, 0] = q[0, 0]
+        hull[0, 1] = q[0, 1]
+        return 2, False
+    y_low = y_high = q[0, 1]
+    for i in range(1, nq):
+        y_low = min(y_low, q[i, 1])
+        y_high = max(y_high, q[i, 1])
+    threshold = _EPS * max(q[nq - 1, 0] - q[0, 0], y_high - y_low)
     # The shoelace sum here and numpy's dot products round differently, each by at most
     # (m + 2) units of round-off of Σ|x_i y_j| ≤ 2 m max|x| max|y|: decide outside that band.
     plus = minus = 0.0
-    x0, y0 = hull[-1]
-    for x1, y1 in hull:
+    x0, y0 = hull[m - 1, 0], hull[m - 1, 1]
+    for i in range(m):
+        x1, y1 = hull[i, 0], hull[i, 1]
         plus += x0 * y1
         minus += x1 * y0
         x0, y0 = x1, y1
     area = abs(0.5 * (plus - minus))
-    m = len(hull)
-    extent = max(-q[0][0], q[-1][0]) * max(-y_low, y_high)
+    extent = max(-q[0, 0], q[nq - 1, 0]) * max(-y_low, y_high)
     band = 4.0 * (m + 2) * m * _ULP * extent
     if area > threshold + band:
-        return hull, True
+        return m, True
     if area < threshold - band:
-        return ends, False
-    return None, False
+        hull[1, 0] = q[nq - 1, 0]
+        hull[1, 1] = q[nq - 1, 1]
+        hull[0, 0] = q[0, 0]
+        hull[0, 1] = q[0, 1]
+        return 2, False
+    return -1, False
 
 
-def _inside_margin(x: float, y: float, hull: list[tuple[float, float]]) -> float | None:
-    """geometry.signed_margin of a point inside a counter-clockwise polygon, None outside."""
+@numba.njit(cache=True)
+def _inside_margin(x, y, hull):
+    """geometry.signed_margin of a point inside a counter-clockwise polygon (m, 2); NaN when
+    it is not strictly inside (numpy decides those)."""
     margin = math.inf
-    ax, ay = hull[-1]
-    for b in hull:
-        bx, by = b
+    m = hull.shape[0]
+    ax, ay = hull[m - 1, 0], hull[m - 1, 1]
+    for i in range(m):
+        bx, by = hull[i, 0], hull[i, 1]
         ex = bx - ax  # the edge from the previous vertex to this one
         ey = by - ay
         length = math.sqrt(ex * ex + ey * ey)
         if length > 0.0:
             side = (ex * (y - ay) - ey * (x - ax)) / length
             if not side >= 0.0:
-                return None
+                return math.nan
             if side < margin:
                 margin = side
         ax, ay = bx, by
-    return margin if margin != 0.0 and margin != math.inf else None  # numpy decides those
+    return margin if margin != 0.0 and margin != math.inf else math.nan
 
 
 def zmp_from_dynamics(
