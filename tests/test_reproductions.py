@@ -21,13 +21,22 @@ def _rerun() -> str:
 
 @pytest.fixture(scope="module")
 def vdp_run(tmp_path_factory):
+    """The command's own entry point, cli.main, in this process: the solvers' kernels it
+    compiles (numba compiles the sweep's and RHGM's anew in every process, ~50 s) then serve
+    tests/test_solvers.py's runs of the same problem too. (`python -m zmpwalk` itself is
+    tests/test_cli.py's.)"""
+    import contextlib
+    import io
+    import types
+
+    from zmpwalk import cli
+
     out = tmp_path_factory.mktemp("vdp")
-    proc = subprocess.run(
-        [sys.executable, "-m", "zmpwalk", "reproduce", "vdp", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = cli.main(["reproduce", "vdp", "--out", str(out)])
+    proc = types.SimpleNamespace(returncode=code, stdout=stdout.getvalue(),
+                                 stderr=stderr.getvalue())  # fmt: skip
     return out, proc
 
 
@@ -35,6 +44,7 @@ def test_exit_code_and_files(vdp_run):
     out, proc = vdp_run
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
+    assert proc.stdout.startswith("vdp: PASSED\n"), proc.stdout
     for name in ("summary.json", "timeseries.npz", "recording.rrd", "vdp.png"):
         assert (out / name).is_file(), name
 
