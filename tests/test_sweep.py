@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 
@@ -43,10 +44,24 @@ def test_grid_runs_every_variant_and_records_a_failure(tmp_path):
     assert summary["variants"] == 4 and summary["errors"] == 2
 
 
-def test_resume_skips_finished_variants(tmp_path):
-    path = write(tmp_path, 'base = "biped_stand"\nset = ["duration=0.3"]\n[grid]\nseed = [0, 1]\n')
+SEEDS = 'base = "biped_stand"\nset = ["duration=0.3"]\n[grid]\nseed = [0, 1]\n'
+
+
+@pytest.fixture(scope="module")
+def seeds_sweep(tmp_path_factory):
+    """The two-seed sweep run once by the local backend: the resume test continues a copy of
+    it and the Ray backend's results are compared with it. Returns (sweep file, its output)."""
+    tmp = tmp_path_factory.mktemp("seeds")
+    path = write(tmp, SEEDS)
+    run_sweep(load_sweep(path), tmp / "local", workers=2)
+    return path, tmp / "local"
+
+
+def test_resume_skips_finished_variants(tmp_path, seeds_sweep):
+    path, local = seeds_sweep
     out = tmp_path / "out"
-    run_sweep(load_sweep(path), out)
+    shutil.copytree(local, out)  # a finished sweep (copy2 keeps the files' mtimes)
+    assert [r["status"] for r in rows(out)] == ["ok", "ok"]
     stamp = (out / "variants" / "0000" / "variant.json").stat().st_mtime_ns
     (out / "variants" / "0001" / "variant.json").unlink()  # as if it had not finished
     run_sweep(load_sweep(path), out, resume=True)
@@ -116,12 +131,11 @@ def test_cli_sweep_exit_codes(tmp_path):
     assert "1 variants" in proc.stdout and (out / "results.csv").is_file()
 
 
-def test_ray_backend_gives_the_local_results(tmp_path):
+def test_ray_backend_gives_the_local_results(tmp_path, seeds_sweep):
     pytest.importorskip("ray", reason="the test extra installs Ray")  # CI has it
-    path = write(tmp_path, 'base = "biped_stand"\nset = ["duration=0.3"]\n[grid]\nseed = [0, 1]\n')
-    run_sweep(load_sweep(path), tmp_path / "local", workers=2)
+    path, local_out = seeds_sweep
     run_sweep(load_sweep(path), tmp_path / "ray", workers=2, backend="ray")
-    local, remote = rows(tmp_path / "local"), rows(tmp_path / "ray")
+    local, remote = rows(local_out), rows(tmp_path / "ray")
     skip = {"wall_time", "realtime_factor", "solver_time_median", "solver_time_p99"}
     for a, b in zip(local, remote, strict=True):
         assert {k: v for k, v in a.items() if k not in skip} == {
