@@ -1,4 +1,5 @@
-"""Compiled per-tick core of :class:`zmpwalk.walking.WalkingController` (numba).
+"""Compiled per-tick core of :class:`zmpwalk.walking.WalkingController` (numba), and of
+:class:`zmpwalk.quadruped.QuadrupedController` (:func:`control_point_feet`).
 
 The controller gathers the tick's kinematics from MuJoCo (mass matrix, bias, foot and trunk
 Jacobians, poses) and its references (planner, gait); :func:`assemble` builds the weighted
@@ -446,15 +447,54 @@ def _lu_solve(g, r):
 
 
 @numba.njit(cache=True)
+def _cholesky_solve(g, r):
+    """Solve g y = r (n, n) in place by Cholesky, g's upper triangle read (g = UᵀU, U over
+    it); returns False, g and r spoilt, if a pivot is not positive (g not numerically positive
+    definite)."""
+    n = g.shape[0]
+    for k in range(n):
+        d = g[k, k]
+        for m in range(k):
+            d -= g[m, k] * g[m, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        g[k, k] = d
+        for j in range(k + 1, n):
+            v = g[k, j]
+            for m in range(k):
+                v -= g[m, k] * g[m, j]
+            g[k, j] = v / d
+    for k in range(n):  # Uᵀ z = r
+        v = r[k]
+        for m in range(k):
+            v -= g[m, k] * r[m]
+        r[k] = v / g[k, k]
+    for k in range(n - 1, -1, -1):  # U y = z
+        v = r[k]
+        for j in range(k + 1, n):
+            v -= g[k, j] * r[j]
+        r[k] = v / g[k, k]
+    return True
+
+
+@numba.njit(cache=True)
 def _solve_gram(g0, r0, a, b, start, stop, ridge):
     """y of (G₀ + A[start:stop]ᵀ A[start:stop] + ridge I) y = r₀ + A[start:stop]ᵀ b[start:stop]
-    (G₀ upper triangle only; g0 and r0 are left as they are)."""
+    (G₀ upper triangle only; g0 and r0 are left as they are).
+
+    Cholesky, at half LU's cost; where rounding leaves the matrix not positive definite (its
+    smallest eigenvalues are of the order of the ridge), LU with partial pivoting."""
     n = g0.shape[0]
     g = g0.copy()
     r = r0.copy()
     _gram(a, b, g, r, start, stop)
     for i in range(n):
         g[i, i] += ridge
+    y = r.copy()
+    if _cholesky_solve(g.copy(), y):
+        return y
+    for i in range(n):
         for j in range(i):
             g[i, j] = g[j, i]
     return _lu_solve(g, r)
@@ -504,3 +544,159 @@ def control(
         y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
     ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
     return ctrl, saturated, qacc, zmp_command
+
+
+# order of the gains vector handed to assemble_point_feet (QuadrupedGains' fields)
+POINT_FOOT_GAIN_FIELDS = (
+    "w_hard", "w_force", "w_force_xy", "w_cop", "w_tangent", "w_force_reg", "w_swing",
+    "w_trunk", "w_posture", "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
+)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def assemble_point_feet(
+    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+    trunk_jr, trunk_jrd, points, held, free, descend, swing_pos, swing_vel, swing_acc, zmp,
+    acc_des, fz, ang, ground, mass, gravity, gains,
+):  # fmt: skip
+    """The quadruped's (:class:`zmpwalk.quadruped.QuadrupedController`, point feet) weighted
+    least-squares problem min ‖A y − b‖² in y = (q̈, f), the rows in the order of the module
+    docstring of :mod:`zmpwalk.quadruped` (compiled: some hundred small blocks, whose numpy
+    per-call overhead was the controller's cost).
+
+    jac, jac_dot: (3 nfeet, nv) at the contact points; held (nh,), free (nfree,) feet, descend
+    (nfree,) whether a free foot is a planned stance foot still descending (else it swings to
+    swing_pos/vel/acc (nfree, 3)); zmp (2,) the reference projected onto the support; ang (3,)
+    the trunk's rotation error. Returns A, b and J_c (3 nh, nv) of the held feet.
+    """
+    w_hard, w_force, w_force_xy, w_cop, w_tangent = gains[0], gains[1], gains[2], gains[3], gains[4]
+    w_reg, w_swing, w_trunk, w_posture = gains[5], gains[6], gains[7], gains[8]
+    ws, wt, wp, kd = gains[9], gains[10], gains[11], gains[12]
+    nv, nh, nf, nu = qvel.shape[0], held.shape[0], free.shape[0], dof.shape[0]
+    n = nv + 3 * nh
+    rows = 6 + 3 * nh + 2 + 3 + 2 * nh + 3 * nh + 3 * nf + 3 + nu
+    a = np.zeros((rows, n))
+    b = np.zeros(rows)
+    jc = np.empty((3 * nh, nv))
+    for j in range(nh):
+        jc[3 * j : 3 * j + 3] = jac[3 * held[j] : 3 * held[j] + 3]
+    r = 0
+    # floating base: M_b q̈ − J_c,bᵀ f = −(h_b − passive_b)
+    for i in range(6):
+        d = base_dof + i
+        a[r + i, :nv] = w_hard * mass_matrix[d]
+        for c in range(3 * nh):
+            a[r + i, nv + c] = -w_hard * jc[c, d]
+        b[r + i] = -w_hard * (bias[d] + damping[d] * qvel[d])
+    r += 6
+    # stance contact points still: J_c q̈ = −J̇_c q̇ − k J_c q̇
+    for j in range(nh):
+        k = held[j]
+        for i in range(3):
+            row = jac[3 * k + i]
+            a[r, :nv] = w_hard * row
+            b[r] = w_hard * (-(jac_dot[3 * k + i] @ qvel) - kd * (row @ qvel))
+            r += 1
+    # Σ f_z,j (p_j − zmp) = 0
+    w = w_cop / (mass * gravity)
+    for j in range(nh):
+        a[r, nv + 3 * j + 2] = w * (points[held[j], 0] - zmp[0])
+        a[r + 1, nv + 3 * j + 2] = w * (points[held[j], 1] - zmp[1])
+    r += 2
+    # the ground force: m c̈_des horizontally (soft), fz vertically
+    for i in range(3):
+        w = (w_force_xy if i < 2 else w_force) / mass
+        for j in range(nh):
+            a[r + i, nv + 3 * j + i] = w
+        b[r + i] = w * (mass * acc_des[i] if i < 2 else fz)
+    r += 3
+    # each foot's horizontal force its share: f_xy,j − (F_xy / F_z) f_z,j = 0
+    w = w_tangent / mass
+    for j in range(nh):
+        c0 = nv + 3 * j
+        for i in range(2):
+            a[r, c0 + i] = w
+            a[r, c0 + 2] = -w * (mass * acc_des[i] / fz)
+            r += 1
+    # small forces
+    for c in range(3 * nh):
+        a[r + c, nv + c] = w_reg
+    r += 3 * nh
+    # swing feet on their paths; planned stance feet not landed yet: descend
+    for f in range(nf):
+        k = free[f]
+        for i in range(3):
+            row = jac[3 * k + i]
+            v = row @ qvel
+            if descend[f]:
+                target = -2 * ws * v
+                if i == 2:
+                    target += ws * ws * (ground - 0.01 - points[k, 2])
+            else:
+                target = (swing_acc[f, i] + ws * ws * (swing_pos[f, i] - points[k, i])
+                          + 2 * ws * (swing_vel[f, i] - v))  # fmt: skip
+            a[r, :nv] = w_swing * row
+            b[r] = w_swing * (target - jac_dot[3 * k + i] @ qvel)
+            r += 1
+    # trunk level with the gait's heading
+    for i in range(3):
+        a[r, :nv] = w_trunk * trunk_jr[i]
+        omega = trunk_jr[i] @ qvel
+        b[r] = w_trunk * (-wt * wt * ang[i] - 2 * wt * omega - trunk_jrd[i] @ qvel)
+        r += 1
+    # joint posture (light)
+    for i in range(nu):
+        a[r + i, dof[i]] = w_posture
+        b[r + i] = w_posture * (wp * wp * (q_nom[i] - qpos[joint_qpos[i]]) - 2 * wp * qvel[dof[i]])
+    return a, b, jc
+
+
+@numba.njit(cache=True)
+def control_point_feet(
+    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+    trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp, acc_des, fz, trunk_rot,
+    heading, ground, mass, gravity, gains, gear, low, high,
+):  # fmt: skip
+    """One tick of the quadruped's tracking: the trunk's rotation error from R_z(heading)
+    (trunk_rot (9,), row-major), :func:`assemble_point_feet` (swing (3, nfree, 3): the paths'
+    positions, velocities and accelerations), the normal equations (AᵀA + RIDGE I) y = Aᵀb
+    (:func:`solve_normal`) and the torques; one compiled call, where numpy's solve and MuJoCo's
+    rotation helpers cost more than the problem. Returns ctrl, saturated (nu,) and q̈ (nv,).
+
+    Here, not in :mod:`zmpwalk.quadruped`, because numba's cache of a function follows only
+    its own file: a kernel there calling these would keep a stale copy of them.
+    """
+    ang = rot_error(trunk_rot, heading)
+    a, b, jc = assemble_point_feet(
+        mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
+        trunk_jr, trunk_jrd, points, held, free, descend, swing[0], swing[1], swing[2], zmp,
+        acc_des, fz, ang, ground, mass, gravity, gains,
+    )  # fmt: skip
+    y = solve_normal(a, b, RIDGE)
+    return torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
+
+
+@numba.njit(cache=True)
+def interp_sum(t, tau, weights, xp, fp):
+    """(2,) Σ_k weights[k] p(t + tau[k]) of the piecewise-linear table p: times xp (K,),
+    increasing, values fp (K, 2); tau (n,) increasing. Each p(·) is np.interp's, to the bit
+    (its formula, its ends held); one call instead of one np.interp per column, whose
+    per-call cost would be most of the tick's footstep-adjustment test."""
+    out = np.zeros(2)
+    m = xp.shape[0]
+    j = 0
+    for k in range(tau.shape[0]):
+        x = t + tau[k]
+        while j < m and xp[j] <= x:  # j: the first knot after x (x increases with k)
+            j += 1
+        for c in range(2):
+            if j == 0:
+                v = fp[0, c]
+            elif j == m or xp[j - 1] == x:
+                v = fp[j - 1, c]
+            else:
+                i = j - 1
+                slope = (fp[i + 1, c] - fp[i, c]) / (xp[i + 1] - xp[i])
+                v = slope * (x - xp[i]) + fp[i, c]
+            out[c] += weights[k] * v
+    return out

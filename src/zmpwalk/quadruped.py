@@ -38,11 +38,10 @@ import math
 from dataclasses import dataclass
 
 import mujoco
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import RIDGE, contact_feet, rot_error, solve_normal, torques
+from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.geometry import convex_hull, signed_margin
 from zmpwalk.leg_planner import (
@@ -256,132 +255,6 @@ def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
     return best
 
 
-# order of the gains vector handed to _assemble (the controller builds it once)
-_GAIN_FIELDS = (
-    "w_hard", "w_force", "w_force_xy", "w_cop", "w_tangent", "w_force_reg", "w_swing",
-    "w_trunk", "w_posture", "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
-)  # fmt: skip
-
-
-@numba.njit(cache=True)
-def _assemble(
-    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
-    trunk_jr, trunk_jrd, points, held, free, descend, swing_pos, swing_vel, swing_acc, zmp,
-    acc_des, fz, ang, ground, mass, gravity, gains,
-):  # fmt: skip
-    """The tick's weighted least-squares problem min ‖A y − b‖² in y = (q̈, f), the rows in
-    the order of the module docstring (compiled: some hundred small blocks, whose numpy
-    per-call overhead was the controller's cost).
-
-    jac, jac_dot: (3 nfeet, nv) at the contact points; held (nh,), free (nfree,) feet, descend
-    (nfree,) whether a free foot is a planned stance foot still descending (else it swings to
-    swing_pos/vel/acc (nfree, 3)); zmp (2,) the reference projected onto the support; ang (3,)
-    the trunk's rotation error. Returns A, b and J_c (3 nh, nv) of the held feet.
-    """
-    w_hard, w_force, w_force_xy, w_cop, w_tangent = gains[0], gains[1], gains[2], gains[3], gains[4]
-    w_reg, w_swing, w_trunk, w_posture = gains[5], gains[6], gains[7], gains[8]
-    ws, wt, wp, kd = gains[9], gains[10], gains[11], gains[12]
-    nv, nh, nf, nu = qvel.shape[0], held.shape[0], free.shape[0], dof.shape[0]
-    n = nv + 3 * nh
-    rows = 6 + 3 * nh + 2 + 3 + 2 * nh + 3 * nh + 3 * nf + 3 + nu
-    a = np.zeros((rows, n))
-    b = np.zeros(rows)
-    jc = np.empty((3 * nh, nv))
-    for j in range(nh):
-        jc[3 * j : 3 * j + 3] = jac[3 * held[j] : 3 * held[j] + 3]
-    r = 0
-    # floating base: M_b q̈ − J_c,bᵀ f = −(h_b − passive_b)
-    for i in range(6):
-        d = base_dof + i
-        a[r + i, :nv] = w_hard * mass_matrix[d]
-        for c in range(3 * nh):
-            a[r + i, nv + c] = -w_hard * jc[c, d]
-        b[r + i] = -w_hard * (bias[d] + damping[d] * qvel[d])
-    r += 6
-    # stance contact points still: J_c q̈ = −J̇_c q̇ − k J_c q̇
-    for j in range(nh):
-        k = held[j]
-        for i in range(3):
-            row = jac[3 * k + i]
-            a[r, :nv] = w_hard * row
-            b[r] = w_hard * (-(jac_dot[3 * k + i] @ qvel) - kd * (row @ qvel))
-            r += 1
-    # Σ f_z,j (p_j − zmp) = 0
-    w = w_cop / (mass * gravity)
-    for j in range(nh):
-        a[r, nv + 3 * j + 2] = w * (points[held[j], 0] - zmp[0])
-        a[r + 1, nv + 3 * j + 2] = w * (points[held[j], 1] - zmp[1])
-    r += 2
-    # the ground force: m c̈_des horizontally (soft), fz vertically
-    for i in range(3):
-        w = (w_force_xy if i < 2 else w_force) / mass
-        for j in range(nh):
-            a[r + i, nv + 3 * j + i] = w
-        b[r + i] = w * (mass * acc_des[i] if i < 2 else fz)
-    r += 3
-    # each foot's horizontal force its share: f_xy,j − (F_xy / F_z) f_z,j = 0
-    w = w_tangent / mass
-    for j in range(nh):
-        c0 = nv + 3 * j
-        for i in range(2):
-            a[r, c0 + i] = w
-            a[r, c0 + 2] = -w * (mass * acc_des[i] / fz)
-            r += 1
-    # small forces
-    for c in range(3 * nh):
-        a[r + c, nv + c] = w_reg
-    r += 3 * nh
-    # swing feet on their paths; planned stance feet not landed yet: descend
-    for f in range(nf):
-        k = free[f]
-        for i in range(3):
-            row = jac[3 * k + i]
-            v = row @ qvel
-            if descend[f]:
-                target = -2 * ws * v
-                if i == 2:
-                    target += ws * ws * (ground - 0.01 - points[k, 2])
-            else:
-                target = (swing_acc[f, i] + ws * ws * (swing_pos[f, i] - points[k, i])
-                          + 2 * ws * (swing_vel[f, i] - v))  # fmt: skip
-            a[r, :nv] = w_swing * row
-            b[r] = w_swing * (target - jac_dot[3 * k + i] @ qvel)
-            r += 1
-    # trunk level with the gait's heading
-    for i in range(3):
-        a[r, :nv] = w_trunk * trunk_jr[i]
-        omega = trunk_jr[i] @ qvel
-        b[r] = w_trunk * (-wt * wt * ang[i] - 2 * wt * omega - trunk_jrd[i] @ qvel)
-        r += 1
-    # joint posture (light)
-    for i in range(nu):
-        a[r + i, dof[i]] = w_posture
-        b[r + i] = w_posture * (wp * wp * (q_nom[i] - qpos[joint_qpos[i]]) - 2 * wp * qvel[dof[i]])
-    return a, b, jc
-
-
-@numba.njit(cache=True)
-def _control(
-    mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
-    trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp, acc_des, fz, trunk_rot,
-    heading, ground, mass, gravity, gains, gear, low, high,
-):  # fmt: skip
-    """One tick of the tracking: the trunk's rotation error from R_z(heading) (trunk_rot (9,),
-    row-major), :func:`_assemble` (swing (3, nfree, 3): the paths' positions, velocities and
-    accelerations), the normal equations (AᵀA + RIDGE I) y = Aᵀb
-    (:func:`~zmpwalk._walking_kernels.solve_normal`) and the torques; one compiled call, where
-    numpy's solve and MuJoCo's rotation helpers cost more than the problem. Returns ctrl,
-    saturated (nu,) and q̈ (nv,)."""
-    ang = rot_error(trunk_rot, heading)
-    a, b, jc = _assemble(
-        mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
-        trunk_jr, trunk_jrd, points, held, free, descend, swing[0], swing[1], swing[2], zmp,
-        acc_des, fz, ang, ground, mass, gravity, gains,
-    )  # fmt: skip
-    y = solve_normal(a, b, RIDGE)
-    return torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
-
-
 class QuadrupedController:
     """Planner + floating-base computed torque for a point-foot quadruped (module docstring).
 
@@ -461,7 +334,7 @@ class QuadrupedController:
         self._held: tuple[int, ...] = tuple(range(nf))
         self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
-        self._gains = np.array([getattr(gains, f) for f in _GAIN_FIELDS], dtype=float)
+        self._gains = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
         self.last_plan = None
         self.swing_rhc = swing_rhc
         if swing_rhc is not None:  # each leg's hip (the hip flexion axis) and foot body
@@ -643,7 +516,7 @@ class QuadrupedController:
                         k = self._foot[name]
                         if k in free:
                             self._legged_swing(slot, k, swing[:, free.index(k)], points[k])
-        ctrl, saturated, qacc = _control(
+        ctrl, saturated, qacc = control_point_feet(
             self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
             idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
             self._trunk_jr, self._trunk_jrd, points, held_ids, self._as_ids(free), descend, swing,

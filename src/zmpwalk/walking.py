@@ -48,7 +48,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import GAIN_FIELDS, contact_feet, control, sole_frames
+from zmpwalk._walking_kernels import GAIN_FIELDS, contact_feet, control, interp_sum, sole_frames
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
@@ -504,9 +504,9 @@ class WalkingController:
             held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
         }
         track = planner.track
-        self._offset_t = np.ascontiguousarray(track.t)
-        self._offset_x = np.ascontiguousarray(track.offset[:, 0])
-        self._offset_y = np.ascontiguousarray(track.offset[:, 1])
+        self._offset_t = np.ascontiguousarray(track.t, dtype=float)
+        self._offset = np.ascontiguousarray(track.offset, dtype=float)  # (K, 2)
+        self._zero1, self._one1 = np.zeros(1), np.ones(1)  # one point, weight 1
         self._held: tuple[int, ...] = tuple(range(nf))
         self._phase_index = 0
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
@@ -631,7 +631,8 @@ class WalkingController:
             return
         w = self._omega
         track = self.planner.track
-        ref = self._dcm_w @ track(t + self._dcm_tau)  # (2,) of the point mass's ZMP plan
+        # (2,) of the point mass's ZMP plan: the track's table (what track(t + τ) interpolates)
+        ref = interp_sum(t, self._dcm_tau, self._dcm_w, track.t, track.xy)
         ex = float(com[0]) + float(com_vel[0]) / w - float(ref[0])  # the error, world
         ey = float(com[1]) + float(com_vel[1]) / w - float(ref[1])
         stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
@@ -709,10 +710,9 @@ class WalkingController:
         )  # fmt: skip
 
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
-        """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, on
-        contiguous copies of the table: np.interp would copy a strided column every call)."""
-        return np.array([np.interp(t, self._offset_t, self._offset_x),
-                         np.interp(t, self._offset_t, self._offset_y)])  # fmt: skip
+        """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, both
+        columns in one compiled call)."""
+        return interp_sum(t, self._zero1, self._one1, self._offset_t, self._offset)
 
     # ------------------------------------------------------------------ update
 
