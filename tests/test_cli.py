@@ -304,21 +304,46 @@ def test_view_without_a_display_says_how(tmp_path):
 
 
 def test_sigterm_mid_run_keeps_what_was_computed(tmp_path):
+    """SIGTERM once the loop is running (its progress bar, on a pseudo-terminal, has been
+    drawn): the run stops there and still writes its run directory and a valid recording. The
+    signal comes early in the loop, so the recording `rerun rrd verify` reads stays small."""
     import json
+    import os
+    import pty
+    import select
     import signal
     import time
 
     import numpy as np
 
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "zmpwalk", "run", "biped_stand", "--set", "duration=600",
-         "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    time.sleep(6.0)  # import, model set-up, then a few seconds of the loop
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    master, slave = pty.openpty()  # stderr a TTY: the CLI draws its progress bar there
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "zmpwalk", "run", "biped_stand", "--set", "duration=600",
+             "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=slave, text=True,
+        )  # fmt: skip
+        os.close(slave)
+        err = b""
+        end = time.monotonic() + 300  # import and model set-up first
+        while b"/600.00 s" not in err:  # the first redraw: t ≥ 0.1 s of the loop simulated
+            assert time.monotonic() < end and proc.poll() is None, err
+            if select.select([master], [], [], 0.5)[0]:
+                err += os.read(master, 4096)
+        time.sleep(0.5)  # well inside the loop (600 s simulated would take minutes)
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=60)
+        while select.select([master], [], [], 0.1)[0]:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the other end closed (Linux raises EIO)
+                break
+            if not chunk:
+                break
+            err += chunk
+    finally:
+        os.close(master)
     assert proc.returncode not in (0, None), err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted", summary
