@@ -60,7 +60,9 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
     """The swing-leg RHC closed on its own model (Euler, the control period) along one swing:
     the ankle stays near the path, above the floor, and the residual small."""
     geometry = LegGeometry()
-    rhc = SwingLegRhc([geometry], [(-0.015, 0.025)], dt=0.002)
+    # the hip level with the CoG: the model (its hip height is in its equations) is then the
+    # one the swing-leg reproduction compiles, not one more to compile (~20 s on a new cache)
+    rhc = SwingLegRhc([geometry], [(-0.015, 0.0)], dt=0.002)
     gait = plan_biped_walk(n_steps=2, step_length=0.3, step_width=0.2, single_support=0.6,
                            double_support=0.1, start_delay=0.5)  # fmt: skip
     phase = next(p for p in gait.phases if p.swing_to is not None)
@@ -83,7 +85,7 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
 
     t = phase.start
     com = np.array([0.02, 0.05, 0.92])  # the plan's CoG at lift-off
-    hip = com + np.array([-0.015, -0.15, 0.025])  # the offset the RHC was built with
+    hip = com + np.array([-0.015, -0.15, 0.0])  # the offset the RHC was built with
     ankle = np.array([phase.swing_from.position[0] - 0.02, phase.swing_from.position[1], 0.06])
     rhc.measure(0.0, com, hip, ankle, np.array([speed, 0.0, 0.0]), np.zeros(3), 0.0)
     x = rhc.x.copy()
@@ -102,26 +104,22 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
         t += 0.002
     deviation = np.abs(np.array(deviation))
     # the first ticks: the horizon grows from 0 at lift-off and the residual settles at ζ
-    assert max(errors[10:]) <= 0.5  # measured 0.30 (at touchdown)
+    assert max(errors[10:]) <= 0.5  # measured 0.27 (at touchdown)
     assert min(heights) >= -1e-3  # the ankle over its floor: the slack's inequality
     assert deviation.max() <= 0.006  # measured 2.4 mm: the RHC trades path for effort
 
 
-@pytest.fixture(scope="module")
-def walk():
-    scenario = load_scenario("biped_walk", overrides=["gait.n_steps=6", "duration=5.9"])
-    assert scenario.planner.swing_leg  # the bundled walk plans its swings by the RHC
-    return run_scenario(scenario)
-
-
-def test_every_swing_tick_is_planned_by_the_swing_leg_rhc(walk):
+def test_every_swing_tick_is_planned_by_the_swing_leg_rhc(biped_walk_run):
+    """On the bundled walk as shipped (the run tests/test_walking.py checks too)."""
+    walk = biped_walk_run
+    assert load_scenario("biped_walk").planner.swing_leg  # it plans its swings by the RHC
     assert walk.status is RunStatus.OK, walk.summary.get("reason")
     ts = walk.timeseries
     stats = walk.summary["swing_leg_rhc"]
     assert stats["fallbacks"] == 0
     planned = np.isfinite(ts["swing_opt_error"])
     g = load_scenario("biped_walk").gait  # the schedule's timing (not its footholds)
-    gait = plan_biped_walk(n_steps=6, step_length=g.step_length, step_width=g.step_width,
+    gait = plan_biped_walk(n_steps=g.n_steps, step_length=g.step_length, step_width=g.step_width,
                            single_support=g.single_support, double_support=g.double_support,
                            start_delay=g.start_delay)  # fmt: skip
     t = ts["t"]
@@ -133,12 +131,11 @@ def test_every_swing_tick_is_planned_by_the_swing_leg_rhc(walk):
         on_edge |= np.isclose(t, phase.start, rtol=0.0, atol=1e-9)
     # exactly the scheduled swing ticks are planned (every one of them, and no other)
     np.testing.assert_array_equal(planned[~on_edge], scheduled[~on_edge])
-    assert planned.sum() == stats["ticks"] >= 6 * 300  # six swings (and the closing one)
+    # every step's 0.6 s swing (and the closing one's)
+    assert planned.sum() == stats["ticks"] >= g.n_steps * 300
     assert stats["opt_error_p99"] <= 5.0  # measured ~1; the fallback bound is 1e4
-    # the walk's criteria but those a 6-step walk cannot meet (12 touchdowns, the speed)
-    failed = [k for k, v in walk.summary["criteria"].items()
-              if not v["passed"] and k not in ("min_touchdowns", "min_forward_speed")]  # fmt: skip
-    assert not failed
+    # and the walk's criteria hold, every one of them
+    assert not [k for k, v in walk.summary["criteria"].items() if not v["passed"]]
 
 
 def test_swing_leg_rhc_refuses_terrain_with_a_clear_error():

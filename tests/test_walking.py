@@ -32,8 +32,8 @@ def test_zmp_track_reproduces_the_gait_targets():
 
 
 @pytest.fixture(scope="module")
-def walk():
-    return run_scenario(load_scenario("biped_walk"))
+def walk(biped_walk_run):
+    return biped_walk_run  # the bundled walk as shipped, run once per session (conftest.py)
 
 
 def _single_support(ts):
