@@ -202,3 +202,16 @@ def test_loop_checks_catch_every_non_finite_value():
     assert _physics_ok(counts, 0, x)
     counts[2] = 1
     assert not _physics_ok(counts, 0, x) and _physics_ok(counts, 1, x)
+
+
+def test_point_and_segment_margins_are_signed_margin_bit_for_bit():
+    rng = np.random.default_rng(9)
+    for m in (0, 1, 2):
+        for _ in range(200):
+            v = rng.normal(0.0, 0.2, (m, 2))
+            if m == 2 and rng.random() < 0.1:
+                v[1] = v[0]  # a segment of zero length
+            p = rng.normal(0.0, 0.2, 2)
+            if m and rng.random() < 0.1:
+                p = v[-1].copy()  # on the support
+            assert zmp_mod._point_or_segment_margin(p, v) == geometry.signed_margin(p, v)

@@ -466,8 +466,10 @@ class ZmpMeter:
             return margin, other
         if code == _NON_FINITE:
             return self._general(zmp, force, foot_force, in_contact, polygon)
-        if code == _MARGIN:  # the ZMP on or outside the polygon's boundary, or a point or
-            hull = scratch[2, :n_hull].copy()  # segment support
+        if code == _MARGIN:  # a point or segment support, or the ZMP not inside the polygon
+            hull = scratch[2, :n_hull].copy()
+            if n_hull <= 2:  # the trot's diagonal support, every tick
+                return _point_or_segment_margin(zmp.copy(), hull), other
         else:  # a degenerate hull's area near its threshold: convex_hull decides
             hull = geometry.convex_hull(scratch[0, :n_support].copy())
             m = min(len(hull), len(polygon))
@@ -485,6 +487,23 @@ class ZmpMeter:
         in_contact[:] = meas.in_contact
         polygon[:] = meas.support.padded(len(polygon))
         return meas.margin, meas.other_contact
+
+
+def _point_or_segment_margin(p: NDArray[np.float64], v: NDArray[np.float64]) -> float:
+    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2), the
+    same numpy dot products (BLAS's rounding), without its checks and copies (~20 µs)."""
+    if len(v) == 0:
+        return -math.inf
+    if len(v) == 1:
+        d = p - v[0]
+        return -math.sqrt(float(d @ d))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
+    # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
+    a = v[0]
+    ab = v[1] - a
+    denom = float(ab @ ab)
+    s = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab / denom), 0.0), 1.0)
+    d = p - (a + s * ab)
+    return -math.sqrt(float(d @ d))
 
 
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
