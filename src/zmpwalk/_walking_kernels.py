@@ -9,17 +9,22 @@ motor commands, :func:`control` runs them all. Compiled because the problem is s
 in single support, 45 × 30 in double) and built from some hundred small blocks: as numpy
 calls, their per-call overhead, not the arithmetic, would be the controller's cost.
 
-The normal equations (AᵀA + 1e-9 I) y = Aᵀb are solved here too (:func:`control`: AᵀA summed
-over each row's nonzeros, then LU with partial pivoting, LAPACK's dgesv unblocked): numpy's
-A.T @ A and solve took about 16 µs a solve on single support's 39 × 24 (per-call overhead),
-and a CoP is pinned, so the problem solved twice, on most ticks; compiled, 7 µs, and the pinned
-problem re-uses the other rows' AᵀA. The system is ill-conditioned
-(condition number up to about 1e15 in double support; the ridge is of the order of AᵀA's
-rounding error), so the summation order alone moves y: against numpy's, by 4e-11 relative
-(median over biped_walk's ticks) and 3e-6 at most. The closed loop is then no longer
-bit-identical to numpy's solve (any such change is amplified within a few hundred ticks), but
-walks alike: biped_walk's forward speed 0.359 m/s, single-support ZMP margin p1 26.8 → 26.7 mm
-and tracking RMS 20.2 mm with either.
+The normal equations (AᵀA + 1e-9 I) y = Aᵀb are solved here too (:func:`solve_normal`: AᵀA
+summed over each row's nonzeros, then Cholesky, or LU with partial pivoting where rounding
+leaves the matrix not positive definite): numpy's A.T @ A and solve took about 16 µs a solve
+on single support's 39 × 24 (per-call overhead), and a CoP is pinned, so the problem solved
+twice, on most ticks; compiled, a few µs, and the pinned problem re-uses the other rows' AᵀA.
+The system is ill-conditioned (condition number up to about 1e15 in double support; the ridge
+is of the order of AᵀA's rounding error), so the summation order alone moves y: against
+numpy's, by 4e-11 relative (median over biped_walk's ticks) and 6e-6 at most. The closed loop
+is then no longer bit-identical to numpy's solve (any such change is amplified within a few
+hundred ticks), but walks alike: biped_walk's forward speed 0.359 m/s, single-support ZMP
+margin p1 26.8 mm and tracking RMS 20.2 mm with either; quadruped_trot's diagonal tracking
+RMS 4.6 mm.
+
+The quadruped's point-foot problem (:func:`assemble_point_feet`) is here too, so that its
+one-call tick (:func:`control_point_feet`) and the solve it shares sit in one file (numba's
+cache of a function follows only its own file).
 
 No MuJoCo in here: only arrays.
 """
@@ -652,20 +657,79 @@ def assemble_point_feet(
 
 
 @numba.njit(cache=True)
+def _onto_segment(px, py, ax, ay, bx, by):
+    """The point of the segment from a to b closest to p, as (x, y)."""
+    dx, dy = bx - ax, by - ay
+    s = min(max(((px - ax) * dx + (py - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
+    return ax + s * dx, ay + s * dy
+
+
+@numba.njit(cache=True)
+def project_into_support(point, support):
+    """(2,) the point of the support's convex hull closest to ``point`` (2,) (the point itself
+    when inside or on it); support (M, 2): the stance feet's points, M ≥ 1.
+
+    Inside: in one of the triangles the feet span (Carathéodory: the hull of M points is the
+    union of their triangles), area above 1e-18 m² (collinear feet span none); else the
+    closest point of the segments between any two feet (the hull's edges are among them, and
+    every segment lies in the hull).
+    """
+    m = support.shape[0]
+    px, py = point[0], point[1]
+    out = np.empty(2)
+    if m == 1:
+        out[0], out[1] = support[0, 0], support[0, 1]
+        return out
+    for i in range(m):
+        for j in range(i + 1, m):
+            for k in range(j + 1, m):
+                ax, ay = support[i, 0], support[i, 1]
+                bx, by = support[j, 0], support[j, 1]
+                cx, cy = support[k, 0], support[k, 1]
+                area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+                if abs(area) <= 1e-18:
+                    continue
+                d1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+                d2 = (cx - bx) * (py - by) - (cy - by) * (px - bx)
+                d3 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx)
+                if (d1 >= 0.0 and d2 >= 0.0 and d3 >= 0.0) or (
+                    d1 <= 0.0 and d2 <= 0.0 and d3 <= 0.0
+                ):
+                    out[0], out[1] = px, py
+                    return out
+    best = math.inf
+    for i in range(m):
+        for j in range(i + 1, m):
+            qx, qy = _onto_segment(px, py, support[i, 0], support[i, 1], support[j, 0],
+                                   support[j, 1])  # fmt: skip
+            d = (qx - px) * (qx - px) + (qy - py) * (qy - py)
+            if d < best:
+                best = d
+                out[0], out[1] = qx, qy
+    return out
+
+
+@numba.njit(cache=True)
 def control_point_feet(
     mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
-    trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp, acc_des, fz, trunk_rot,
+    trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp_ref, acc_des, fz, trunk_rot,
     heading, ground, mass, gravity, gains, gear, low, high,
 ):  # fmt: skip
-    """One tick of the quadruped's tracking: the trunk's rotation error from R_z(heading)
-    (trunk_rot (9,), row-major), :func:`assemble_point_feet` (swing (3, nfree, 3): the paths'
-    positions, velocities and accelerations), the normal equations (AᵀA + RIDGE I) y = Aᵀb
-    (:func:`solve_normal`) and the torques; one compiled call, where numpy's solve and MuJoCo's
-    rotation helpers cost more than the problem. Returns ctrl, saturated (nu,) and q̈ (nv,).
+    """One tick of the quadruped's tracking: the reference ZMP zmp_ref (2,) projected into
+    the held feet's support (:func:`project_into_support`), the trunk's rotation error from
+    R_z(heading) (trunk_rot (9,), row-major), :func:`assemble_point_feet` (swing
+    (3, nfree, 3): the paths' positions, velocities and accelerations), the normal equations
+    (AᵀA + RIDGE I) y = Aᵀb (:func:`solve_normal`) and the torques; one compiled call, where
+    numpy's solve, the support's hull and MuJoCo's rotation helpers cost more than the
+    problem. Returns ctrl, saturated (nu,) and q̈ (nv,).
 
     Here, not in :mod:`zmpwalk.quadruped`, because numba's cache of a function follows only
     its own file: a kernel there calling these would keep a stale copy of them.
     """
+    support = np.empty((held.shape[0], 2))
+    for j in range(held.shape[0]):
+        support[j, 0], support[j, 1] = points[held[j], 0], points[held[j], 1]
+    zmp = project_into_support(zmp_ref, support)
     ang = rot_error(trunk_rot, heading)
     a, b, jc = assemble_point_feet(
         mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,

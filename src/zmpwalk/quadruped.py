@@ -43,7 +43,6 @@ from numpy.typing import NDArray
 
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
-from zmpwalk.geometry import convex_hull, signed_margin
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
@@ -228,31 +227,6 @@ class LinePlanner(RhcPlanner):
         dx, dy = dx / norm, dy / norm
         zmp = np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
         return dataclasses.replace(plan, zmp=zmp)
-
-
-def _project_into(point: NDArray, support: NDArray) -> NDArray[np.float64]:
-    """The point of the support (M, 2): a point, a segment or a convex polygon, closest to
-    ``point`` (the point itself when inside)."""
-    if len(support) == 1:
-        return support[0].copy()
-    if len(support) == 2:  # in floats: every tick of a trot, where numpy's per-call cost tells
-        (ax, ay), (bx, by) = np.asarray(support, dtype=float).tolist()
-        px, py = float(point[0]), float(point[1])
-        dx, dy = bx - ax, by - ay
-        s = min(max(((px - ax) * dx + (py - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
-        return np.array([ax + s * dx, ay + s * dy])
-    hull = convex_hull(support)
-    if len(hull) < 3:  # collinear feet: the segment they span
-        return _project_into(point, hull[[0, -1]])
-    if signed_margin(point, hull) >= 0.0:
-        return np.asarray(point, dtype=float).copy()
-    best, dist = None, math.inf
-    for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
-        q = _project_into(point, np.array([a, b]))
-        d = float(np.linalg.norm(q - point))
-        if d < dist:
-            best, dist = q, d
-    return best
 
 
 class QuadrupedController:
@@ -490,8 +464,7 @@ class QuadrupedController:
         free = tuple(k for k in range(self._nfeet) if k not in held)
         held_ids = self._as_ids(held)
         fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
-        zmp_ref = plan.zmp
-        zmp = _project_into(np.asarray(zmp_ref, dtype=float), points[held_ids, :2])
+        zmp_ref = np.asarray(plan.zmp, dtype=float)
         nfree = len(free)
         descend = np.ones(nfree, dtype=np.bool_)
         swing = np.zeros((3, nfree, 3))  # position, velocity, acceleration of each path
@@ -520,12 +493,12 @@ class QuadrupedController:
             self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
             idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
             self._trunk_jr, self._trunk_jrd, points, held_ids, self._as_ids(free), descend, swing,
-            zmp, acc_des, fz, self._trunk_xmat, self._heading(i, t), self.ground, self.mass,
+            zmp_ref, acc_des, fz, self._trunk_xmat, self._heading(i, t), self.ground, self.mass,
             self.gravity, self._gains, idx.actuator_gear, self._low, self._high,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
-            zmp=np.asarray(zmp_ref, dtype=float).copy(),
+            zmp=zmp_ref.copy(),
         )  # fmt: skip
         return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)
 

@@ -1,0 +1,106 @@
+"""The tracking layer's compiled fast paths against naive references kept here.
+
+The walking controllers' per-tick core (:mod:`zmpwalk._walking_kernels`) replaced numpy and
+geometry calls by compiled ones: the normal equations' solve, np.interp on the ZMP tables, and
+the quadruped's projection of the reference ZMP into its support polygon. Each is checked here
+against the computation it replaced.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from zmpwalk._walking_kernels import (
+    RIDGE,
+    _lu_solve,
+    interp_sum,
+    project_into_support,
+    solve_normal,
+)
+from zmpwalk.geometry import convex_hull, signed_margin
+
+
+def _project_reference(point, support):
+    """The support's (M, 2) point closest to ``point``: the hull by geometry.convex_hull, the
+    inside test by signed_margin, else the nearest hull edge (the quadruped's former code)."""
+    if len(support) == 1:
+        return support[0].copy()
+    if len(support) == 2:
+        a, b = support
+        ab = b - a
+        s = float(np.clip((point - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+        return a + s * ab
+    hull = convex_hull(support)
+    if len(hull) < 3:
+        return _project_reference(point, hull[[0, -1]])
+    if signed_margin(point, hull) >= 0.0:
+        return point.copy()
+    best, dist = None, math.inf
+    for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
+        q = _project_reference(point, np.array([a, b]))
+        if (d := float(np.linalg.norm(q - point))) < dist:
+            best, dist = q, d
+    return best
+
+
+def test_support_projection_is_the_hulls():
+    rng = np.random.default_rng(0)
+    for trial in range(3000):
+        m = int(rng.integers(1, 5))
+        support = rng.uniform(-0.3, 0.3, size=(m, 2))
+        if trial % 7 == 0 and m >= 3:  # collinear feet: the hull is a segment
+            support[:, 1] = 0.1 + 0.5 * support[:, 0]
+        point = rng.uniform(-0.5, 0.5, 2)
+        if trial % 5 == 0 and m >= 2:  # on an edge between two feet
+            point = support[0] + rng.uniform() * (support[1] - support[0])
+        # the same points by other arithmetic: rounding of coordinates of order 0.3 m
+        got, want = project_into_support(point, support), _project_reference(point, support)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+def test_interp_sum_is_np_interp_to_the_bit():
+    rng = np.random.default_rng(1)
+    xp = np.unique(np.concatenate([np.arange(0.0, 3.0005, 1e-3), rng.uniform(0.0, 3.0, 20)]))
+    fp = rng.normal(size=(len(xp), 2))
+    tau = np.linspace(0.0, 0.5, 51)
+    for trial in range(500):
+        t = float(xp[rng.integers(len(xp))]) if trial % 4 == 0 else rng.uniform(-0.2, 3.2)
+        single = interp_sum(t, np.zeros(1), np.ones(1), xp, fp)
+        np.testing.assert_array_equal(single, [np.interp(t, xp, fp[:, 0]),
+                                               np.interp(t, xp, fp[:, 1])])  # fmt: skip
+        k = int(rng.integers(len(tau)))  # one weight 1, the rest 0: exactly that point
+        one = np.zeros(len(tau))
+        one[k] = 1.0
+        want = [np.interp(t + tau[k], xp, fp[:, c]) for c in range(2)]
+        np.testing.assert_array_equal(interp_sum(t, tau, one, xp, fp), want)
+        weights = rng.uniform(size=len(tau))
+        sums = weights @ np.stack([np.interp(t + tau, xp, fp[:, c]) for c in range(2)], -1)
+        # a different summation order of 51 terms of order 1
+        np.testing.assert_allclose(interp_sum(t, tau, weights, xp, fp), sums, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e4])
+def test_solve_normal_is_numpys(scale):
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(40, 24))
+    a[:6] *= scale  # heavy rows, as the equations of motion's
+    a[rng.uniform(size=a.shape) < 0.5] = 0.0  # sparse rows, as most of the problem's
+    b = rng.normal(size=40)
+    g = a.T @ a + RIDGE * np.eye(24)
+    y = np.linalg.solve(g, a.T @ b)
+    # the two solves' rounding, each of order cond(g) · ε: cond 80 and 2.5e9 here
+    tol = 10 * np.linalg.cond(g) * np.finfo(float).eps
+    assert np.abs(solve_normal(a, b, RIDGE) - y).max() <= tol * np.abs(y).max()
+
+
+def test_lu_solves_what_cholesky_cannot():
+    g = np.array([[1.0, 2.0], [2.0, 1.0]])  # symmetric, indefinite
+    r = np.array([3.0, 3.0])
+    np.testing.assert_allclose(_lu_solve(g.copy(), r.copy()), np.linalg.solve(g, r), rtol=1e-15)
+    # solve_normal's matrix AᵀA is positive semidefinite: with the ridge, Cholesky's case
+    a = np.array([[1.0, 1.0], [1.0, 1.0]])  # rank 1
+    y = solve_normal(a, np.array([1.0, 1.0]), RIDGE)
+    np.testing.assert_allclose(y, [0.5, 0.5], rtol=1e-6)  # the minimum-norm solution
