@@ -702,11 +702,10 @@ class WalkingController:
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
         the hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and ``_jac_dot``
         are changed in place)."""
-        rows = slice(6 * swing, 6 * swing + 3)
+        jac, _, jac_dot, _ = self._jac_views[swing]  # its position rows
         return relative_swing_task(
-            self.swing_rhc.heading, self._jac[rows], self._jac_dot[rows], self._leg_jacs[0],
-            self._hip_jac_dot, self._qvel, point, (pos, vel, acc),
-            self.swing_rhc.end_acceleration(0),
+            self.swing_rhc.heading, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
+            self._qvel, point, (pos, vel, acc), self.swing_rhc.end_acceleration(0),
         )  # fmt: skip
 
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
