@@ -717,8 +717,8 @@ def control_point_feet(
 ):  # fmt: skip
     """One tick of the quadruped's tracking: the reference ZMP zmp_ref (2,) projected into
     the held feet's support (:func:`project_into_support`), the trunk's rotation error from
-    R_z(heading) (trunk_rot (9,), row-major), :func:`assemble_point_feet` (swing
-    (3, nfree, 3): the paths' positions, velocities and accelerations), the normal equations
+    R_z(heading) (trunk_rot (9,), row-major), :func:`assemble_point_feet` (swing (nfree, 9):
+    each path's position, velocity and acceleration), the normal equations
     (AᵀA + RIDGE I) y = Aᵀb (:func:`solve_normal`) and the torques; one compiled call, where
     numpy's solve, the support's hull and MuJoCo's rotation helpers cost more than the
     problem. Returns ctrl, saturated (nu,) and q̈ (nv,).
@@ -733,7 +733,8 @@ def control_point_feet(
     ang = rot_error(trunk_rot, heading)
     a, b, jc = assemble_point_feet(
         mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
-        trunk_jr, trunk_jrd, points, held, free, descend, swing[0], swing[1], swing[2], zmp,
+        trunk_jr, trunk_jrd, points, held, free, descend, swing[:, :3], swing[:, 3:6],
+        swing[:, 6:], zmp,
         acc_des, fz, ang, ground, mass, gravity, gains,
     )  # fmt: skip
     y = solve_normal(a, b, RIDGE)

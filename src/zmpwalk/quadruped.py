@@ -357,8 +357,9 @@ class QuadrupedController:
         return ids
 
     def _swing_target(self, k: int, name: str, i: int, t: float, point: NDArray):
-        """Position, velocity, acceleration (3,) each of foot k's swing path in phase i at t
-        (in floats: every tick of every swing foot, where numpy's per-call cost would tell)."""
+        """Position, velocity and acceleration (3 each, in one list) of foot k's swing path in
+        phase i at t (in floats: every tick of every swing foot, where numpy's per-call cost
+        would tell)."""
         phase = self.gait.phases[i]
         start = self._swing_start.get(k)
         if start is None or start[1] != phase.start:
@@ -373,11 +374,11 @@ class QuadrupedController:
         w = math.pi / dur
         h = self.gait.swing_height
         v, a = db / dur, ddb / dur**2
-        return (
-            (x0 + b * dx, y0 + b * dy, z0 + b * dz + h * math.sin(math.pi * sc) ** 2),
-            (v * dx, v * dy, v * dz + h * w * math.sin(2 * math.pi * sc)),
-            (a * dx, a * dy, a * dz + 2 * h * w * w * math.cos(2 * math.pi * sc)),
-        )
+        return [
+            x0 + b * dx, y0 + b * dy, z0 + b * dz + h * math.sin(math.pi * sc) ** 2,
+            v * dx, v * dy, v * dz + h * w * math.sin(2 * math.pi * sc),
+            a * dx, a * dy, a * dz + 2 * h * w * w * math.cos(2 * math.pi * sc),
+        ]  # fmt: skip
 
     def _swing_positions(self, k: int, name: str, i: int, times) -> NDArray[np.float64]:
         """(K, 3) foot k's swing path (:meth:`_swing_target`'s) at times, its positions only
@@ -467,13 +468,13 @@ class QuadrupedController:
         zmp_ref = np.asarray(plan.zmp, dtype=float)
         nfree = len(free)
         descend = np.ones(nfree, dtype=np.bool_)
-        swing = np.zeros((3, nfree, 3))  # position, velocity, acceleration of each path
+        swing = np.zeros((nfree, 9))  # each path's position, velocity, acceleration
         footholds = self._footholds[i]
         for f, k in enumerate(free):
             name = self._name[k]
             if name in footholds:  # swinging (else a planned stance foot not landed yet)
                 descend[f] = False
-                swing[:, f] = self._swing_target(k, name, i, t, points[k])
+                swing[f] = self._swing_target(k, name, i, t, points[k])
         if self.swing_rhc is not None:
             pair = _swinging_pair(phase)
             if pair is None:
@@ -488,7 +489,8 @@ class QuadrupedController:
                     for slot, name in enumerate(pair):
                         k = self._foot[name]
                         if k in free:
-                            self._legged_swing(slot, k, swing[:, free.index(k)], points[k])
+                            target = swing[free.index(k)].reshape(3, 3)  # a view
+                            self._legged_swing(slot, k, target, points[k])
         ctrl, saturated, qacc = control_point_feet(
             self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
             idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
