@@ -309,8 +309,10 @@ class ZmpMeter:
       ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot between
       :func:`_wrench_sums` and :func:`_support`, the two halves of the flat kernel.
 
-    Whatever is off that common path (a non-finite wrench, a degenerate or borderline support,
-    a ZMP outside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
+    The margin to a point or segment support (the trot's diagonal) takes the numpy dot
+    products of ``geometry.signed_margin`` (:func:`_point_or_segment_margin`); whatever else is
+    off the common path (a non-finite wrench, a hull whose area test is borderline, a ZMP not
+    strictly inside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
 
     Args:
         robot: The robot.
