@@ -1,7 +1,8 @@
 """Acceptance checks of the legged reproductions, recomputed from the stored run directories.
 
-Each case runs once per module (its solvers' JIT compilation dominates the runtime) and the
-checks read timeseries.npz, not the summary, so they do not trust the code that wrote it.
+Each case runs once per module (its solvers' JIT compilation dominates the runtime), the swing
+leg's two in another process meanwhile, and the checks read timeseries.npz, not the summary, so
+they do not trust the code that wrote it.
 """
 
 import json
@@ -16,26 +17,36 @@ from zmpwalk.reproductions import run_case
 METHODS = ("cgmres", "sweep", "rhgm")
 
 
-CASES = ("point-mass", "swing-leg", "swing-leg-tuned", "biped-zmp", "trot-zmp")
+# the cases run here first, those in another process meanwhile last (each list ~1 min on CI)
+CASES = ("point-mass", "biped-zmp", "trot-zmp", "swing-leg", "swing-leg-tuned")
 POINT_MASS_CASES = ("point-mass", "biped-zmp", "trot-zmp")  # point_mass_3d: u_zmp in u[:, 3:5]
 LEG_CASES = ("swing-leg", "swing-leg-tuned")
+BACKGROUND = LEG_CASES  # in one other process: they share the leg models' compiled solvers
 
 
 @pytest.fixture(scope="module")
-def cases(tmp_path_factory):
-    """Run each case at most once per module, on first use; returns (name, out, data, summary)."""
+def cases(tmp_path_factory, background_cases):
+    """Run each case at most once per module, on first use (BACKGROUND's in one other process,
+    started with the module); returns (name, out, data, summary)."""
+    outs = {name: tmp_path_factory.mktemp(name) for name in (*CASES, "pseudo-zmp")}
+    # each with its recording, which a test verifies
+    background = background_cases({n: outs[n] for n in BACKGROUND}, tmp_path_factory.mktemp("log"))
     done = {}
 
     def get(name):
         if name not in done:
-            out = tmp_path_factory.mktemp(name)
-            run_case(name, out)  # with its recording, which a test verifies
+            out = outs[name]
+            if name in BACKGROUND:
+                background.wait()
+            else:
+                run_case(name, out)
             data = dict(np.load(out / "timeseries.npz"))
             summary = json.loads((out / "summary.json").read_text())
             done[name] = (name, out, data, summary)
         return done[name]
 
-    return get
+    yield get
+    background.stop()
 
 
 def _runs(name, method):
