@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._planner_kernels import line_params
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
@@ -62,6 +63,12 @@ __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_co
 
 
 LINE_ALONG = 3000.0  # [1/m²] the ZMP's weight along a diagonal (the biped's isotropic one)
+# [m] how far under the ground the swing-leg RHC's paths end. The RHC's feet trail their paths
+# by about a millimetre at touchdown: the pair landed just after its phase ended, when the
+# other pair had already lifted, and took the trunk's weight at once (111 N at contact, the
+# foot sinking 1 cm, a calf on the ground); aimed 3 mm under, they land on time (88 N, as
+# the paths' 75 N) and sink 6 mm, as on the paths
+TOUCHDOWN_DEPTH = 0.003
 
 
 @dataclass(frozen=True)
@@ -137,9 +144,9 @@ class LinePlanner(RhcPlanner):
         base[idx["r_s"]] = along
         base[idx["r_e"]] = self._base[spatial["r_u_zmp_x"]]
         self._base = base
-        self._il = [idx[n] for n in ("line_ax", "line_ay", "line_dx", "line_dy", "line_m")]
-        self._ixf = [idx["xf_x"], idx["xf_y"]]
-        self._blocks: dict[int, NDArray[np.float64]] = {}
+        self._il = np.array([idx[n] for n in ("line_ax", "line_ay", "line_dx", "line_dy",
+                                               "line_m")])  # fmt: skip
+        self._ixf = np.array([idx["xf_x"], idx["xf_y"]])
         self._iz = idx["xf_z"]
         # the tables, every 1 ms: the target, the line's direction (forward along the heading)
         # and the freedom across it (0 on a diagonal, 1 elsewhere), blended over one stage
@@ -186,15 +193,14 @@ class LinePlanner(RhcPlanner):
         return out
 
     def _params(self, times) -> NDArray[np.float64]:
-        line = self._line(times)
-        block = self._blocks.get(len(line))
-        if block is None:  # the constant columns, once per node count
-            block = self._blocks[len(line)] = np.tile(self._base, (len(line), 1))
-        p = block.copy()
-        p[:, self._il] = line
-        p[:, self._ixf] = line[:, :2]
-        p[:, self._iz] = self.height(times)
-        return p
+        """(K, np) stage parameters at times (K,): the line (:meth:`_line`) in its columns,
+        its point as the CoG target, the height profile (one compiled call:
+        :func:`zmpwalk._planner_kernels.line_params`)."""
+        h = self.height
+        return line_params(
+            np.asarray(times, dtype=float), self._base, self._t0, self._table, self._il,
+            self._ixf, self._iz, h.stand, h.walk, h.ramp_end,
+        )  # fmt: skip
 
     @staticmethod
     def _zmp(line: NDArray, s, e) -> NDArray[np.float64]:
@@ -382,13 +388,16 @@ class QuadrupedController:
 
     def _swing_positions(self, k: int, name: str, i: int, times) -> NDArray[np.float64]:
         """(K, 3) foot k's swing path (:meth:`_swing_target`'s) at times, its positions only
-        (after the phase: its foothold)."""
+        (after the phase: its foothold), as the swing-leg RHC follows it: ending
+        ``TOUCHDOWN_DEPTH`` under the ground, by the path's own blend."""
         phase = self.gait.phases[i]
         p0 = self._swing_start[k][0]
         nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
         target = np.array([*nxt.foot(name), self.ground])
-        return swing_positions(p0, target, phase.start, phase.duration, times,
-                               self.gait.swing_height)[0]  # fmt: skip
+        pos, blend = swing_positions(p0, target, phase.start, phase.duration, times,
+                                     self.gait.swing_height)  # fmt: skip
+        pos[:, 2] -= TOUCHDOWN_DEPTH * blend
+        return pos
 
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
