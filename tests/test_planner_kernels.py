@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from zmpwalk._planner_kernels import line_params
+from zmpwalk._planner_kernels import line_params, pair_paths
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
     DELTA,
@@ -345,3 +345,14 @@ def test_swing_references_put_each_end_on_its_path_from_its_measured_hip():
         rel = target[k] - hips[k]
         # exact IK from the measured hip: rounding only
         assert abs(f - (c * rel[0] + s * rel[1])) < 1e-9 and abs(z - rel[2]) < 1e-9
+
+
+def test_pair_paths_are_each_legs_swing_path_lifted_and_ending_under_the_ground():
+    rng = np.random.default_rng(7)
+    p0s, holds = rng.normal(size=(2, 2, 3))
+    times = 1.0 + rng.uniform(-0.1, 0.4, 13)
+    got = pair_paths(p0s, holds, 1.0, 0.3, times, 0.06, 0.025, 0.003)
+    for j in range(2):
+        pos, blend = ref_swing_positions(p0s[j], holds[j], 1.0, 0.3, times, 0.06)
+        pos[:, 2] += 0.025 - 0.003 * blend
+        np.testing.assert_allclose(got[:, j], pos, rtol=0, atol=TOL)

@@ -305,3 +305,19 @@ def relative_swing_task(c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, p
         out_v[i] = velocity[i] + nrm[i] * dv
         out_a[i] = rel_acc[i] + nrm[i] * da
     return out_p, out_v, out_a
+
+
+@numba.njit(cache=True)
+def pair_paths(p0s, targets, start, duration, times, height, lift, depth):
+    """(K, n, 3) each leg's :func:`swing_path` from p0s to targets (n, 3) at times (K,),
+    ``lift`` higher (the contact point to the foot's centre) and ending ``depth`` under
+    its target by the path's own blend (the quadruped's swing-leg RHC references)."""
+    n = p0s.shape[0]
+    out = np.empty((times.shape[0], n, 3))
+    for j in range(n):
+        pos, blend = swing_path(p0s[j], targets[j], start, duration, times, height)
+        for k in range(times.shape[0]):
+            out[k, j, 0] = pos[k, 0]
+            out[k, j, 1] = pos[k, 1]
+            out[k, j, 2] = pos[k, 2] + lift - depth * blend[k]
+    return out

@@ -256,6 +256,7 @@ class SwingLegRhc:
         # on its CoG (zero for one leg; for a pair, what the trunk's pitch and roll move)
         self._hip_dev = np.zeros((n, 2))
         self._hip_vel_dev = np.zeros((n, 2))
+        self._zeros = np.zeros((n, 2))
         self._t = 0.0  # the time of the measurement
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
@@ -312,7 +313,7 @@ class SwingLegRhc:
         """(n, 2) each hip's position (forward, up above the model's floor) and velocity in
         the model's state: its CoG plus the leg's offset."""
         x, n = self.x, self.n
-        return x[0:2] + self.hip_offsets, np.tile(x[2 + 2 * n : 4 + 2 * n], (n, 1))
+        return x[0:2] + self.hip_offsets, x[2 + 2 * n : 4 + 2 * n] + self._zeros
 
     # ------------------------------------------------------------------ references
 

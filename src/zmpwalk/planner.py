@@ -31,6 +31,7 @@ from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule
+from zmpwalk.solvers.base import _node_times
 
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
@@ -256,7 +257,7 @@ class RhcPlanner:
         [u_x, u_y, u_z, u_zmp_x, u_zmp_y] (the point mass's ZMP, without the offset)."""
         states, inputs = self.solver.predicted(t, self._state)
         states[:, 2] += self._plane
-        times = t + np.linspace(0.0, self.solver.horizon(t), len(states))
+        times = _node_times(t, self.solver.horizon(t), len(states) - 1)
         return times, states, inputs
 
     def warm_up(self, com, com_vel) -> None:

@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import line_params
+from zmpwalk._planner_kernels import line_params, pair_paths
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
@@ -49,7 +49,6 @@ from zmpwalk.leg_planner import (
     SwingLegRhc,
     SwingLegSettings,
     relative_swing_task,
-    swing_positions,
 )
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
@@ -313,6 +312,8 @@ class QuadrupedController:
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
         self._held: tuple[int, ...] = tuple(range(nf))
         self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
+        # the swinging pair's paths for the swing-leg RHC: (phase start, lift-offs, footholds)
+        self._pair_paths: tuple = (math.nan, None, None)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self._gains = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
         self.last_plan = None
@@ -386,19 +387,6 @@ class QuadrupedController:
             a * dx, a * dy, a * dz + 2 * h * w * w * math.cos(2 * math.pi * sc),
         ]  # fmt: skip
 
-    def _swing_positions(self, k: int, name: str, i: int, times) -> NDArray[np.float64]:
-        """(K, 3) foot k's swing path (:meth:`_swing_target`'s) at times, its positions only
-        (after the phase: its foothold), as the swing-leg RHC follows it: ending
-        ``TOUCHDOWN_DEPTH`` under the ground, by the path's own blend."""
-        phase = self.gait.phases[i]
-        p0 = self._swing_start[k][0]
-        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
-        target = np.array([*nxt.foot(name), self.ground])
-        pos, blend = swing_positions(p0, target, phase.start, phase.duration, times,
-                                     self.gait.swing_height)  # fmt: skip
-        pos[:, 2] -= TOUCHDOWN_DEPTH * blend
-        return pos
-
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
         them with the swing-leg RHC."""
@@ -414,12 +402,21 @@ class QuadrupedController:
             mujoco.mj_jacDot(model, data, self._hip_jac_dots[slot], None, hips[slot], hip)
         yaw = self._heading(i, t)
         rhc.measure(yaw, com, hips, ends, hip_vels, end_vels, self.ground)
-        feet = [self._foot[n] for n in pair]
-        lift = np.array([0.0, 0.0, rhc.legs[0].sole[1]])  # the contact point to the foot's centre
+        phase = self.gait.phases[i]
+        if self._pair_paths[0] != phase.start:  # the pair's lift-off points and footholds
+            nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
+            starts = np.array([self._swing_start[self._foot[n]][0] for n in pair])
+            holds = np.array([(*nxt.foot(n), self.ground) for n in pair], dtype=float)
+            self._pair_paths = (phase.start, starts, holds)
+        _, starts, holds = self._pair_paths
+        args = (phase.start, phase.duration)
+        more = (self.gait.swing_height, rhc.legs[0].sole[1], TOUCHDOWN_DEPTH)
 
         def paths(times):
-            return np.stack([self._swing_positions(k, n, i, times) + lift
-                             for k, n in zip(feet, pair, strict=True)], axis=1)  # fmt: skip
+            """(K, 2, 3) the feet's centres along their paths (:meth:`_swing_target`'s
+            positions, after the phase their footholds), as the swing-leg RHC follows them:
+            ending ``TOUCHDOWN_DEPTH`` under the ground, by the paths' own blend."""
+            return pair_paths(starts, holds, *args, times, *more)
 
         # the CoG RHC's own plan (the local extrapolation of its first input, which the biped
         # uses, tipped the trot over a calf at 10 s)
