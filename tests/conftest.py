@@ -1,5 +1,8 @@
-"""Closed-loop runs that several test modules check: each bundled scenario here runs once per
-session (a full biped_walk is ~15 s of loop on CI), as shipped."""
+"""Expensive runs shared or moved off pytest's process: the bundled biped_walk runs once per
+session for two modules; reproduction cases (BackgroundCases) and closed-loop runs
+(BACKGROUND_RUNS) are computed in another process while this one runs other tests (CI has two
+cores, pytest keeps one busy). Every run is the scenario or case as the tests name it; the tests
+read its run directory, as they would read `zmpwalk run`'s."""
 
 from __future__ import annotations
 
@@ -60,3 +63,117 @@ class BackgroundCases:
 def background_cases():
     """:class:`BackgroundCases`, for a module's fixture to start and to stop at its teardown."""
     return BackgroundCases
+
+
+# Closed-loop runs whose checks read only the result (status, summary, time series): one other
+# process computes them, in this order, from the session's start while pytest runs the rest,
+# and writes each run directory (zmpwalk.rundir, as `zmpwalk run` does); the tests read it back.
+# (the test module that checks it, bundled scenario, overrides)
+BACKGROUND_RUNS = [
+    ("test_quadruped.py", "quadruped_trot", ()),
+    ("test_quadruped.py", "quadruped_trot_in_place", ()),
+    ("test_quadruped.py", "quadruped_turn", ()),
+    ("test_quadruped.py", "quadruped_push", ()),
+    ("test_quadruped.py", "quadruped_crawl", ()),
+    ("test_quadruped.py", "quadruped_trot", ("gait.step_length=0.07", "gait.n_steps=14",
+                                             "duration=5.5", "seed=7")),
+    ("test_quadruped.py", "quadruped_trot", ("gait.step_length=0.14", "gait.n_steps=14",
+                                             "duration=5.5", "seed=3",
+                                             "gait.double_support=0.04")),
+    ("test_quadruped.py", "quadruped_crawl", ("gait.step_length=0.07", "gait.n_steps=8",
+                                              "duration=7.5", "seed=5")),
+    ("test_terrain.py", "biped_slope", ("terrain.slope=4.0",)),
+    ("test_terrain.py", "biped_slope", ("terrain.slope=-4.0",)),
+    ("test_terrain.py", "biped_step", ()),
+    ("test_walking.py", "biped_step_in_place", ()),
+    ("test_walking.py", "biped_turn", ()),
+    ("test_walking.py", "biped_lateral", ()),
+    ("test_walking.py", "biped_sway", ()),
+    ("test_walking.py", "biped_push", ()),
+    ("test_walking.py", "biped_walk", ("gait.step_length=0.2", "seed=1")),
+    ("test_walking.py", "biped_walk", ("gait.step_length=0.25", "seed=2")),
+]  # fmt: skip
+
+_RUNNER = """\
+import json, sys
+from pathlib import Path
+from zmpwalk.rundir import write_run_dir
+from zmpwalk.scenario import load_scenario
+from zmpwalk.simulation import run_scenario
+for name, overrides, out in json.loads(sys.argv[1]):
+    scenario = load_scenario(name, overrides)
+    write_run_dir(out, run_scenario(scenario), scenario)
+    (Path(out) / "done").touch()  # every file of the run directory is written
+"""
+
+
+class BackgroundRuns:
+    """The process computing BACKGROUND_RUNS (those the collected tests need)."""
+
+    def __init__(self, keys, base):
+        import json
+        import subprocess
+        import sys
+
+        self.outs = {key: base / f"run{i:02d}" for i, key in enumerate(keys)}  # (name, overrides)
+        jobs = [(name, list(overrides), str(out)) for (name, overrides), out in self.outs.items()]
+        self._log = open(base / "background.log", "w+")  # closed by stop()
+        self._proc = subprocess.Popen([sys.executable, "-c", _RUNNER, json.dumps(jobs)],
+                                      stdout=self._log, stderr=subprocess.STDOUT)  # fmt: skip
+        self._results = {}
+
+    def __call__(self, name: str, overrides=(), timeout: float = 1800):
+        """The run's RunResult, read from its run directory once the process has written it."""
+        import json
+        import time
+
+        import mujoco
+        import numpy as np
+
+        from zmpwalk.results import RunResult, RunStatus
+
+        key = (name, tuple(overrides))
+        if key in self._results:
+            return self._results[key]
+        assert key in self.outs, f"{key!r} is not in BACKGROUND_RUNS for this module"
+        out = self.outs[key]
+        end = time.monotonic() + timeout
+        while not (out / "done").exists():
+            if self._proc.poll() is not None and not (out / "done").exists():
+                self._log.seek(0)
+                raise AssertionError(f"the background runs stopped before {key!r}:\n"
+                                     f"{self._log.read()[-4000:]}")  # fmt: skip
+            assert time.monotonic() < end, f"{key!r} not computed in {timeout} s"
+            time.sleep(0.2)
+        summary = json.loads((out / "summary.json").read_text())
+        with np.load(out / "timeseries.npz") as npz:
+            timeseries = {k: npz[k] for k in npz.files}
+        model = mujoco.MjModel.from_binary_path(str(out / "model.mjb"))
+        result = RunResult(RunStatus(summary["status"]), summary, timeseries, model)
+        self._results[key] = result
+        return result
+
+    def stop(self) -> None:
+        if self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self._log.close()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _background_runs(request, tmp_path_factory):
+    """Started with the session, for the modules collected: see BACKGROUND_RUNS."""
+    from pathlib import Path
+
+    modules = {Path(str(item.fspath)).name for item in request.session.items}
+    keys = [(name, tuple(o)) for module, name, o in BACKGROUND_RUNS if module in modules]
+    runs = BackgroundRuns(keys, tmp_path_factory.mktemp("background")) if keys else None
+    yield runs
+    if runs is not None:
+        runs.stop()
+
+
+@pytest.fixture(scope="session")
+def background_run(_background_runs):
+    """``background_run(name, overrides=())``: the RunResult of that run in BACKGROUND_RUNS."""
+    return _background_runs

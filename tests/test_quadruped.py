@@ -167,8 +167,8 @@ def _check_diagonal_support(ts):
 
 
 @pytest.fixture(scope="module")
-def trot():
-    return run_scenario(load_scenario("quadruped_trot"))
+def trot(background_run):
+    return background_run("quadruped_trot")  # computed in another process (conftest.py)
 
 
 def _passes(result):
@@ -220,8 +220,8 @@ def test_quadruped_trot_swing_feet_land_on_time(trot):
 
 
 @pytest.mark.parametrize("name", ["quadruped_trot_in_place", "quadruped_turn", "quadruped_push"])
-def test_quadruped_trot_scenarios_meet_their_criteria(name):
-    result = run_scenario(load_scenario(name))
+def test_quadruped_trot_scenarios_meet_their_criteria(name, background_run):
+    result = background_run(name)
     _passes(result)
     ts = result.timeseries
     if name != "quadruped_push":  # the undisturbed trot's numbers; pushes move the ZMP off
@@ -242,8 +242,8 @@ def test_quadruped_trot_scenarios_meet_their_criteria(name):
         assert np.linalg.norm(cog[-1] - cog[0]) <= 0.05
 
 
-def test_quadruped_crawl_keeps_the_zmp_inside_the_support_triangle():
-    result = run_scenario(load_scenario("quadruped_crawl"))
+def test_quadruped_crawl_keeps_the_zmp_inside_the_support_triangle(background_run):
+    result = background_run("quadruped_crawl")
     _passes(result)
     ts = result.timeseries
     phases = _phases(ts["foot_contact"])
@@ -278,8 +278,8 @@ def test_quadruped_crawl_keeps_the_zmp_inside_the_support_triangle():
                              "seed=5"]),
     ],
 )  # fmt: skip
-def test_other_step_lengths_and_seeds(name, overrides):
-    result = run_scenario(load_scenario(name, overrides))
+def test_other_step_lengths_and_seeds(name, overrides, background_run):
+    result = background_run(name, overrides)
     assert result.status is RunStatus.OK, result.summary.get("reason")
     keep = {"max_tilt_deg", "max_saturation_fraction", "min_on_time_touchdown_fraction",
             "min_diagonal_ref_on_segment_fraction", "max_diagonal_zmp_tracking_rms",

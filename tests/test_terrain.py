@@ -97,8 +97,8 @@ def test_a_swing_over_the_step_edge_rises_before_it_moves():
             assert pos[i, 2] < 0.03  # the flat path would hit it
 
 
-def _walk_on(name, *overrides):
-    result = run_scenario(load_scenario(name, overrides=list(overrides)))
+def _walk_on(background_run, name, *overrides):
+    result = background_run(name, overrides)  # computed in another process (conftest.py)
     assert result.status is RunStatus.OK, result.summary.get("reason")
     failed = {k: v for k, v in result.summary["criteria"].items() if not v["passed"]}
     assert not failed
@@ -106,8 +106,8 @@ def _walk_on(name, *overrides):
 
 
 @pytest.mark.parametrize("slope", [4.0, -4.0], ids=["up", "down"])
-def test_walks_up_and_down_a_4_degree_slope(slope):
-    result = _walk_on("biped_slope", f"terrain.slope={slope}")
+def test_walks_up_and_down_a_4_degree_slope(slope, background_run):
+    result = _walk_on(background_run, "biped_slope", f"terrain.slope={slope}")
     ts = result.timeseries
     # it climbs (descends) with the ground, 0.29 m over the walk, and keeps the CoM at its
     # walking height above the ground under it (after the start's lowering, by 0.6 s)
@@ -119,8 +119,8 @@ def test_walks_up_and_down_a_4_degree_slope(slope):
     assert result.summary["metrics"]["min_forward_speed"] >= 0.3
 
 
-def test_walks_onto_a_3_cm_step():
-    result = _walk_on("biped_step")
+def test_walks_onto_a_3_cm_step(background_run):
+    result = _walk_on(background_run, "biped_step")
     ts = result.timeseries
     feet = ts["foot_position"][-1]
     assert np.all(feet[:, 0] > 1.05 + 0.11)  # both soles on the step, clear of its edge

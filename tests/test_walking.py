@@ -108,8 +108,9 @@ def test_the_planner_is_solved_every_tick(walk):
         "biped_push",
     ],
 )
-def test_biped_scenario_meets_its_criteria(name, walk):
-    result = walk if name == "biped_walk" else run_scenario(load_scenario(name))
+def test_biped_scenario_meets_its_criteria(name, walk, background_run):
+    # biped_walk run here, the others in another process (conftest.py)
+    result = walk if name == "biped_walk" else background_run(name)
     failed = {k: v for k, v in result.summary["criteria"].items() if not v["passed"]}
     assert result.status is RunStatus.OK, result.summary.get("reason")
     assert not failed
@@ -121,10 +122,8 @@ def test_biped_scenario_meets_its_criteria(name, walk):
 
 
 @pytest.mark.parametrize(("step", "seed"), [(0.2, 1), (0.25, 2)])
-def test_other_step_lengths_and_seeds(step, seed):
-    result = run_scenario(
-        load_scenario("biped_walk", overrides=[f"gait.step_length={step}", f"seed={seed}"])
-    )
+def test_other_step_lengths_and_seeds(step, seed, background_run):
+    result = background_run("biped_walk", [f"gait.step_length={step}", f"seed={seed}"])
     assert result.status is RunStatus.OK, result.summary.get("reason")
     # every criterion but the speed, which a shorter step at the same 0.7 s cadence cannot
     # reach (0.2 m / 0.7 s = 0.29 m/s while walking)
