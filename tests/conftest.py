@@ -68,9 +68,9 @@ def background_cases():
 # Closed-loop runs whose checks read only the result (status, summary, time series): one other
 # process computes them, in this order, from the session's start while pytest runs the rest,
 # and writes each run directory (zmpwalk.rundir, as `zmpwalk run` does); the tests read it back.
-# (the test module that checks it, bundled scenario, overrides)
+# (the test modules that check it, bundled scenario, overrides)
 BACKGROUND_RUNS = [
-    ("test_quadruped.py", "quadruped_trot", ()),
+    ("test_quadruped.py test_swing_leg_rhc.py", "quadruped_trot", ()),
     ("test_quadruped.py", "quadruped_trot_in_place", ()),
     ("test_quadruped.py", "quadruped_turn", ()),
     ("test_quadruped.py", "quadruped_push", ()),
@@ -166,7 +166,8 @@ def _background_runs(request, tmp_path_factory):
     from pathlib import Path
 
     modules = {Path(str(item.fspath)).name for item in request.session.items}
-    keys = [(name, tuple(o)) for module, name, o in BACKGROUND_RUNS if module in modules]
+    keys = [(name, tuple(o)) for checked_by, name, o in BACKGROUND_RUNS
+            if modules.intersection(checked_by.split())]  # fmt: skip
     runs = BackgroundRuns(keys, tmp_path_factory.mktemp("background")) if keys else None
     yield runs
     if runs is not None:

@@ -146,21 +146,19 @@ def test_swing_leg_rhc_refuses_terrain_with_a_clear_error():
         run_scenario(scenario)
 
 
-def test_quadruped_trot_with_the_swinging_pair_in_the_rhc():
+def test_quadruped_trot_with_the_swinging_pair_in_the_rhc(background_run):
     """planner.swing_leg on the trot: the diagonal pair (front, rear) appended to one swing-leg
-    RHC, every swing planned, the trot's criteria held (opt-in: see the README for the trot
-    in place and the turn, which fall with it)."""
-    scenario = load_scenario("quadruped_trot", overrides=["planner.swing_leg=true", "duration=5"])
-    result = run_scenario(scenario)
+    RHC, every swing planned, the trot's criteria held: on the bundled quadruped_trot, which
+    plans its swings so (the run tests/test_quadruped.py checks too, computed in another
+    process: conftest.py)."""
+    assert load_scenario("quadruped_trot").planner.swing_leg
+    result = background_run("quadruped_trot")
     assert result.status is RunStatus.OK, result.summary.get("reason")
     stats = result.summary["swing_leg_rhc"]
     assert stats["fallbacks"] == 0
-    assert stats["ticks"] >= 14 * 145  # 15 diagonal phases of 150 ticks started by 5 s
+    assert stats["ticks"] >= 32 * 145  # 33 diagonal phases of 150 ticks
     criteria = result.summary["criteria"]
-    # all but those a 5 s trot cannot meet (the speed over the run, ≥ 10 s of walking)
-    failed = [k for k, v in criteria.items()
-              if not v["passed"] and k not in ("min_forward_speed", "min_touchdowns")]  # fmt: skip
-    assert not failed
+    assert not [k for k, v in criteria.items() if not v["passed"]]
     assert criteria["max_diagonal_zmp_tracking_rms"]["value"] <= 0.01  # measured 4.4 mm
 
 
