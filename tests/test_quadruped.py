@@ -289,10 +289,12 @@ def test_other_step_lengths_and_seeds(name, overrides, background_run):
 
 
 def test_quadruped_trot_is_deterministic():
-    scenario = load_scenario("quadruped_trot", ["duration=1.6", "gait.n_steps=3", "seed=4"])
+    # seeds 0 and 7: the other runs' (the swing-leg RHC's model is compiled per initial pose,
+    # so per seed: any other seed costs a compilation, ~15 s on CI)
+    scenario = load_scenario("quadruped_trot", ["duration=1.6", "gait.n_steps=3", "seed=0"])
     a, b = run_scenario(scenario).timeseries, run_scenario(scenario).timeseries
     for key in ("qpos", "qvel", "ctrl", "zmp_ref", "zmp_measured", "cog_ref"):
         np.testing.assert_array_equal(a[key], b[key])
     other = run_scenario(load_scenario("quadruped_trot", ["duration=1.6", "gait.n_steps=3",
-                                                          "seed=5"])).timeseries  # fmt: skip
+                                                          "seed=7"])).timeseries  # fmt: skip
     assert not np.array_equal(a["qpos"], other["qpos"])
