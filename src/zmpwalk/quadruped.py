@@ -576,7 +576,9 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
                 path=scenario.source,
                 key="planner.swing_leg",
             )
-        geometry, offsets = quadruped_leg(robot, q0)
+        # the hips' offsets from the keyframe, not the seeded start: they are constants of
+        # the generated model (a start of its own would compile a model of its own per seed)
+        geometry, offsets = quadruped_leg(robot, robot.stand_qpos())
         # a point foot may go only 1 cm below its centre's height on the ground (the biped's
         # ankle 2 cm: a sole's depth under it; with 2 cm the foot's sphere struck the ground);
         # a 0.3 s swing needs a stiffer leg (R of Θ̈ 0.01, not 0.1: measured 61 % of the

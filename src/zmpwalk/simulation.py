@@ -215,8 +215,7 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
                     path=scenario.source,
                     key="planner.swing_leg",
                 )
-            hip = data.xanchor[robot.model.joint("left_hip_pitch").id] - com
-            swing_rhc = SwingLegRhc([leg_geometry(robot)], [(float(hip[0]), float(hip[2]))],
+            swing_rhc = SwingLegRhc([leg_geometry(robot)], [biped_hip_offset(robot)],
                                     dt=period)  # fmt: skip
             swing_rhc.warm_up()
     else:
@@ -227,6 +226,19 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         robot, q0, gait, planner, control_period=period, ground=ground, adjustment=adjustment,
         terrain=terrain, swing_rhc=swing_rhc,
     )  # fmt: skip
+
+
+def biped_hip_offset(robot: Robot) -> tuple[float, float]:
+    """(forward, up) [m] of the left hip's pitch axis from the CoM in the ``stand`` keyframe:
+    the swing-leg RHC's hip offset. From the keyframe, not the run's (seeded, perturbed)
+    start: the offset is a constant of the generated model, so a start of its own would
+    compile a model of its own for every seed (some 10 s each)."""
+    data = mujoco.MjData(robot.model)
+    data.qpos[:] = robot.stand_qpos()
+    mujoco.mj_kinematics(robot.model, data)
+    mujoco.mj_comPos(robot.model, data)
+    hip = data.xanchor[robot.model.joint("left_hip_pitch").id] - robot.com_position(data)
+    return float(hip[0]), float(hip[2])
 
 
 def _stance_on_terrain(robot: Robot, q0: np.ndarray, data: mujoco.MjData, terrain) -> np.ndarray:
