@@ -669,7 +669,8 @@ def gait_metrics(ts, gait: TrotGait, period: float) -> dict[str, float]:
     # debounced over 40 ms, each change dated where it began (the causal debounce flips n
     # ticks late, which would leave the real contact changes outside the exclusion window)
     late = metrics.debounce(raw, n)
-    phases = np.concatenate([late[n:], np.repeat(late[-1:], n, axis=0)])
+    # (a run shorter than n ticks: its last row throughout, as many rows as the run)
+    phases = np.concatenate([late[n:], np.repeat(late[-1:], min(n, len(late)), axis=0)])
     change = np.flatnonzero(np.any(phases[1:] != phases[:-1], axis=1)) + 1
     near = np.zeros(len(phases), dtype=bool)
     w = round(metrics.CONTACT_CHANGE_EXCLUSION / period)

@@ -39,6 +39,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
+from copy import deepcopy
 from types import SimpleNamespace
 from typing import Any
 
@@ -399,6 +400,22 @@ def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) ->
     return warning_counts.sum() == warnings0 and _all_finite(qacc)
 
 
+WARM_UP_SPAN = 1.5  # [s] of the schedule a copy of the controller runs before the clock
+WARM_UP_STRIDE = 0.01  # [s] between its updates (a swing's plan is ready 20 ms in)
+
+
+def _warm_up(controller, data: mujoco.MjData, span: float, period: float) -> None:
+    """Compile the controller's kernels (numba, on their first call; or load them from numba's
+    cache) before the loop's clock starts: a copy of the controller updates from the initial
+    state every ``WARM_UP_STRIDE`` over the first ``span`` of its schedule (standing, then the
+    first swings' code). The run's controller and state are untouched. Without it a first run
+    on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time)."""
+    twin = deepcopy(controller)
+    stride = max(1, round(WARM_UP_STRIDE / period))
+    for k in range(0, int(span / period) + 1, stride):
+        twin.update(data, k * period)
+
+
 def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
     now = np.array(data.warning.number)
     return [mujoco.mjtWarning(i).name for i in np.flatnonzero(now > before)]
@@ -525,6 +542,7 @@ def run_scenario(
     robot.foot_positions(data)
     _all_finite(data.ctrl)
     _physics_ok(warning_counts, warnings0, qacc)
+    _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
