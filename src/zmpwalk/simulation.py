@@ -400,7 +400,7 @@ def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) ->
     return warning_counts.sum() == warnings0 and _all_finite(qacc)
 
 
-WARM_UP_SPAN = 1.5  # [s] of the schedule a copy of the controller runs before the clock
+WARM_UP_SPAN = 0.8  # [s] of the schedule a copy of the controller runs before the clock
 WARM_UP_STRIDE = 0.01  # [s] between its updates (a swing's plan is ready 20 ms in)
 
 
