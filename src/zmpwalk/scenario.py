@@ -278,8 +278,9 @@ class PlannerConfig:
     gmres_iterations: int = _key("int", "GMRES (Krylov) iterations per update", 10, low=1, high=100)
     swing_leg: bool = _key(
         "bool",
-        "biped RHC: plan each swing with the seed's swing-leg RHC (2-link leg, slack "
-        "clearance, §4); false (and the preview baseline): the swing foot follows its path",
+        "RHC: plan each swing with the seed's swing-leg RHC (slack clearance, §4; the biped's "
+        "2-link leg, a trot's swinging diagonal pair; not the crawl, not on terrain); false "
+        "(and the preview baseline): the swing feet follow their paths",
         False,
     )
 
