@@ -256,8 +256,15 @@ class _Faulty:
         return out
 
 
+def _no_warm_up(monkeypatch) -> None:
+    """The loop's warm-up runs a copy of the controller before the clock; the faults here
+    count this run's updates, in closures the copy shares: it must not consume them."""
+    monkeypatch.setattr(simulation_mod, "_warm_up", lambda *args: None)
+
+
 def _inject(monkeypatch, fault, tmp_path) -> None:
     monkeypatch.chdir(tmp_path)  # MuJoCo's warnings append to ./MUJOCO_LOG.TXT
+    _no_warm_up(monkeypatch)
     real = simulation_mod._controller
     monkeypatch.setattr(
         simulation_mod, "_controller", lambda *a, **kw: _Faulty(real(*a, **kw), fault)
@@ -445,6 +452,7 @@ def _break_walk_solver(monkeypatch, calls, *, initialise_fails_after: float = ma
     """The closed loop enables the RHC's fallback: break that solver's updates ``calls``
     (and its re-initialisations from ``initialise_fails_after`` [s] on)."""
     enable = CGMRES.enable_fallback
+    _no_warm_up(monkeypatch)
 
     def patched(self, *args, **kwargs):
         enable(self, *args, **kwargs)

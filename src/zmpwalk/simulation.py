@@ -409,11 +409,18 @@ def _warm_up(controller, data: mujoco.MjData, span: float, period: float) -> Non
     cache) before the loop's clock starts: a copy of the controller updates from the initial
     state every ``WARM_UP_STRIDE`` over the first ``span`` of its schedule (standing, then the
     first swings' code). The run's controller and state are untouched. Without it a first run
-    on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time)."""
-    twin = deepcopy(controller)
+    on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time).
+
+    The copy plans from a frozen state the run never sees (its solvers may fall back, or find
+    the zero-horizon problem singular, where the run's never do): whatever it meets there ends
+    the warm-up, not the run (the kernels it did not reach compile in the loop)."""
     stride = max(1, round(WARM_UP_STRIDE / period))
-    for k in range(0, int(span / period) + 1, stride):
-        twin.update(data, k * period)
+    try:
+        twin = deepcopy(controller)
+        for k in range(0, int(span / period) + 1, stride):
+            twin.update(data, k * period)
+    except Exception:  # see the docstring: the copy's failures are not the run's
+        return
 
 
 def _warning_names(data: mujoco.MjData, before: np.ndarray) -> list[str]:
