@@ -411,9 +411,11 @@ def _warm_up(controller, data: mujoco.MjData, span: float, period: float) -> Non
     first swings' code). The run's controller and state are untouched. Without it a first run
     on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time).
 
-    The copy plans from a frozen state the run never sees (its solvers may fall back, or find
-    the zero-horizon problem singular, where the run's never do): whatever it meets there ends
-    the warm-up, not the run (the kernels it did not reach compile in the loop)."""
+    The copy only exercises the code: it plans from a frozen state the run never sees, and
+    the controllers' views into their MjData (made once, for speed) come out of the copy as
+    detached arrays, so it computes with stale inputs (zeros). Its solvers may fall back or
+    find the zero-horizon problem singular there (biped_step: at once): whatever it meets
+    ends the warm-up, not the run (the kernels it did not reach compile in the loop)."""
     stride = max(1, round(WARM_UP_STRIDE / period))
     try:
         twin = deepcopy(controller)
