@@ -114,19 +114,22 @@ def swing_params(
         vfw[m] = c * states[m, 3] + s * states[m, 4]
     for m in range(M - 1):
         afw[m] = c * inputs[m, 0] + s * inputs[m, 1]
+    zc = np.ascontiguousarray(states[:, 2])
+    vzc = np.ascontiguousarray(states[:, 5])
     cog_f = np.interp(times, plan_t, fwd) + shift[0]
-    z = np.interp(times, plan_t, np.ascontiguousarray(states[:, 2]))
+    z = np.interp(times, plan_t, zc)
     vel_f = np.interp(times, plan_t, vfw)
-    vel_z = np.interp(times, plan_t, np.ascontiguousarray(states[:, 5]))
+    vel_z = np.interp(times, plan_t, vzc)
     acc_f = np.interp(times, plan_t[:-1], afw)
     u_z = np.interp(times, plan_t[:-1], np.ascontiguousarray(inputs[:, 2]))
     p = np.empty((K, base.shape[0]))
     angles = np.empty((3, 2))
     # the plan's CoG at the measurement
-    f0 = np.interp(np.array([t0]), plan_t, fwd)[0]
-    z0 = np.interp(np.array([t0]), plan_t, np.ascontiguousarray(states[:, 2]))[0]
-    vf0 = np.interp(np.array([t0]), plan_t, vfw)[0]
-    vz0 = np.interp(np.array([t0]), plan_t, np.ascontiguousarray(states[:, 5]))[0]
+    now = np.array([t0])
+    f0 = np.interp(now, plan_t, fwd)[0]
+    z0 = np.interp(now, plan_t, zc)[0]
+    vf0 = np.interp(now, plan_t, vfw)[0]
+    vz0 = np.interp(now, plan_t, vzc)[0]
     for k in range(K):
         p[k, :] = base
         cz = z[k] - lift + shift[1]

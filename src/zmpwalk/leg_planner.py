@@ -229,6 +229,7 @@ class SwingLegRhc:
         self._w = 4 + 2 * n + 2 * np.arange(n)  # θ̇1 of each leg
         self._d = 4 + 4 * n + 2 * np.arange(n)  # d of each leg (ḋ next to it)
         self._ut = 3 + 2 * np.arange(n)  # u_θ1 of each leg
+        self._ut2 = np.stack([self._ut, self._ut + 1], axis=1)  # (n, 2) u_θ1, u_θ2
         base = np.asarray(self.ocp.default_params, dtype=float).copy()
         q = np.zeros(self.ocp.nx)
         q[0:2] = st.cog
@@ -256,7 +257,6 @@ class SwingLegRhc:
         # on its CoG (zero for one leg; for a pair, what the trunk's pitch and roll move)
         self._hip_dev = np.zeros((n, 2))
         self._hip_vel_dev = np.zeros((n, 2))
-        self._zeros = np.zeros((n, 2))
         self._t = 0.0  # the time of the measurement
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
@@ -306,21 +306,22 @@ class SwingLegRhc:
         lift = self.plane + self.floor
         self._hip_dev[:, 0] = c * hips[:, 0] + s * hips[:, 1] - rigid[:, 0]
         self._hip_dev[:, 1] = hips[:, 2] - lift - rigid[:, 1]
-        self._hip_vel_dev[:, 0] = c * hip_vels[:, 0] + s * hip_vels[:, 1] - rigid_vel[:, 0]
-        self._hip_vel_dev[:, 1] = hip_vels[:, 2] - rigid_vel[:, 1]
+        self._hip_vel_dev[:, 0] = c * hip_vels[:, 0] + s * hip_vels[:, 1] - rigid_vel[0]
+        self._hip_vel_dev[:, 1] = hip_vels[:, 2] - rigid_vel[1]
 
     def _model_hips(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(n, 2) each hip's position (forward, up above the model's floor) and velocity in
-        the model's state: its CoG plus the leg's offset."""
+        """(n, 2) each hip's position (forward, up above the model's floor) in the model's
+        state, its CoG plus the leg's offset, and (2,) their common velocity, the CoG's."""
         x, n = self.x, self.n
-        return x[0:2] + self.hip_offsets, x[2 + 2 * n : 4 + 2 * n] + self._zeros
+        return x[0:2] + self.hip_offsets, x[2 + 2 * n : 4 + 2 * n]
 
     # ------------------------------------------------------------------ references
 
     def _params(self, times) -> NDArray[np.float64]:
         """(K, np) stage parameters at times (K,): the CoG RHC's plan in the heading plane
         (x_f of the CoG, u_f of its accelerations and of the ZMP of its motion), the joint
-        angles that put each end point on its path from the planned hip in x_f(Θ), their
+        angles that put each end point on its path from its hip, as measured and moved as the
+        plan moves the CoG, in x_f(Θ), their
         rates (central differences over ±DELTA) in x_f(Θ̇) and accelerations in u_f(u_θ): no
         lag behind the path. One compiled call (:func:`zmpwalk._planner_kernels.swing_params`)
         besides the paths'."""
@@ -410,7 +411,7 @@ class SwingLegRhc:
         """(n, 2) Θ̈ [rad/s²] of the last plan's first input: the model's joint rows of
         f(x, u) (the forward dynamics of the torques, eq. 4.15, or u_θ itself)."""
         if not self.settings.nonlinear:  # the linear leg's inputs are its accelerations
-            return np.stack([self.u[self._ut], self.u[self._ut + 1]], axis=1)
+            return self.u[self._ut2]
         f = self.ocp.dynamics(self.x, self.u)  # f does not depend on the parameters
         return np.stack([f[self._w], f[self._w + 1]], axis=1)
 
@@ -422,10 +423,7 @@ class SwingLegRhc:
         l1, l2 = self.legs[k].lengths
         i, j = self._th[k], self._w[k]
         th1, th2, w1, w2 = self.x[i], self.x[i + 1], self.x[j], self.x[j + 1]
-        if self.settings.nonlinear:
-            a1, a2 = self.joint_accelerations()[k]
-        else:  # the linear leg's inputs are its accelerations
-            a1, a2 = self.u[self._ut[k]], self.u[self._ut[k] + 1]
+        a1, a2 = self.joint_accelerations()[k]
         s1, c1 = math.sin(th1), math.cos(th1)
         s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
         w12 = w1 + w2
