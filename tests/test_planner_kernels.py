@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from zmpwalk._planner_kernels import line_params, pair_paths
+from zmpwalk.errors import SolverError
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
     DELTA,
@@ -26,7 +27,7 @@ from zmpwalk.leg_planner import (
 )
 from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.planner import HeightProfile, RhcPlanner, ZmpTrack
-from zmpwalk.solvers.base import _node_times
+from zmpwalk.solvers.base import ParameterTrack, _node_times
 
 # rounding only: the kernels evaluate the same expressions, in a different order in places
 # (a + (−δ) v for a − δ v) and with libm's transcendental functions instead of numpy's
@@ -79,9 +80,7 @@ def ref_swing_params(rhc: SwingLegRhc, times):
     xf, uf = lay["xf"].start, lay["uf"].start
     p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
     p[:, xf + 2 + 2 * rhc.n], p[:, xf + 3 + 2 * rhc.n] = vel_f, vel_z
-    x, n = rhc.x, rhc.n
-    hips = x[0:2] + rhc.hip_offsets + rhc._hip_dev
-    hip_vels = x[2 + 2 * n : 4 + 2 * n] + rhc._hip_vel_dev
+    hips, hip_vels = rhc._hip_ref, rhc._hip_vel_ref  # the measured ones (checked below)
     for k, leg in enumerate(rhc.legs):
         dvf, dvz = hip_vels[k, 0] - vf0, hip_vels[k, 1] - vz0
         hf = hips[k, 0] + np.interp(times, plan_t, plan_f) - f0 + dvf * tau
@@ -109,6 +108,30 @@ def test_node_times_are_numpys_linspace_bit_for_bit(n_div):
     for t, horizon in rng.uniform(0.0, 20.0, (200, 2)) * (1.0, 0.1):
         expected = t + np.linspace(0.0, horizon, n_div + 1)
         np.testing.assert_array_equal(_node_times(t, horizon, n_div), expected)
+
+
+def test_parameter_pair_is_two_evaluations_bit_for_bit():
+    # C/GMRES asks for the nodes of t and t + h in one provider call
+    calls = []
+
+    def provider(times):
+        calls.append(len(times))
+        return np.stack([np.sin(3.0 * times), times**2, np.exp(-times)], axis=-1)
+
+    track = ParameterTrack(3, np.zeros(3), provider, 41)
+    rng = np.random.default_rng(0)
+    for t, horizon in rng.uniform(0.0, 5.0, (20, 2)):
+        p0, p1 = track.at_pair(t, horizon, t + 1e-8, horizon * 0.99, 40)
+        np.testing.assert_array_equal(p0, provider(_node_times(t, horizon, 40)))
+        np.testing.assert_array_equal(p1, provider(_node_times(t + 1e-8, horizon * 0.99, 40)))
+    assert calls[::3] == [82] * 20  # one call per pair (the others are the checks')
+    constant = ParameterTrack(3, np.arange(3.0), None, 6)
+    p0, p1 = constant.at_pair(0.0, 1.0, 1e-8, 1.0, 5)
+    np.testing.assert_array_equal(p0, np.tile(np.arange(3.0), (6, 1)))
+    assert p1 is p0
+    bad = ParameterTrack(3, np.zeros(3), lambda times: np.zeros((len(times), 2)), 6)
+    with pytest.raises(SolverError, match=r"returned shape \(12, 2\), expected \(12, 3\)"):
+        bad.at_pair(0.0, 1.0, 1e-8, 1.0, 5)
 
 
 def test_swing_positions_match_numpy():
@@ -184,8 +207,8 @@ def test_swing_params_match_numpy(n_legs):
     com = np.array([0.2, 0.1, 0.85])
     hips = np.array([com + np.array([c * o[0], s * o[0], o[1]]) for o in offsets])
     ends = hips + np.array([0.05 * c, 0.05 * s, -0.5])
-    rhc.measure(yaw, com, hips, ends, rng.normal(0, 0.1, (n_legs, 3)),
-                rng.normal(0, 0.1, (n_legs, 3)), 0.01)  # fmt: skip
+    hip_vels = rng.normal(0, 0.1, (n_legs, 3))
+    rhc.measure(yaw, com, hips, ends, hip_vels, rng.normal(0, 0.1, (n_legs, 3)), 0.01)
     acc = rng.normal(0, 0.5, 3)
     rhc._plan = local_plan(1.0, com, (0.3, 0.05, 0.0), acc, 0.1)
     path0 = ends + rng.normal(0, 0.01, ends.shape)
@@ -195,12 +218,14 @@ def test_swing_params_match_numpy(n_legs):
 
     rhc._paths = paths
     rhc._t = 1.0
-    # the model's hips plus the measured deviations are the measured hips (forward and up
-    # above the model's floor)
+    # the hips the references start from are the measured ones (forward and up above the
+    # model's floor), and so are their velocities
     lift = 0.01 + rhc.floor
-    model = rhc.x[0:2] + rhc.hip_offsets + rhc._hip_dev
-    np.testing.assert_allclose(model[:, 0], c * hips[:, 0] + s * hips[:, 1], atol=TOL)
-    np.testing.assert_allclose(model[:, 1], hips[:, 2] - lift, atol=TOL)
+    np.testing.assert_allclose(rhc._hip_ref[:, 0], c * hips[:, 0] + s * hips[:, 1], atol=TOL)
+    np.testing.assert_allclose(rhc._hip_ref[:, 1], hips[:, 2] - lift, atol=TOL)
+    np.testing.assert_allclose(rhc._hip_vel_ref[:, 0], c * hip_vels[:, 0] + s * hip_vels[:, 1],
+                               atol=TOL)  # fmt: skip
+    np.testing.assert_allclose(rhc._hip_vel_ref[:, 1], hip_vels[:, 2], atol=TOL)
     times = 1.0 + np.linspace(0.0, 0.1, 6)
     # rounding of the angles (1e-16) over DELTA² (4e-6) in the accelerations' column
     np.testing.assert_allclose(rhc._params(times), ref_swing_params(rhc, times),

@@ -218,14 +218,19 @@ def leg_angles(f, u, vf, vz, l1, l2, knee):
 
 @numba.njit(cache=True)
 def swing_state(
-    x, shift, c, s, com, hips, ends, hip_vels, end_vels, plane, floor, hip_offsets, lengths,
-    knees, th, w, d,
+    x, shift, hip_ref, hip_vel_ref, c, s, com, hips, ends, hip_vels, end_vels, plane, floor,
+    hip_offsets, lengths, knees, th, w, d,
 ):  # fmt: skip
     """The swing-leg model's state into x (:meth:`zmpwalk.leg_planner.SwingLegRhc.measure`)
     and the model CoG's offset from the measured CoM into shift (2,): the heading (c, s);
     com (3,); hips, ends, hip_vels, end_vels (n, 3) world; the ground ``plane`` and the
     ``floor`` under the model's heights; the legs (hip_offsets, lengths (n, 2), knees (n,))
-    and their θ1, θ̇1 and d columns th, w, d (n,)."""
+    and their θ1, θ̇1 and d columns th, w, d (n,).
+
+    hip_ref, hip_vel_ref (n, 2): each hip's measured position (forward, up above plane +
+    floor) and velocity for :func:`swing_params`, as the model's rigid hip (its CoG plus the
+    leg's offset; the CoG's velocity) plus the measured hip's deviation from it (zero for
+    one leg; for a pair, what the trunk's pitch and roll move)."""
     n = hips.shape[0]
     cog_f = cog_z = vel_f = vel_z = 0.0
     for k in range(n):
@@ -254,6 +259,14 @@ def swing_state(
         h_dot = x[3 + 2 * n] + l1 * math.cos(th1) * w1 + l2 * math.cos(th1 + th2) * (w1 + w2)
         x[m] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
         x[m + 1] = h_dot / (2.0 * x[m])
+    lift = plane + floor
+    vf, vz = x[2 + 2 * n], x[3 + 2 * n]
+    for k in range(n):
+        rf, rz = x[0] + hip_offsets[k, 0], x[1] + hip_offsets[k, 1]
+        hip_ref[k, 0] = rf + (c * hips[k, 0] + s * hips[k, 1] - rf)
+        hip_ref[k, 1] = rz + (hips[k, 2] - lift - rz)
+        hip_vel_ref[k, 0] = vf + (c * hip_vels[k, 0] + s * hip_vels[k, 1] - vf)
+        hip_vel_ref[k, 1] = vz + (hip_vels[k, 2] - vz)
 
 
 @numba.njit(cache=True)

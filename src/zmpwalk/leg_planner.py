@@ -253,10 +253,10 @@ class SwingLegRhc:
         self._base = base
         self._lengths = np.array([g.lengths for g in legs], dtype=float)  # (n, 2)
         self._knees = np.array([g.knee for g in legs], dtype=float)
-        # each hip's measured position and velocity (forward, up) less the model's rigid hip
-        # on its CoG (zero for one leg; for a pair, what the trunk's pitch and roll move)
-        self._hip_dev = np.zeros((n, 2))
-        self._hip_vel_dev = np.zeros((n, 2))
+        # each hip's measured position and velocity (forward, up) in the model's frame, as
+        # measure's kernel leaves them for _params (swing_state's docstring)
+        self._hip_ref = np.zeros((n, 2))
+        self._hip_vel_ref = np.zeros((n, 2))
         self._t = 0.0  # the time of the measurement
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
@@ -298,22 +298,11 @@ class SwingLegRhc:
         hips, ends, hip_vels, end_vels = (np.asarray(a, dtype=float).reshape(-1, 3)
                                           for a in (hips, ends, hip_vels, end_vels))  # fmt: skip
         _kernels.swing_state(
-            self.x, self.shift, c, s, np.asarray(com, dtype=float), hips, ends, hip_vels,
-            end_vels, self.plane, self.floor, self.hip_offsets, self._lengths, self._knees,
-            self._th, self._w, self._d,
+            self.x, self.shift, self._hip_ref, self._hip_vel_ref, c, s,
+            np.asarray(com, dtype=float), hips, ends, hip_vels, end_vels, self.plane,
+            self.floor, self.hip_offsets, self._lengths, self._knees, self._th, self._w,
+            self._d,
         )  # fmt: skip
-        rigid, rigid_vel = self._model_hips()
-        lift = self.plane + self.floor
-        self._hip_dev[:, 0] = c * hips[:, 0] + s * hips[:, 1] - rigid[:, 0]
-        self._hip_dev[:, 1] = hips[:, 2] - lift - rigid[:, 1]
-        self._hip_vel_dev[:, 0] = c * hip_vels[:, 0] + s * hip_vels[:, 1] - rigid_vel[0]
-        self._hip_vel_dev[:, 1] = hip_vels[:, 2] - rigid_vel[1]
-
-    def _model_hips(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(n, 2) each hip's position (forward, up above the model's floor) in the model's
-        state, its CoG plus the leg's offset, and (2,) their common velocity, the CoG's."""
-        x, n = self.x, self.n
-        return x[0:2] + self.hip_offsets, x[2 + 2 * n : 4 + 2 * n]
 
     # ------------------------------------------------------------------ references
 
@@ -333,12 +322,11 @@ class SwingLegRhc:
             self._paths(np.concatenate((times - DELTA, times, times + DELTA))), dtype=float
         )  # (3K, n, 3): before, now, after
         lay = self._layout
-        hips, hip_vels = self._model_hips()
         return swing_params(
             times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
             ends, self.hip_offsets, self._lengths, self._knees, lay["xf"].start,
             lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA, self._t,
-            hips + self._hip_dev, hip_vels + self._hip_vel_dev,
+            self._hip_ref, self._hip_vel_ref,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ update
@@ -422,8 +410,9 @@ class SwingLegRhc:
         hip receives the CoG's.)"""
         l1, l2 = self.legs[k].lengths
         i, j = self._th[k], self._w[k]
-        th1, th2, w1, w2 = self.x[i], self.x[i + 1], self.x[j], self.x[j + 1]
-        a1, a2 = self.joint_accelerations()[k]
+        # in floats: numpy's scalars cost several times more per operation
+        th1, th2, w1, w2 = self.x[[i, i + 1, j, j + 1]].tolist()
+        a1, a2 = self.joint_accelerations()[k].tolist()
         s1, c1 = math.sin(th1), math.cos(th1)
         s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
         w12 = w1 + w2

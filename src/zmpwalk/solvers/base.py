@@ -144,7 +144,14 @@ def _node_times(t: float, horizon: float, n_div: int) -> np.ndarray:
     return out
 
 
-# A stage-parameter provider: absolute times (N+1,) -> parameters (N+1, np).
+@numba.njit(cache=True)
+def _node_time_pair(t0: float, horizon0: float, t1: float, horizon1: float, n_div: int):
+    """(2 (n_div + 1),) the nodes of two horizons, :func:`_node_times` of each, end to end."""
+    return np.concatenate((_node_times(t0, horizon0, n_div), _node_times(t1, horizon1, n_div)))
+
+
+# A stage-parameter provider: absolute times (K,) -> parameters (K, np), each row a function
+# of its own time alone (so the nodes of two horizons can be asked for in one call).
 ParamsFn = Callable[[np.ndarray], np.ndarray]
 
 
@@ -160,11 +167,27 @@ class ParameterTrack:
         """Parameters at the nodes t + i T/N, i = 0..N, (N+1, np)."""
         if self.provider is None:
             return self.constant[: n_div + 1]
-        times = _node_times(t, horizon, n_div)
+        return self._provide(_node_times(t, horizon, n_div))
+
+    def at_pair(
+        self, t0: float, horizon0: float, t1: float, horizon1: float, n_div: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`at` of two horizons, (N+1, np) each, from one call of the provider (the
+        same numbers: its rows depend on their own times alone). C/GMRES needs the
+        parameters at t and at t + h every update; the provider's own cost per call
+        (its Python, a compiled call or two) is then paid once."""
+        if self.provider is None:
+            constant = self.constant[: n_div + 1]
+            return constant, constant
+        params = self._provide(_node_time_pair(t0, horizon0, t1, horizon1, n_div))
+        return params[: n_div + 1], params[n_div + 1 :]
+
+    def _provide(self, times: np.ndarray) -> np.ndarray:
         params = np.ascontiguousarray(self.provider(times), dtype=float)
-        if params.shape != (n_div + 1, self.np):
+        if params.shape != (len(times), self.np):
             raise SolverError(
-                f"parameter provider returned shape {params.shape}, expected {(n_div + 1, self.np)}"
+                f"parameter provider returned shape {params.shape}, expected "
+                f"{(len(times), self.np)}"
             )
         return params
 

@@ -632,12 +632,7 @@ class CGMRES(RecedingHorizonSolver):
             self.initialise(t, x)
         hz = self.horizon
         T0 = hz(t)
-        P0 = self._params.at(t, T0, self.n_div)
-        P1 = (
-            P0
-            if self._params.provider is None
-            else self._params.at(t + self.h, hz(t + self.h), self.n_div)
-        )
+        P0, P1 = self._params.at_pair(t, T0, t + self.h, hz(t + self.h), self.n_div)
         if self.fallback:
             self._before[:] = self.U
         try:
