@@ -135,10 +135,20 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
 
     @numba.njit(cache=False)
     def dot(a, b):
-        s = 0.0
-        for j in range(a.size):
-            s += a[j] * b[j]
-        return s
+        # four interleaved partial sums, added in a fixed order: one running sum waits on
+        # every add's latency, and GMRES's Gram–Schmidt (k(k+1)/2 dots of N·nb) is much of an
+        # update's time (2.5x faster at 140-280 values; the result rounds differently)
+        n = a.size
+        m = n - n % 4
+        s0 = s1 = s2 = s3 = 0.0
+        for j in range(0, m, 4):
+            s0 += a[j] * b[j]
+            s1 += a[j + 1] * b[j + 1]
+            s2 += a[j + 2] * b[j + 2]
+            s3 += a[j + 3] * b[j + 3]
+        for j in range(m, n):
+            s0 += a[j] * b[j]
+        return (s0 + s1) + (s2 + s3)
 
     @numba.njit(cache=False)
     def rms(v, N):
