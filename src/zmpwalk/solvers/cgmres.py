@@ -267,12 +267,13 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         zv = np.empty(N * nb)
         n = N * nb
         Fw, r, Uh = work[2, :n], work[3, :n], work[4, :n]
-        V = work[5 : 5 + kmax + 1, :n]
+        V = work[5 : 5 + kmax + 1]  # whole rows (n long): C-contiguous, its loops vectorise
+        inv_h = 1.0 / h  # products instead of divisions over n values, every iteration
         for j in range(n):
             Uh[j] = U[j] + h * delta[j]
         residual(Uh, x, T, P, N, X, L, dx, Fw)
         for j in range(n):
-            r[j] = b[j] - (Fw[j] - Fbase[j]) / h
+            r[j] = b[j] - (Fw[j] - Fbase[j]) * inv_h
         beta = math.sqrt(dot(r, r))
         if beta == 0.0:
             return 0
@@ -281,20 +282,21 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         cs = np.zeros(kmax)
         sn = np.zeros(kmax)
         g[0] = beta
+        inv = 1.0 / beta
         for j in range(n):
-            V[0, j] = r[j] / beta
+            V[0, j] = r[j] * inv
         iters = 0
         for kk in range(kmax):
+            v = V[kk]
             if use_pc:
                 gn_apply(V[kk], T / N, N, pc, zv)
-            else:
-                zv[:] = V[kk]
+                v = zv
             for j in range(n):
-                Uh[j] = U[j] + h * zv[j]
+                Uh[j] = U[j] + h * v[j]
             residual(Uh, x, T, P, N, X, L, dx, Fw)
             w = V[kk + 1]
             for j in range(n):
-                w[j] = (Fw[j] - Fbase[j]) / h
+                w[j] = (Fw[j] - Fbase[j]) * inv_h
             for i in range(kk + 1):  # modified Gram–Schmidt
                 hij = dot(w, V[i])
                 hess[i, kk] = hij
@@ -303,8 +305,9 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             hnorm = math.sqrt(dot(w, w))
             hess[kk + 1, kk] = hnorm
             if hnorm > 0.0:
+                inv = 1.0 / hnorm
                 for j in range(n):
-                    w[j] /= hnorm
+                    w[j] *= inv
             _gmres_givens(hess, g, kk, cs, sn)
             iters = kk + 1
             if hnorm == 0.0 or abs(g[kk + 1]) < 1e-14 * beta:
@@ -344,8 +347,9 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         residual(U, x, T0, P0, N, X, L, dx, F0)
         residual(U, x1, T1, P1, N, X, L, dx, F1)
         rhs = np.empty(n)
+        inv_h = 1.0 / h
         for j in range(n):
-            rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) / h
+            rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) * inv_h
         # F_U U̇ = −ζF − F_x ẋ − F_t, warm-started from the previous U̇.
         if use_pc:
             gn_factor(U, x1, T1, P1, N, pc)
