@@ -80,7 +80,9 @@ def ref_swing_params(rhc: SwingLegRhc, times):
     xf, uf = lay["xf"].start, lay["uf"].start
     p[:, xf + 0], p[:, xf + 1] = cog_f, cog_z
     p[:, xf + 2 + 2 * rhc.n], p[:, xf + 3 + 2 * rhc.n] = vel_f, vel_z
-    hips, hip_vels = rhc._hip_ref, rhc._hip_vel_ref  # the measured ones (checked below)
+    x, n = rhc.x, rhc.n
+    hips = x[0:2] + rhc.hip_offsets + rhc._hip_dev
+    hip_vels = x[2 + 2 * n : 4 + 2 * n] + rhc._hip_vel_dev
     for k, leg in enumerate(rhc.legs):
         dvf, dvz = hip_vels[k, 0] - vf0, hip_vels[k, 1] - vz0
         hf = hips[k, 0] + np.interp(times, plan_t, plan_f) - f0 + dvf * tau
@@ -218,14 +220,17 @@ def test_swing_params_match_numpy(n_legs):
 
     rhc._paths = paths
     rhc._t = 1.0
-    # the hips the references start from are the measured ones (forward and up above the
-    # model's floor), and so are their velocities
+    # the model's hips plus the measured deviations are the measured hips (forward and up
+    # above the model's floor), and so are their velocities
     lift = 0.01 + rhc.floor
-    np.testing.assert_allclose(rhc._hip_ref[:, 0], c * hips[:, 0] + s * hips[:, 1], atol=TOL)
-    np.testing.assert_allclose(rhc._hip_ref[:, 1], hips[:, 2] - lift, atol=TOL)
-    np.testing.assert_allclose(rhc._hip_vel_ref[:, 0], c * hip_vels[:, 0] + s * hip_vels[:, 1],
+    x, n = rhc.x, rhc.n
+    model = x[0:2] + rhc.hip_offsets + rhc._hip_dev
+    np.testing.assert_allclose(model[:, 0], c * hips[:, 0] + s * hips[:, 1], atol=TOL)
+    np.testing.assert_allclose(model[:, 1], hips[:, 2] - lift, atol=TOL)
+    model_vel = x[2 + 2 * n : 4 + 2 * n] + rhc._hip_vel_dev
+    np.testing.assert_allclose(model_vel[:, 0], c * hip_vels[:, 0] + s * hip_vels[:, 1],
                                atol=TOL)  # fmt: skip
-    np.testing.assert_allclose(rhc._hip_vel_ref[:, 1], hip_vels[:, 2], atol=TOL)
+    np.testing.assert_allclose(model_vel[:, 1], hip_vels[:, 2], atol=TOL)
     times = 1.0 + np.linspace(0.0, 0.1, 6)
     # rounding of the angles (1e-16) over DELTA² (4e-6) in the accelerations' column
     np.testing.assert_allclose(rhc._params(times), ref_swing_params(rhc, times),

@@ -86,7 +86,7 @@ def ankle_positions(p0, p1, start, duration, times, height, yaw0, yaw1, sole_f, 
 @numba.njit(cache=True)
 def swing_params(
     times, base, plan_t, states, inputs, c, s, shift, plane, lift, ends, hip_offsets,
-    lengths, knees, xf, uf, th, w, d, ut, delta, t0, hips, hip_vels,
+    lengths, knees, xf, uf, th, w, d, ut, delta, t0, x, hip_dev, hip_vel_dev,
 ):  # fmt: skip
     """(K, np) the swing-leg RHC's stage parameters at times (K,) (see
     :meth:`zmpwalk.leg_planner.SwingLegRhc._params` for the meaning of each).
@@ -96,16 +96,23 @@ def swing_params(
     the floor the model's heights are above; ends (3K, n, 3) each leg's path at times − δ,
     times, times + δ; hip_offsets (n, 2), lengths (n, 2), knees (n,) the legs; xf, uf the
     first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and u_θ1 columns;
-    t0 the time of the measurement, hips and hip_vels (n, 2) each hip's measured position
-    (forward, up above ``lift``) and velocity then: the joint references are taken from each
-    hip moved from there as the plan moves the CoG (with the measured velocity's difference
-    from the plan's held), so each end follows its path in the world whatever the trunk
-    does to its hip (from the CoG plan's hips the feet landed at 0.1 m/s, the trot's at
-    0.75 m/s, and a calf struck the ground).
+    t0 the time of the measurement; x the model's state, hip_dev and hip_vel_dev (n, 2) each
+    hip's measured position (forward, up above ``lift``) and velocity less the model's rigid
+    hip in it (:func:`swing_state`): the joint references are taken from each hip, the rigid
+    one plus that deviation, moved from there as the plan moves the CoG (with the measured
+    velocity's difference from the plan's held), so each end follows its path in the world
+    whatever the trunk does to its hip (from the CoG plan's hips the feet landed at 0.1 m/s,
+    the trot's at 0.75 m/s, and a calf struck the ground).
     """
     K = times.shape[0]
     M = plan_t.shape[0]
     n = hip_offsets.shape[0]
+    hips = np.empty((n, 2))
+    hip_vels = np.empty((n, 2))
+    for j in range(n):
+        for i in range(2):
+            hips[j, i] = (x[i] + hip_offsets[j, i]) + hip_dev[j, i]
+            hip_vels[j, i] = x[2 + 2 * n + i] + hip_vel_dev[j, i]
     fwd = np.empty(M)
     vfw = np.empty(M)
     afw = np.empty(M - 1)
@@ -218,7 +225,7 @@ def leg_angles(f, u, vf, vz, l1, l2, knee):
 
 @numba.njit(cache=True)
 def swing_state(
-    x, shift, hip_ref, hip_vel_ref, c, s, com, hips, ends, hip_vels, end_vels, plane, floor,
+    x, shift, hip_dev, hip_vel_dev, c, s, com, hips, ends, hip_vels, end_vels, plane, floor,
     hip_offsets, lengths, knees, th, w, d,
 ):  # fmt: skip
     """The swing-leg model's state into x (:meth:`zmpwalk.leg_planner.SwingLegRhc.measure`)
@@ -227,10 +234,9 @@ def swing_state(
     ``floor`` under the model's heights; the legs (hip_offsets, lengths (n, 2), knees (n,))
     and their θ1, θ̇1 and d columns th, w, d (n,).
 
-    hip_ref, hip_vel_ref (n, 2): each hip's measured position (forward, up above plane +
-    floor) and velocity for :func:`swing_params`, as the model's rigid hip (its CoG plus the
-    leg's offset; the CoG's velocity) plus the measured hip's deviation from it (zero for
-    one leg; for a pair, what the trunk's pitch and roll move)."""
+    hip_dev, hip_vel_dev (n, 2): each hip's measured position (forward, up above plane +
+    floor) and velocity less the model's rigid hip (its CoG plus the leg's offset; the CoG's
+    velocity): zero for one leg; for a pair, what the trunk's pitch and roll move."""
     n = hips.shape[0]
     cog_f = cog_z = vel_f = vel_z = 0.0
     for k in range(n):
@@ -260,13 +266,11 @@ def swing_state(
         x[m] = math.sqrt(max(h, 1e-4))  # S = h − d² = 0 and Ṡ = 0 at τ = 0
         x[m + 1] = h_dot / (2.0 * x[m])
     lift = plane + floor
-    vf, vz = x[2 + 2 * n], x[3 + 2 * n]
     for k in range(n):
-        rf, rz = x[0] + hip_offsets[k, 0], x[1] + hip_offsets[k, 1]
-        hip_ref[k, 0] = rf + (c * hips[k, 0] + s * hips[k, 1] - rf)
-        hip_ref[k, 1] = rz + (hips[k, 2] - lift - rz)
-        hip_vel_ref[k, 0] = vf + (c * hip_vels[k, 0] + s * hip_vels[k, 1] - vf)
-        hip_vel_ref[k, 1] = vz + (hip_vels[k, 2] - vz)
+        hip_dev[k, 0] = c * hips[k, 0] + s * hips[k, 1] - (x[0] + hip_offsets[k, 0])
+        hip_dev[k, 1] = hips[k, 2] - lift - (x[1] + hip_offsets[k, 1])
+        hip_vel_dev[k, 0] = c * hip_vels[k, 0] + s * hip_vels[k, 1] - x[2 + 2 * n]
+        hip_vel_dev[k, 1] = hip_vels[k, 2] - x[3 + 2 * n]
 
 
 @numba.njit(cache=True)

@@ -253,10 +253,10 @@ class SwingLegRhc:
         self._base = base
         self._lengths = np.array([g.lengths for g in legs], dtype=float)  # (n, 2)
         self._knees = np.array([g.knee for g in legs], dtype=float)
-        # each hip's measured position and velocity (forward, up) in the model's frame, as
-        # measure's kernel leaves them for _params (swing_state's docstring)
-        self._hip_ref = np.zeros((n, 2))
-        self._hip_vel_ref = np.zeros((n, 2))
+        # each hip's measured position and velocity (forward, up) less the model's rigid hip
+        # on its CoG (zero for one leg; for a pair, what the trunk's pitch and roll move)
+        self._hip_dev = np.zeros((n, 2))
+        self._hip_vel_dev = np.zeros((n, 2))
         self._t = 0.0  # the time of the measurement
         # the model's heights are above the floor the legs' end points must stay over: the
         # sole's depth under them, less the margin
@@ -298,7 +298,7 @@ class SwingLegRhc:
         hips, ends, hip_vels, end_vels = (np.asarray(a, dtype=float).reshape(-1, 3)
                                           for a in (hips, ends, hip_vels, end_vels))  # fmt: skip
         _kernels.swing_state(
-            self.x, self.shift, self._hip_ref, self._hip_vel_ref, c, s,
+            self.x, self.shift, self._hip_dev, self._hip_vel_dev, c, s,
             np.asarray(com, dtype=float), hips, ends, hip_vels, end_vels, self.plane,
             self.floor, self.hip_offsets, self._lengths, self._knees, self._th, self._w,
             self._d,
@@ -326,7 +326,7 @@ class SwingLegRhc:
             times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
             ends, self.hip_offsets, self._lengths, self._knees, lay["xf"].start,
             lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA, self._t,
-            self._hip_ref, self._hip_vel_ref,
+            self.x, self._hip_dev, self._hip_vel_dev,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ update

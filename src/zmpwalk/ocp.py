@@ -224,7 +224,7 @@ def _column(exprs: Sequence[sp.Expr]) -> sp.Matrix:
     return sp.Matrix(len(exprs), 1, list(exprs)) if exprs else sp.zeros(0, 1)
 
 
-_GENERATOR_VERSION = "1"  # bump when the emitted code changes, to invalidate caches
+_GENERATOR_VERSION = "2"  # bump when the emitted code changes, to invalidate caches
 
 
 def cache_dir() -> Path:
@@ -309,6 +309,7 @@ _KERNEL_NAMES = (
     "cx",
     "cu",
     "phix",
+    "stage",
     "stage_cost",
     "terminal_cost",
 )
@@ -349,6 +350,10 @@ def _generate_source(d: OcpDefinition, *, second_order: bool) -> str:
         "cx": (sig_xup, cx),
         "cu": (sig_xup, cu),
         "phix": (sig_phi, phix),
+        # H_u, H_x and C stacked, their common subexpressions shared (the trigonometry of a
+        # leg's angles, most of the swing-leg model's cost): C/GMRES's backward sweep needs
+        # all three at each stage's start
+        "stage": (sig_h, sp.Matrix.vstack(hu, hx, c)),
     }
     if second_order:
         # H_xx = L_xx + Σ λ_i ∂²f_i/∂x² + Σ ρ_j ∂²C_j/∂x², from the rows of f_x and C_x.
@@ -370,7 +375,7 @@ def _generate_source(d: OcpDefinition, *, second_order: bool) -> str:
             "huu": (sig_h, huu),
             "phixx": (sig_phi, phix.jacobian(xm)),
         }
-    vectors = {"f", "hx", "hu", "c", "phix"}
+    vectors = {"f", "hx", "hu", "c", "phix", "stage"}
     chunks = [
         _emit_function(name, sig, sp.Matrix(matrix), vector=name in vectors)
         for name, (sig, matrix) in pieces.items()

@@ -94,8 +94,8 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     """
     M = substeps  # Euler sub-steps per stage, inputs held
     k = ocp.kernels
-    f, hx, hu, c, phix, huu, cu = k.f, k.hx, k.hu, k.c, k.phix, k.huu, k.cu
-    fx, fu = k.fx, k.fu
+    f, hu, c, phix, huu, cu = k.f, k.hu, k.c, k.phix, k.huu, k.cu
+    fx, fu, stage = k.fx, k.fu, k.stage
     hxx, phixx = getattr(k, "hxx", None), getattr(k, "phixx", None)
     nx, nu, nc = ocp.nx, ocp.nu, ocp.nc
     preconditionable = nc == 0 and hxx is not None
@@ -117,7 +117,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
                 for j in range(nx):
                     X[s + 1, j] = X[s, j] + h * dx[j]
         phix(X[N * M], P[N], L[N * M])
-        g = np.empty(nu)
+        g = np.empty(nu + nx + nc)  # [H_u; H_x; C] of a sub-step (the problem's "stage")
         for i in range(N - 1, -1, -1):
             ui = U[i * nb : i * nb + nu]
             rhoi = U[i * nb + nu : (i + 1) * nb]
@@ -125,13 +125,13 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             Fi[:] = 0.0
             for m in range(M - 1, -1, -1):
                 s = i * M + m
-                hu(X[s], ui, L[s + 1], rhoi, P[i], g)
+                stage(X[s], ui, L[s + 1], rhoi, P[i], g)
                 for j in range(nu):
                     Fi[j] += g[j] / M
-                hx(X[s], ui, L[s + 1], rhoi, P[i], dx)
                 for j in range(nx):
-                    L[s, j] = L[s + 1, j] + h * dx[j]
-            c(X[i * M], ui, P[i], out[i * nb + nu : (i + 1) * nb])
+                    L[s, j] = L[s + 1, j] + h * g[nu + j]
+            for j in range(nc):  # C at the stage's start: the last sub-step computed (m = 0)
+                out[i * nb + nu + j] = g[nu + nx + j]
 
     @numba.njit(cache=False)
     def dot(a, b):
@@ -444,9 +444,12 @@ from zmpwalk.solvers.cgmres import _gmres_givens
 
 _gen = sys.modules[{module!r}]
 _jit = numba.njit(cache=True, error_model="numpy")
-f, hx, hu, c, phix, huu, cu = (_jit(_gen.f), _jit(_gen.hx), _jit(_gen.hu), _jit(_gen.c),
-                               _jit(_gen.phix), _jit(_gen.huu), _jit(_gen.cu))
+f, hu, c, phix, huu, cu = (_jit(_gen.f), _jit(_gen.hu), _jit(_gen.c), _jit(_gen.phix),
+                           _jit(_gen.huu), _jit(_gen.cu))
 fx, fu = _jit(_gen.fx), _jit(_gen.fu)
+# inlined where residual calls it (numba's IR; LLVM leaves a function this long out of line):
+# a call passes each array as its fields, one call per stage
+stage = numba.njit(cache=True, error_model="numpy", inline="always")(_gen.stage)
 hxx = _jit(_gen.hxx) if hasattr(_gen, "hxx") else None
 phixx = _jit(_gen.phixx) if hasattr(_gen, "phixx") else None
 M = {substeps}
