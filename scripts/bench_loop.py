@@ -9,8 +9,12 @@ measurement and logging, recording) comes from the run's own clock (``summary.js
 ``stage_times``). The kernels are compiled by a short warm-up run first, so compile time is
 not counted.
 
+``--repeat N`` runs both N times and keeps the fastest of each: other work on the machine only
+ever slows a run down, so the fastest is the least disturbed.
+
 Usage:
-    python scripts/bench_loop.py [SCENARIO] [--set KEY=VALUE ...] [--no-record] [--json OUT]
+    python scripts/bench_loop.py [SCENARIO] [--set KEY=VALUE ...] [--no-record] [--repeat N]
+        [--json OUT]
 """
 
 from __future__ import annotations
@@ -52,22 +56,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario", nargs="?", default="biped_walk")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-record", action="store_true")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="runs of each (closed loop, physics alone); the fastest is reported",
+    )
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
     scenario = load_scenario(args.scenario, overrides=args.set)
     run_scenario(load_scenario(args.scenario, overrides=[*args.set, "duration=0.1"]))  # warm-up
-    with tempfile.TemporaryDirectory() as tmp:
-        recorder = NullRecorder() if args.no_record else RerunRecorder(Path(tmp) / "r.rrd")
-        start = time.perf_counter()
-        result = run_scenario(scenario, recorder=recorder)
-        recorder.close()
-        total = time.perf_counter() - start
-        # the loop itself (the run's own clock) plus the recording written after it; the
-        # set-up before the loop (model, gait, multibody correction pass) is reported apart
-        loop = result.summary["wall_time"] + result.summary["stage_times"]["recording"]
-        rrd_bytes = 0 if args.no_record else (Path(tmp) / "r.rrd").stat().st_size
+    best = None
+    for _ in range(args.repeat):
+        with tempfile.TemporaryDirectory() as tmp:
+            recorder = NullRecorder() if args.no_record else RerunRecorder(Path(tmp) / "r.rrd")
+            start = time.perf_counter()
+            result = run_scenario(scenario, recorder=recorder)
+            recorder.close()
+            total = time.perf_counter() - start
+            # the loop itself (the run's own clock) plus the recording written after it; the
+            # set-up before the loop (model, gait, multibody correction pass) is reported apart
+            loop = result.summary["wall_time"] + result.summary["stage_times"]["recording"]
+            rrd_bytes = 0 if args.no_record else (Path(tmp) / "r.rrd").stat().st_size
+        if best is None or loop < best[1]:
+            best = (result, loop, total, rrd_bytes)
+    result, loop, total, rrd_bytes = best
     sim = result.summary["simulated_time"]
-    physics = physics_only(result, scenario)
+    physics = min(physics_only(result, scenario) for _ in range(args.repeat))
     stages = result.summary["stage_times"]
     report = {
         "scenario": args.scenario,
