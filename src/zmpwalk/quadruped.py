@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from zmpwalk._planner_kernels import line_params, pair_paths
+from zmpwalk._quadruped_kernels import contact_points
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
@@ -178,22 +179,10 @@ class LinePlanner(RhcPlanner):
             gmres_iterations=old.kmax, params=self._params,
         )  # fmt: skip
 
-    def _line(self, times) -> NDArray[np.float64]:
-        """(K, 5) the line at times: point a (the target), unit direction d, freedom m."""
-        # linear interpolation on the uniform grid (np.interp per column, as many calls)
-        pos = np.clip((np.asarray(times, dtype=float) - self._t0) / 1e-3, 0.0,
-                      len(self._table) - 1.0)  # fmt: skip
-        i = np.minimum(pos.astype(np.int64), len(self._table) - 2)
-        w = (pos - i)[:, None]
-        out = (1.0 - w) * self._table[i] + w * self._table[i + 1]
-        norm = np.hypot(out[:, 2], out[:, 3])
-        out[:, 2] /= norm
-        out[:, 3] /= norm
-        return out
-
     def _params(self, times) -> NDArray[np.float64]:
-        """(K, np) stage parameters at times (K,): the line (:meth:`_line`) in its columns,
-        its point as the CoG target, the height profile (one compiled call:
+        """(K, np) stage parameters at times (K,): the line in its columns (point a, the
+        target; unit direction d; freedom m: the tables interpolated linearly, d
+        renormalised), its point as the CoG target, the height profile (one compiled call:
         :func:`zmpwalk._planner_kernels.line_params`)."""
         h = self.height
         return line_params(
@@ -214,20 +203,21 @@ class LinePlanner(RhcPlanner):
         com[:, 2] += self.ground
         n = inputs.shape[0]
         times = t + np.arange(n) * (self.solver.horizon(t) / n)
-        return com, self._zmp(self._line(times), inputs[:, 3], inputs[:, 4])
+        line = self._params(times)[:, self._il]  # (N, 5) a, d, m at the nodes
+        return com, self._zmp(line, inputs[:, 3], inputs[:, 4])
 
     def update(self, t: float, com, com_vel) -> Plan:
         """Re-plan from the measured CoM position and velocity (world frame) at time t."""
         plan = super().update(t, com, com_vel)  # its "zmp" is the first input's (s, e)
         s, e = plan.zmp.tolist()
-        # the line at t (_line's interpolation) and the ZMP (_zmp's) in floats: on one row,
+        # the line at t (_params' interpolation) and the ZMP (_zmp's) in floats: on one row,
         # numpy's per-call cost was most of this update's own time
         rows = self._rows
         pos = min(max((t - self._t0) / 1e-3, 0.0), len(rows) - 1.0)
         i = min(int(pos), len(rows) - 2)
         w = pos - i
         lo, hi = rows[i], rows[i + 1]
-        ax, ay, dx, dy, m = ((1.0 - w) * lo[k] + w * hi[k] for k in range(5))
+        ax, ay, dx, dy, m = [(1.0 - w) * a + w * b for a, b in zip(lo, hi, strict=True)]
         norm = math.hypot(dx, dy)
         dx, dy = dx / norm, dy / norm
         zmp = np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
@@ -287,7 +277,8 @@ class QuadrupedController:
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
         # views made once (each attribute access of an MjData array makes a new one): the
-        # state, the geoms' positions, the trunk's pose and CoM, each foot's J and J̇ rows
+        # state, the geoms' positions, the trunk's pose and CoM; the feet's contact points
+        # (filled each tick) and, per foot, its J and J̇ rows, its point and its body
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
         self._geom_xpos = data.geom_xpos
@@ -295,10 +286,14 @@ class QuadrupedController:
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
-        self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
-                           for k in range(nf)]  # fmt: skip
-        # per phase: the planned stance feet and each swing foot's foothold (the next
-        # phase's position of it), looked up every tick
+        self._contact_points = np.zeros((nf, 3))
+        self._jac_views = [
+            (self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3],
+             self._contact_points[k], idx.foot_bodies[k])
+            for k in range(nf)
+        ]  # fmt: skip
+        # per phase: the planned stance feet, each swing foot's foothold (the next phase's
+        # position of it) and the swinging diagonal pair, looked up every tick
         phases = gait.phases
         self._planned = [tuple(self._foot[n] for n in p.stance) for p in phases]
         self._footholds = [
@@ -306,26 +301,46 @@ class QuadrupedController:
              for n in p.swing}
             for i, p in enumerate(phases)
         ]  # fmt: skip
-        self._ids: dict[tuple[int, ...], NDArray[np.int64]] = {}  # feet → as an array
+        self._pairs = [_swinging_pair(p) for p in phases]
+        self._feet_of: dict[tuple[int, tuple[int, ...]], tuple] = {}  # see _feet
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
         self._held: tuple[int, ...] = tuple(range(nf))
-        self._swing_start: dict[int, tuple[NDArray, float]] = {}  # foot → (p0, phase start)
+        # foot → (its lift-off point (x, y, z), the phase start)
+        self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
         # the swinging pair's paths for the swing-leg RHC: (phase start, lift-offs, footholds)
         self._pair_paths: tuple = (math.nan, None, None)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self._gains = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
         self.last_plan = None
         self.swing_rhc = swing_rhc
-        if swing_rhc is not None:  # each leg's hip (the hip flexion axis) and foot body
-            self._leg_bodies = {
+        if swing_rhc is not None:
+            # the pair's hips (the hip flexion axes) and feet (bodies): positions (hip/foot,
+            # slot, 3) and position Jacobians (hip/foot, slot, 3, nv), the hips' J̇ (slot, 3,
+            # nv); (hip/foot, slot) first so that each of the four (2, 3) blocks that
+            # measure reads is contiguous
+            self._pair_pos = np.zeros((2, 2, 3))
+            self._pair_jacs = np.zeros((2, 2, 3, nv))
+            self._hip_jac_dots = np.zeros((2, 3, nv))
+            self._xpos = data.xpos
+            legs = {
                 name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
                        model.body(f"{name}_foot").id)
                 for name in QUADRUPED_FEET
             }  # fmt: skip
-            self._leg_jacs = np.zeros((2, 2, 3, nv))  # slot, (hip, foot)
-            self._hip_jac_dots = np.zeros((2, 3, nv))
+            # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
+            # and per slot its MuJoCo calls' outputs, points and bodies
+            self._pair_kinematics = {
+                pair: (
+                    np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]]),
+                    [(self._pair_jacs[0, slot], self._pair_jacs[1, slot],
+                      self._hip_jac_dots[slot], self._pair_pos[0, slot], self._pair_pos[1, slot],
+                      legs[n][0], legs[n][1])
+                     for slot, n in enumerate(pair)],
+                )
+                for pair in set(self._pairs) - {None}
+            }  # fmt: skip
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -337,14 +352,14 @@ class QuadrupedController:
     def _points(self) -> NDArray[np.float64]:
         """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
         at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv) and the trunk's rotational
-        ones into ``_trunk_jr`` / ``_trunk_jrd``."""
+        ones into ``_trunk_jr`` / ``_trunk_jrd``. The points' array is the controller's own,
+        refilled every tick."""
         model, data, idx = self.robot.model, self._data, self.robot.index
-        points = self._geom_xpos[self._contact_geoms]
-        points[:, 2] -= self._radius
-        for k, (jp, jpd) in enumerate(self._jac_views):
-            body = idx.foot_bodies[k]
-            mujoco.mj_jac(model, data, jp, None, points[k], body)
-            mujoco.mj_jacDot(model, data, jpd, None, points[k], body)
+        points = contact_points(self._geom_xpos, self._contact_geoms, self._radius,
+                                self._contact_points)  # fmt: skip
+        for jp, jpd, point, body in self._jac_views:
+            mujoco.mj_jac(model, data, jp, None, point, body)
+            mujoco.mj_jacDot(model, data, jpd, None, point, body)
         trunk = idx.trunk_body
         mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
         mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
@@ -356,24 +371,44 @@ class QuadrupedController:
         return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
                             self._nfeet)  # fmt: skip
 
-    def _as_ids(self, feet: tuple[int, ...]) -> NDArray[np.int64]:
-        """The feet as an array (made once per set of feet)."""
-        ids = self._ids.get(feet)
-        if ids is None:
-            ids = self._ids[feet] = np.array(feet, dtype=np.int64)
-        return ids
+    def _feet(self, i: int, held: tuple[int, ...]) -> tuple:
+        """The tick's feet in phase i with ``held`` held, made once per (i, held) and
+        re-used: held (nh,) and free (nfree,) as arrays, descend (nfree,) whether a free foot
+        is a planned stance foot still descending, the swing array (nfree, 9) whose rows the
+        swinging feet's paths fill every tick (a descending foot's row is not read), the
+        swinging feet as (k, name, row (9,)) and {k: its row as (3, 3)} (position, velocity,
+        acceleration; views)."""
+        feet = self._feet_of.get((i, held))
+        if feet is None:
+            free = tuple(k for k in range(self._nfeet) if k not in held)
+            footholds = self._footholds[i]
+            descend = np.array([self._name[k] not in footholds for k in free], dtype=np.bool_)
+            swing = np.zeros((len(free), 9))  # each path's position, velocity, acceleration
+            swinging = tuple((k, self._name[k], swing[f]) for f, k in enumerate(free)
+                             if not descend[f])  # fmt: skip
+            targets = {k: row.reshape(3, 3) for k, _, row in swinging}
+            feet = self._feet_of[(i, held)] = (
+                np.array(held, dtype=np.int64), np.array(free, dtype=np.int64), descend, swing,
+                swinging, targets,
+            )  # fmt: skip
+        return feet
 
-    def _swing_target(self, k: int, name: str, i: int, t: float, point: NDArray):
-        """Position, velocity and acceleration (3 each, in one list) of foot k's swing path in
-        phase i at t (in floats: every tick of every swing foot, where numpy's per-call cost
-        would tell)."""
-        phase = self.gait.phases[i]
+    def _lift_off(self, k: int, phase: TrotPhase, points: NDArray) -> tuple[float, float, float]:
+        """Foot k's lift-off point in the phase: where it was at the phase's first tick (that
+        tick's ``points[k]``)."""
         start = self._swing_start.get(k)
         if start is None or start[1] != phase.start:
-            start = self._swing_start[k] = (point.copy(), phase.start)
-        x0, y0, z0 = start[0].tolist()
-        tx, ty = self._footholds[i][name]
-        dx, dy, dz = tx - x0, ty - y0, self.ground - z0
+            start = self._swing_start[k] = (tuple(points[k].tolist()), phase.start)
+        return start[0]
+
+    def _swing_targets(self, i: int, t: float, points: NDArray, swinging: tuple) -> None:
+        """Each swinging foot's path in phase i at t (minimum-jerk from its lift-off point to
+        its foothold, apex ``swing_height`` · sin²(π s)): position, velocity and acceleration
+        into its row (9,) of the tick's swing array (``swinging`` as :meth:`_feet`'s). In
+        floats, the phase's blend once for all feet: every tick, where numpy's per-call cost
+        would tell."""
+        phase = self.gait.phases[i]
+        footholds = self._footholds[i]
         dur = phase.duration
         s = (t - phase.start) / dur
         b, db, ddb = _blend(s)
@@ -381,27 +416,31 @@ class QuadrupedController:
         w = math.pi / dur
         h = self.gait.swing_height
         v, a = db / dur, ddb / dur**2
-        return [
-            x0 + b * dx, y0 + b * dy, z0 + b * dz + h * math.sin(math.pi * sc) ** 2,
-            v * dx, v * dy, v * dz + h * w * math.sin(2 * math.pi * sc),
-            a * dx, a * dy, a * dz + 2 * h * w * w * math.cos(2 * math.pi * sc),
-        ]  # fmt: skip
+        lift = h * math.sin(math.pi * sc) ** 2  # the apex's height, rate and curvature
+        lift_rate = h * w * math.sin(2 * math.pi * sc)
+        lift_acc = 2 * h * w * w * math.cos(2 * math.pi * sc)
+        for k, name, row in swinging:
+            x0, y0, z0 = self._lift_off(k, phase, points)
+            tx, ty = footholds[name]
+            dx, dy, dz = tx - x0, ty - y0, self.ground - z0
+            row[:] = (
+                x0 + b * dx, y0 + b * dy, z0 + b * dz + lift,
+                v * dx, v * dy, v * dz + lift_rate,
+                a * dx, a * dy, a * dz + lift_acc,
+            )  # fmt: skip
 
-    def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com) -> None:
+    def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com, yaw: float) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
-        them with the swing-leg RHC."""
+        them with the swing-leg RHC in the heading plane of ``yaw``."""
         model, data, rhc = self.robot.model, self._data, self.swing_rhc
-        hips, ends = np.zeros((2, 3)), np.zeros((2, 3))
-        hip_vels, end_vels = np.zeros((2, 3)), np.zeros((2, 3))
-        for slot, name in enumerate(pair):
-            hip, foot = self._leg_bodies[name]
-            for row, (body, out, vel) in enumerate(((hip, hips, hip_vels), (foot, ends, end_vels))):
-                out[slot] = data.xpos[body]
-                mujoco.mj_jac(model, data, self._leg_jacs[slot, row], None, out[slot], body)
-                vel[slot] = self._leg_jacs[slot, row] @ data.qvel
-            mujoco.mj_jacDot(model, data, self._hip_jac_dots[slot], None, hips[slot], hip)
-        yaw = self._heading(i, t)
-        rhc.measure(yaw, com, hips, ends, hip_vels, end_vels, self.ground)
+        bodies, calls = self._pair_kinematics[pair]
+        pos = np.take(self._xpos, bodies, axis=0, out=self._pair_pos)  # (hip/foot, slot, 3)
+        for hip_jac, foot_jac, hip_jac_dot, hip_pos, foot_pos, hip, foot in calls:
+            mujoco.mj_jac(model, data, hip_jac, None, hip_pos, hip)
+            mujoco.mj_jac(model, data, foot_jac, None, foot_pos, foot)
+            mujoco.mj_jacDot(model, data, hip_jac_dot, None, hip_pos, hip)
+        vel = self._pair_jacs @ self._qvel  # (hip/foot, slot, 3): each block's J q̇ as its own
+        rhc.measure(yaw, com, pos[0], pos[1], vel[0], vel[1], self.ground)
         phase = self.gait.phases[i]
         if self._pair_paths[0] != phase.start:  # the pair's lift-off points and footholds
             nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
@@ -413,7 +452,7 @@ class QuadrupedController:
         more = (self.gait.swing_height, rhc.legs[0].sole[1], TOUCHDOWN_DEPTH)
 
         def paths(times):
-            """(K, 2, 3) the feet's centres along their paths (:meth:`_swing_target`'s
+            """(K, 2, 3) the feet's centres along their paths (:meth:`_swing_targets`'
             positions, after the phase their footholds), as the swing-leg RHC follows them:
             ending ``TOUCHDOWN_DEPTH`` under the ground, by the paths' own blend."""
             return pair_paths(starts, holds, *args, times, *more)
@@ -427,10 +466,10 @@ class QuadrupedController:
         to its hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and
         ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
         acceleration, replaced in place."""
-        rows = slice(3 * k, 3 * k + 3)
+        jac, jac_dot, _, _ = self._jac_views[k]
         target[:] = relative_swing_task(
-            self.swing_rhc.heading, self._jac[rows], self._jac_dot[rows],
-            self._leg_jacs[slot, 0], self._hip_jac_dots[slot], self._data.qvel, point, target,
+            self.swing_rhc.heading, jac, jac_dot, self._pair_jacs[0, slot],
+            self._hip_jac_dots[slot], self._qvel, point, target,
             self.swing_rhc.end_acceleration(slot),
         )  # fmt: skip
 
@@ -454,7 +493,6 @@ class QuadrupedController:
         com = self._com.copy()
         com_vel = self._jcom @ qvel
         i = self.gait.phase_index(t)
-        phase = self.gait.phases[i]
         contact = self._in_contact()
         planned = self._planned[i]
         held = tuple(k for k in planned if k in self._held or contact[k]) or planned
@@ -468,40 +506,31 @@ class QuadrupedController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        free = tuple(k for k in range(self._nfeet) if k not in held)
-        held_ids = self._as_ids(held)
+        held_ids, free_ids, descend, swing, swinging, targets = self._feet(i, held)
         fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
         zmp_ref = np.asarray(plan.zmp, dtype=float)
-        nfree = len(free)
-        descend = np.ones(nfree, dtype=np.bool_)
-        swing = np.zeros((nfree, 9))  # each path's position, velocity, acceleration
-        footholds = self._footholds[i]
-        for f, k in enumerate(free):
-            name = self._name[k]
-            if name in footholds:  # swinging (else a planned stance foot not landed yet)
-                descend[f] = False
-                swing[f] = self._swing_target(k, name, i, t, points[k])
+        self._swing_targets(i, t, points, swinging)
+        heading = self._heading(i, t)
         if self.swing_rhc is not None:
-            pair = _swinging_pair(phase)
+            pair = self._pairs[i]
             if pair is None:
                 self.swing_rhc.idle()
             else:
+                phase = self.gait.phases[i]
                 for name in pair:  # the paths' lift-off points
-                    k = self._foot[name]
-                    if k not in self._swing_start or self._swing_start[k][1] != phase.start:
-                        self._swing_start[k] = (points[k].copy(), phase.start)
-                self._plan_swing(t, i, pair, com)
+                    self._lift_off(self._foot[name], phase, points)
+                self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
                     for slot, name in enumerate(pair):
                         k = self._foot[name]
-                        if k in free:
-                            target = swing[free.index(k)].reshape(3, 3)  # a view
+                        target = targets.get(k)
+                        if target is not None:
                             self._legged_swing(slot, k, target, points[k])
         ctrl, saturated, qacc = control_point_feet(
             self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
             idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
-            self._trunk_jr, self._trunk_jrd, points, held_ids, self._as_ids(free), descend, swing,
-            zmp_ref, acc_des, fz, self._trunk_xmat, self._heading(i, t), self.ground, self.mass,
+            self._trunk_jr, self._trunk_jrd, points, held_ids, free_ids, descend, swing,
+            zmp_ref, acc_des, fz, self._trunk_xmat, heading, self.ground, self.mass,
             self.gravity, self._gains, idx.actuator_gear, self._low, self._high,
         )  # fmt: skip
         ref = PostureReference(
