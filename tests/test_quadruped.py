@@ -17,7 +17,9 @@ import pytest
 
 from zmpwalk.gait import QUADRUPED_FEET, plan_crawl, plan_trot
 from zmpwalk.planner import ZmpTrack
+from zmpwalk.quadruped import quadruped_controller
 from zmpwalk.results import RunStatus
+from zmpwalk.robot import load_robot
 from zmpwalk.scenario import load_scenario
 from zmpwalk.simulation import run_scenario
 
@@ -105,6 +107,46 @@ def test_crawl_lifts_one_foot_at_a_time_with_the_zmp_at_the_triangle_incentre():
     for before, shift in zip(gait.phases[1:-1], gait.phases[2:], strict=False):
         if len(shift.stance) == 4 and len(before.stance) == 3:
             np.testing.assert_allclose(shift.zmp_from, before.zmp_to)
+
+
+def test_swing_targets_run_from_lift_off_to_foothold_with_their_derivatives():
+    """The controller's swing paths (both feet of a diagonal at once, into the tick's swing
+    array): from each foot's point at the phase's first tick to its foothold on the ground,
+    apex swing_height over the straight line at mid-swing, and the velocity and
+    acceleration columns the derivatives of the position's (central differences)."""
+    scenario = load_scenario("quadruped_trot", overrides=["planner.kind=preview"])
+    robot = load_robot(scenario.robot)
+    controller = quadruped_controller(scenario, robot, robot.stand_qpos())
+    gait = controller.gait
+    i = next(k for k, p in enumerate(gait.phases) if len(p.swing) == 2 and k > 2)
+    phase, after = gait.phases[i], gait.phases[i + 1]
+    held = tuple(FEET[n] for n in phase.stance)
+    *_, swinging, targets = controller._feet(i, held)
+    assert sorted(k for k, _, _ in swinging) == sorted(FEET[n] for n in phase.swing)
+    points = np.zeros((4, 3))
+    for n in QUADRUPED_FEET:
+        points[FEET[n]] = (*phase.foot(n), 0.02)  # lifted off 2 cm above the ground
+
+    def rows(t):
+        controller._swing_targets(i, t, points, swinging)
+        return {k: targets[k].copy() for k, _, _ in swinging}  # (3, 3) pos, vel, acc
+
+    ground, dur, h = controller.ground, phase.duration, gait.swing_height
+    start, mid, end = rows(phase.start), rows(phase.start + dur / 2), rows(phase.end)
+    for k, name, _ in swinging:
+        # exact: the blend is 0 and 1 and sin²(π s) vanishes at the ends
+        np.testing.assert_allclose(start[k][0], points[k], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(end[k][0], (*after.foot(name), ground), rtol=0, atol=1e-15)
+        apex = (points[k] + (*after.foot(name), ground)) / 2 + np.array([0.0, 0.0, h])
+        np.testing.assert_allclose(mid[k][0], apex, rtol=0, atol=1e-15)
+    step = 1e-5  # [s]: central differences' error ~ step² · 5th derivative, ~1e-7 here
+    for s in (0.1, 0.37, 0.5, 0.8):
+        t = phase.start + s * dur
+        now, before, later = rows(t), rows(t - step), rows(t + step)
+        for k in now:
+            for der in (1, 2):  # velocity from the position's, acceleration from the velocity's
+                fd = (later[k][der - 1] - before[k][der - 1]) / (2 * step)
+                np.testing.assert_allclose(now[k][der], fd, rtol=1e-6, atol=1e-6)
 
 
 def test_zmp_track_reproduces_the_trot_targets():
