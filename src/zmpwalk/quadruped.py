@@ -216,8 +216,10 @@ class LinePlanner(RhcPlanner):
         pos = min(max((t - self._t0) / 1e-3, 0.0), len(rows) - 1.0)
         i = min(int(pos), len(rows) - 2)
         w = pos - i
-        lo, hi = rows[i], rows[i + 1]
-        ax, ay, dx, dy, m = [(1.0 - w) * a + w * b for a, b in zip(lo, hi, strict=True)]
+        u = 1.0 - w
+        (a0, a1, a2, a3, a4), (b0, b1, b2, b3, b4) = rows[i], rows[i + 1]
+        ax, ay = u * a0 + w * b0, u * a1 + w * b1
+        dx, dy, m = u * a2 + w * b2, u * a3 + w * b3, u * a4 + w * b4
         norm = math.hypot(dx, dy)
         dx, dy = dx / norm, dy / norm
         zmp = np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
@@ -293,15 +295,16 @@ class QuadrupedController:
             for k in range(nf)
         ]  # fmt: skip
         # per phase: the planned stance feet, each swing foot's foothold (the next phase's
-        # position of it) and the swinging diagonal pair, looked up every tick
+        # position of it), the swinging diagonal pair and (start, duration, heading, the next
+        # phase's heading) [s, s, rad, rad], looked up every tick
         phases = gait.phases
+        after = [*phases[1:], phases[-1]]
         self._planned = [tuple(self._foot[n] for n in p.stance) for p in phases]
-        self._footholds = [
-            {n: tuple(float(v) for v in phases[min(i + 1, len(phases) - 1)].foot(n))
-             for n in p.swing}
-            for i, p in enumerate(phases)
-        ]  # fmt: skip
+        self._footholds = [{n: tuple(float(v) for v in a.foot(n)) for n in p.swing}
+                           for p, a in zip(phases, after, strict=True)]  # fmt: skip
         self._pairs = [_swinging_pair(p) for p in phases]
+        self._timing = [(p.start, p.duration, p.heading, a.heading)
+                        for p, a in zip(phases, after, strict=True)]  # fmt: skip
         self._feet_of: dict[tuple[int, tuple[int, ...]], tuple] = {}  # see _feet
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
@@ -393,13 +396,13 @@ class QuadrupedController:
             )  # fmt: skip
         return feet
 
-    def _lift_off(self, k: int, phase: TrotPhase, points: NDArray) -> tuple[float, float, float]:
-        """Foot k's lift-off point in the phase: where it was at the phase's first tick (that
-        tick's ``points[k]``)."""
-        start = self._swing_start.get(k)
-        if start is None or start[1] != phase.start:
-            start = self._swing_start[k] = (tuple(points[k].tolist()), phase.start)
-        return start[0]
+    def _lift_off(self, k: int, start: float, points: NDArray) -> tuple[float, float, float]:
+        """Foot k's lift-off point in the phase from ``start`` [s]: where it was at the
+        phase's first tick (that tick's ``points[k]``)."""
+        lift_off = self._swing_start.get(k)
+        if lift_off is None or lift_off[1] != start:
+            lift_off = self._swing_start[k] = (tuple(points[k].tolist()), start)
+        return lift_off[0]
 
     def _swing_targets(self, i: int, t: float, points: NDArray, swinging: tuple) -> None:
         """Each swinging foot's path in phase i at t (minimum-jerk from its lift-off point to
@@ -407,10 +410,11 @@ class QuadrupedController:
         into its row (9,) of the tick's swing array (``swinging`` as :meth:`_feet`'s). In
         floats, the phase's blend once for all feet: every tick, where numpy's per-call cost
         would tell."""
-        phase = self.gait.phases[i]
+        if not swinging:
+            return
         footholds = self._footholds[i]
-        dur = phase.duration
-        s = (t - phase.start) / dur
+        start, dur, _, _ = self._timing[i]
+        s = (t - start) / dur
         b, db, ddb = _blend(s)
         sc = min(max(s, 0.0), 1.0)
         w = math.pi / dur
@@ -420,7 +424,7 @@ class QuadrupedController:
         lift_rate = h * w * math.sin(2 * math.pi * sc)
         lift_acc = 2 * h * w * w * math.cos(2 * math.pi * sc)
         for k, name, row in swinging:
-            x0, y0, z0 = self._lift_off(k, phase, points)
+            x0, y0, z0 = self._lift_off(k, start, points)
             tx, ty = footholds[name]
             dx, dy, dz = tx - x0, ty - y0, self.ground - z0
             row[:] = (
@@ -441,14 +445,13 @@ class QuadrupedController:
             mujoco.mj_jacDot(model, data, hip_jac_dot, None, hip_pos, hip)
         vel = self._pair_jacs @ self._qvel  # (hip/foot, slot, 3): each block's J q̇ as its own
         rhc.measure(yaw, com, pos[0], pos[1], vel[0], vel[1], self.ground)
-        phase = self.gait.phases[i]
-        if self._pair_paths[0] != phase.start:  # the pair's lift-off points and footholds
-            nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
+        start, dur, _, _ = self._timing[i]
+        if self._pair_paths[0] != start:  # the pair's lift-off points and footholds
             starts = np.array([self._swing_start[self._foot[n]][0] for n in pair])
-            holds = np.array([(*nxt.foot(n), self.ground) for n in pair], dtype=float)
-            self._pair_paths = (phase.start, starts, holds)
+            holds = np.array([(*self._footholds[i][n], self.ground) for n in pair], dtype=float)
+            self._pair_paths = (start, starts, holds)
         _, starts, holds = self._pair_paths
-        args = (phase.start, phase.duration)
+        args = (start, dur)
         more = (self.gait.swing_height, rhc.legs[0].sole[1], TOUCHDOWN_DEPTH)
 
         def paths(times):
@@ -459,7 +462,7 @@ class QuadrupedController:
 
         # the CoG RHC's own plan (the local extrapolation of its first input, which the biped
         # uses, tipped the trot over a calf at 10 s)
-        rhc.update(t, self.gait.phases[i].start, paths, self.planner.plan_states(t))
+        rhc.update(t, start, paths, self.planner.plan_states(t))
 
     def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
         """Foot k's swing task with its sagittal part from the swing-leg RHC's slot, relative
@@ -475,10 +478,9 @@ class QuadrupedController:
 
     def _heading(self, i: int, t: float) -> float:
         """The trunk's yaw: the phase's heading, blended to the next phase's over the phase."""
-        phase: TrotPhase = self.gait.phases[i]
-        nxt = self.gait.phases[min(i + 1, len(self.gait.phases) - 1)]
-        b = _blend((t - phase.start) / phase.duration)[0]
-        return phase.heading + b * (nxt.heading - phase.heading)
+        start, dur, yaw, next_yaw = self._timing[i]
+        b = _blend((t - start) / dur)[0]
+        return yaw + b * (next_yaw - yaw)
 
     # ------------------------------------------------------------------ update
 
@@ -516,9 +518,9 @@ class QuadrupedController:
             if pair is None:
                 self.swing_rhc.idle()
             else:
-                phase = self.gait.phases[i]
+                start = self._timing[i][0]
                 for name in pair:  # the paths' lift-off points
-                    self._lift_off(self._foot[name], phase, points)
+                    self._lift_off(self._foot[name], start, points)
                 self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
                     for slot, name in enumerate(pair):
