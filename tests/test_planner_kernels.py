@@ -245,7 +245,7 @@ def test_line_params_match_numpy():
     cols, xf, iz = np.array([3, 4, 5, 6, 7]), np.array([0, 1]), 9
     times = t0 + rng.uniform(-0.1, G * 1e-3 + 0.1, 41)  # clamped at both ends too
     got = line_params(times, base, t0, table, cols, xf, iz, 0.95, 0.9, 0.5)
-    # LinePlanner._line and _params as numpy (the version before the kernel)
+    # LinePlanner._params as numpy (the version before the kernel; _line then)
     pos = np.clip((times - t0) / 1e-3, 0.0, G - 1.0)
     i = np.minimum(pos.astype(np.int64), G - 2)
     w = (pos - i)[:, None]

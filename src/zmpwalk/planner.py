@@ -289,17 +289,22 @@ class RhcPlanner:
         start = time.perf_counter()
         u = self.solver.update(t, s)
         elapsed = time.perf_counter() - start
-        acc = np.array([u[0], u[1], u[2] - GRAVITY])
+        ux, uy, uz, a, b = u.tolist()  # floats: numpy's scalars cost more per operation
         return Plan(
-            com=np.asarray(com, dtype=float).copy(),
-            com_vel=np.asarray(com_vel, dtype=float).copy(),
-            com_acc=acc,
-            zmp=np.array([u[3], u[4]]),
+            com=np.array(com, dtype=float),
+            com_vel=np.array(com_vel, dtype=float),
+            com_acc=np.array([ux, uy, uz - GRAVITY]),
+            zmp=self._input_zmp(t, a, b),
             feedback=False,
             solve_time=elapsed,
             opt_error=float(self.solver.opt_error),
             status=int(self.solver.status),
         )
+
+    def _input_zmp(self, t: float, a: float, b: float) -> NDArray[np.float64]:
+        """(2,) the plan's ZMP at t from the first input's ZMP columns (a, b): here the ZMP
+        itself; a problem whose inputs parametrise the ZMP (the trot's line) maps them."""
+        return np.array([a, b])
 
 
 class PreviewPlanner:

@@ -33,7 +33,6 @@ plant and computes with its own model.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -53,7 +52,7 @@ from zmpwalk.leg_planner import (
 )
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
-from zmpwalk.planner import Plan, RhcPlanner
+from zmpwalk.planner import RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -206,10 +205,8 @@ class LinePlanner(RhcPlanner):
         line = self._params(times)[:, self._il]  # (N, 5) a, d, m at the nodes
         return com, self._zmp(line, inputs[:, 3], inputs[:, 4])
 
-    def update(self, t: float, com, com_vel) -> Plan:
-        """Re-plan from the measured CoM position and velocity (world frame) at time t."""
-        plan = super().update(t, com, com_vel)  # its "zmp" is the first input's (s, e)
-        s, e = plan.zmp.tolist()
+    def _input_zmp(self, t: float, s: float, e: float) -> NDArray[np.float64]:
+        """(2,) the ZMP a + s d + m e n on the line at t of the first input's (s, e)."""
         # the line at t (_params' interpolation) and the ZMP (_zmp's) in floats: on one row,
         # numpy's per-call cost was most of this update's own time
         rows = self._rows
@@ -222,8 +219,7 @@ class LinePlanner(RhcPlanner):
         dx, dy, m = u * a2 + w * b2, u * a3 + w * b3, u * a4 + w * b4
         norm = math.hypot(dx, dy)
         dx, dy = dx / norm, dy / norm
-        zmp = np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
-        return dataclasses.replace(plan, zmp=zmp)
+        return np.array([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx])
 
 
 class QuadrupedController:
