@@ -313,6 +313,32 @@ def test_measure_matches_numpy(n_legs):
         np.testing.assert_allclose(rhc.shift, shift, rtol=0, atol=TOL)
 
 
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_end_acceleration_is_the_second_derivative_of_the_legs_end(n_legs):
+    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
+            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
+    rhc = SwingLegRhc(legs, [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)], dt=0.002)
+    rng = np.random.default_rng(6)
+    rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
+    rhc.u[:] = rng.normal(0.0, 3.0, rhc.u.shape)
+    yaw = 0.7
+    rhc.heading = (math.cos(yaw), math.sin(yaw))
+    for k, leg in enumerate(legs):
+        l1, l2 = leg.lengths
+        i, j = rhc._th[k], rhc._w[k]
+        theta, rate, acc = rhc.x[i : i + 2], rhc.x[j : j + 2], rhc.joint_accelerations()[k]
+        d = 1e-4
+        # the end point from the hip (forward, up) along Θ + Θ̇τ + Θ̈τ²/2 at τ = −d, 0, d
+        a, b = (theta[:, None] + rate[:, None] * np.array([-d, 0.0, d])
+                + 0.5 * acc[:, None] * np.array([d, 0.0, d]) ** 2)  # fmt: skip
+        ends = np.array([l1 * np.cos(a) + l2 * np.cos(a + b), l1 * np.sin(a) + l2 * np.sin(a + b)])
+        fwd, up = (ends[:, 2] - 2.0 * ends[:, 1] + ends[:, 0]) / (d * d)
+        # central differences: O(d²) truncation and 1e-16 / d² rounding, both ~1e-8 here
+        np.testing.assert_allclose(rhc.end_acceleration(k),
+                                   [math.cos(yaw) * fwd, math.sin(yaw) * fwd, up],
+                                   rtol=0, atol=1e-6)  # fmt: skip
+
+
 def test_local_plan_and_relative_task_match_numpy():
     rng = np.random.default_rng(6)
     com, vel, acc = rng.normal(size=(3, 3))

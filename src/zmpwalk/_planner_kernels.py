@@ -274,6 +274,25 @@ def swing_state(
 
 
 @numba.njit(cache=True)
+def end_acceleration(x, i, j, a1, a2, l1, l2, c, s):
+    """(3,) :meth:`zmpwalk.leg_planner.SwingLegRhc.end_acceleration` of the leg whose θ1, θ̇1
+    are x's columns i, j, at joint accelerations (a1, a2), links l1, l2, heading (c, s)."""
+    th1, th2, w1, w2 = x[i], x[i + 1], x[j], x[j + 1]
+    s1, c1 = math.sin(th1), math.cos(th1)
+    s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
+    w12 = w1 + w2
+    acc_f = (-(l1 * s1 + l2 * s12) * a1 - l2 * s12 * a2
+             - l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12)  # fmt: skip
+    acc_z = ((l1 * c1 + l2 * c12) * a1 + l2 * c12 * a2
+             - l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12)  # fmt: skip
+    out = np.empty(3)
+    out[0] = c * acc_f
+    out[1] = s * acc_f
+    out[2] = acc_z
+    return out
+
+
+@numba.njit(cache=True)
 def local_plan(t, com, com_vel, com_acc, horizon, nodes, gravity):
     """:func:`zmpwalk.leg_planner.local_plan`: node times (nodes,), states (nodes, 6) and
     inputs (nodes − 1, 5) of the CoM moving from (com, com_vel) at com_acc (3,) held."""

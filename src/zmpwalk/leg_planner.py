@@ -230,6 +230,9 @@ class SwingLegRhc:
         self._d = 4 + 4 * n + 2 * np.arange(n)  # d of each leg (ḋ next to it)
         self._ut = 3 + 2 * np.arange(n)  # u_θ1 of each leg
         self._ut2 = np.stack([self._ut, self._ut + 1], axis=1)  # (n, 2) u_θ1, u_θ2
+        # the same columns as ints, for the per-tick reads (numpy's indices cost more)
+        self._th_list, self._w_list, self._ut_list = (c.tolist() for c in (self._th, self._w,
+                                                                           self._ut))  # fmt: skip
         base = np.asarray(self.ocp.default_params, dtype=float).copy()
         q = np.zeros(self.ocp.nx)
         q[0:2] = st.cog
@@ -295,8 +298,10 @@ class SwingLegRhc:
         c, s = math.cos(yaw), math.sin(yaw)
         self.heading = (c, s)
         self.plane = float(plane)
-        hips, ends, hip_vels, end_vels = (np.asarray(a, dtype=float).reshape(-1, 3)
-                                          for a in (hips, ends, hip_vels, end_vels))  # fmt: skip
+        hips = np.asarray(hips, dtype=float).reshape(-1, 3)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 3)
+        hip_vels = np.asarray(hip_vels, dtype=float).reshape(-1, 3)
+        end_vels = np.asarray(end_vels, dtype=float).reshape(-1, 3)
         _kernels.swing_state(
             self.x, self.shift, self._hip_dev, self._hip_vel_dev, c, s,
             np.asarray(com, dtype=float), hips, ends, hip_vels, end_vels, self.plane,
@@ -408,17 +413,12 @@ class SwingLegRhc:
         plan, in the heading plane (no lateral part): J(Θ) Θ̈ + J̇ Θ̇ at the measured Θ, Θ̇.
         (The hip's own acceleration is the CoG RHC's and the tracker's business: the seed's
         hip receives the CoG's.)"""
+        if self.settings.nonlinear:
+            a1, a2 = self.joint_accelerations()[k].tolist()
+        else:  # the linear leg's inputs are its accelerations (joint_accelerations, one row)
+            m = self._ut_list[k]
+            a1, a2 = self.u[m], self.u[m + 1]
         l1, l2 = self.legs[k].lengths
-        i, j = self._th[k], self._w[k]
-        # in floats: numpy's scalars cost several times more per operation
-        th1, th2, w1, w2 = self.x[[i, i + 1, j, j + 1]].tolist()
-        a1, a2 = self.joint_accelerations()[k].tolist()
-        s1, c1 = math.sin(th1), math.cos(th1)
-        s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
-        w12 = w1 + w2
-        acc_f = (-(l1 * s1 + l2 * s12) * a1 - l2 * s12 * a2
-                 - l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12)  # fmt: skip
-        acc_z = ((l1 * c1 + l2 * c12) * a1 + l2 * c12 * a2
-                 - l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12)  # fmt: skip
         c, s = self.heading
-        return np.array([c * acc_f, s * acc_f, acc_z])
+        return _kernels.end_acceleration(self.x, self._th_list[k], self._w_list[k], a1, a2,
+                                         l1, l2, c, s)  # fmt: skip
