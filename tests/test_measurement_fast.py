@@ -107,6 +107,27 @@ def test_contact_forces_are_mj_contact_force_bit_for_bit(condim, cone):
         np.testing.assert_array_equal(got, want)
 
 
+def test_frame_rotation_is_a_fused_multiply_add_chain():
+    """_frame_t_dot, which measure() and the meter rotate with, is frame.T @ f with every
+    component a chain of exactly rounded fused multiply-adds from +0 (what numpy's OpenBLAS
+    gemv computes on FMA hardware), signed zeros included: checked against exact rationals."""
+    from fractions import Fraction
+
+    def fma(a, b, c):  # exact a·b + c, rounded once (an exact zero is +0, as from +0 here)
+        return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+    rng = np.random.default_rng(13)
+    for _ in range(300):
+        frame = rng.normal(size=9) * np.exp(rng.normal(0.0, 3.0, 9))
+        f = rng.normal(size=3) * np.exp(rng.normal(0.0, 3.0, 3))
+        frame[rng.random(9) < 0.2] = rng.choice([0.0, -0.0, 1.0, -1.0])
+        f[rng.random(3) < 0.3] = rng.choice([0.0, -0.0, 1e-300])
+        got = np.array(zmp_mod._frame_t_dot(frame, *f))
+        want = [fma(frame[6 + r], f[2], fma(frame[3 + r], f[1], fma(frame[r], f[0], 0.0)))
+                for r in range(3)]  # fmt: skip
+        assert got.tobytes() == np.array(want).tobytes()
+
+
 def _point_sets(rng):
     """Random and degenerate planar point sets, as contacts produce them."""
     yield np.zeros((0, 2))

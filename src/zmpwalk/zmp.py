@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import mujoco
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 from numpy.typing import ArrayLike, NDArray
 
 from zmpwalk import geometry
@@ -186,13 +188,14 @@ def contact_wrench_on_robot(
     """Force (3,) [N] and torque (3,) [N·m] of contact ``i`` on the robot, world frame.
 
     The torque is the contact's own torsional/rolling torque (zero for condim 3) about the
-    contact point ``data.contact[i].pos``.
+    contact point ``data.contact[i].pos``. Both are ``frame.T @ f`` as :func:`_frame_t_dot`
+    computes it (the control loop's :class:`ZmpMeter` rotates with the same function).
     """
     f6 = np.zeros(6)
     mujoco.mj_contactForce(model, data, i, f6)
-    frame = data.contact[i].frame.reshape(3, 3)  # rows: normal, tangent 1, tangent 2
-    force = frame.T @ f6[:3]  # force on geom 1
-    torque = frame.T @ f6[3:]
+    frame = data.contact[i].frame  # (9,) rows: normal, tangent 1, tangent 2
+    force = np.array(_frame_t_dot(frame, f6[0], f6[1], f6[2]))  # frame.T @ f: on geom 1
+    torque = np.array(_frame_t_dot(frame, f6[3], f6[4], f6[5]))
     if robot_geom_is_first:
         force, torque = -force, -torque
     return force, torque
@@ -293,14 +296,13 @@ class ZmpMeter:
     The control loop logs, per tick, the ZMP, its margin, the total and per-foot ground forces,
     the contact flags and the support polygon. This computes exactly those, with the same
     numbers as :func:`measure` bit for bit (a run's log must not depend on which path computed
-    it), in two compiled calls and one numpy call a tick instead of a FootContact,
+    it), in one compiled call a tick (on a flat floor) instead of a FootContact,
     SupportPolygon and ZmpMeasurement and a Python call per contact. Every value goes through
     the same floating-point operations in the same order as in :func:`measure`:
 
     * ``mj_contactForce`` as MuJoCo computes it (:func:`_contact_forces`: the pyramid's rows
-      summed, or the elliptic cone's copied); ``frame.T @ f`` batched over the contacts by
-      numpy (its matmul calls the same BLAS gemv for each item of a stack as for one matrix:
-      a compiled product could round differently, e.g. with or without FMA);
+      summed, or the elliptic cone's copied), and ``frame.T @ f`` by the same compiled
+      :func:`_frame_t_dot` that :func:`contact_wrench_on_robot` calls;
     * the moments, sums (contact by contact, from 0), ZMP, hull (the same monotone chain) and
       inside margin (the same edge distances) in :func:`_flat_measurement`, with the IEEE
       operations of :func:`measure`'s Python and numpy float64 scalars (numba fuses no
@@ -353,8 +355,8 @@ class ZmpMeter:
     def _grow(self, n: int) -> None:
         """Scratch arrays for n contacts (grown on demand, so a tick allocates nothing)."""
         self._capacity = n
-        self._f6 = np.zeros((n, 6))  # mj_contactForce per contact
-        self._zero_torque = np.zeros((n, 3))  # the torque of torque-free contacts: +0
+        # per contact: mj_contactForce (contact frame), then the world force and torque
+        self._wrench = np.zeros((2, n, 6))
         self._points = np.zeros((n, 2))  # the feet's contact points, in contact order
         self._point_foot = np.zeros(n, dtype=np.int64)
         self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
@@ -393,31 +395,24 @@ class ZmpMeter:
         if ncon > self._capacity:
             self._grow(max(ncon, 2 * self._capacity))
         con = data.contact
-        f6 = self._f6[:ncon]
-        if ncon:
-            _contact_forces(
-                data.efc_force, con.efc_address, con.dim, con.friction, self._pyramidal, f6
-            )
-            frame_t = con.frame.reshape(ncon, 3, 3).transpose(0, 2, 1)  # (ncon, 3, 3)
-            f = np.matmul(frame_t, f6[:, :3, None])[:, :, 0]  # (ncon, 3) force on geom 1
-            if self._torque_free:  # mj_contactForce left f6[:, 3:] = 0: frame.T @ 0 is +0
-                tau = self._zero_torque[:ncon]
-            else:
-                tau = np.matmul(frame_t, f6[:, 3:, None])[:, :, 0]
-        else:
-            f = tau = self._zero_torque[:0]
-        totals, scratch = self._totals, self._scratch
+        totals, scratch, wrench = self._totals, self._scratch, self._wrench
         if self._flat:
             margin, other, code, n_support, n_hull = _flat_measurement(
+                data.efc_force,
+                con.efc_address,
+                con.dim,
+                con.friction,
+                con.frame,
                 con.geom,
                 con.pos,
-                f,
-                tau,
+                self._pyramidal,
+                self._torque_free,
                 self._ground,
                 self._foot_of_geom,
                 self._p0,
                 self._normal,
                 self._limit,
+                wrench,
                 self._points,
                 self._point_foot,
                 scratch,
@@ -429,11 +424,14 @@ class ZmpMeter:
                 polygon,
             )
         else:
+            _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
+                              self._pyramidal, self._torque_free, wrench)  # fmt: skip
+            world = wrench[1, :ncon]
             n_points, other, code = _wrench_sums(
                 con.geom,
                 con.pos,
-                f,
-                tau,
+                world[:, :3],
+                world[:, 3:],
                 self._ground,
                 self._foot_of_geom,
                 self._p0,
@@ -514,6 +512,56 @@ def _point_or_segment_margin(p: NDArray[np.float64], v: NDArray[np.float64]) -> 
 _OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once (``llvm.fma``) in compiled code: numba has no ``math.fma``."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def _frame_t_dot(frame, x, y, z):
+    """``frame.T @ (x, y, z)`` of a contact frame (9,) (rows: normal, tangent 1, tangent 2).
+
+    Each component is a chain of fused multiply-adds from +0 over the rows in order: what
+    numpy's ``frame.T @ f`` gave with its OpenBLAS gemv on FMA hardware (checked bit for bit,
+    signed zeros included), now computed the same whatever BLAS numpy uses, and from compiled
+    code (the loop's meter rotates its contacts in the kernel that sums them).
+
+    Returns:
+        The world components (3 floats).
+    """
+    wx = _fma(frame[6], z, _fma(frame[3], y, _fma(frame[0], x, 0.0)))
+    wy = _fma(frame[7], z, _fma(frame[4], y, _fma(frame[1], x, 0.0)))
+    wz = _fma(frame[8], z, _fma(frame[5], y, _fma(frame[2], x, 0.0)))
+    return wx, wy, wz
+
+
+@numba.njit(cache=True)
+def _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, out):
+    """:func:`contact_wrench_on_robot` of every contact, before its sign, into out (2, ≥ ncon, 6).
+
+    out[0]: ``mj_contactForce`` (:func:`_contact_forces`); out[1]: the world force and torque
+    on geom 1 (:func:`_frame_t_dot`). frame (ncon, 9); the rest as in :func:`_contact_forces`.
+    A torque-free model's torques are +0, what the rotation of mj_contactForce's zeros gives.
+    """
+    n = efc_address.shape[0]
+    f6, world = out[0, :n], out[1, :n]
+    _contact_forces(efc_force, efc_address, dim, friction, pyramidal, f6)
+    for i in range(n):
+        world[i, 0], world[i, 1], world[i, 2] = _frame_t_dot(frame[i], f6[i, 0], f6[i, 1], f6[i, 2])
+        if torque_free:
+            world[i, 3] = world[i, 4] = world[i, 5] = 0.0
+        else:
+            world[i, 3], world[i, 4], world[i, 5] = _frame_t_dot(
+                frame[i], f6[i, 3], f6[i, 4], f6[i, 5]
+            )
 
 
 @numba.njit(cache=True)
@@ -679,15 +727,21 @@ def _support(
 
 @numba.njit(cache=True)
 def _flat_measurement(
+    efc_force,
+    efc_address,
+    dim,
+    friction,
+    frame,
     geom,
     pos,
-    f,
-    tau,
+    pyramidal,
+    torque_free,
     ground,
     foot_of_geom,
     p0,
     normal,
     limit,
+    wrench,
     points,
     point_foot,
     scratch,
@@ -698,14 +752,27 @@ def _flat_measurement(
     zmp,
     polygon,
 ):
-    """:func:`_wrench_sums` then :func:`_support` on a plane of normal e_z (``normal``, as
-    the plane gives it: its zeros' signs kept), in one call.
+    """:func:`_contact_wrenches`, :func:`_wrench_sums` then :func:`_support` on a plane of
+    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call.
 
     Returns:
         margin, other contact, outcome (with _NON_FINITE), support points, hull vertices.
     """
+    _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
+    world = wrench[1, : geom.shape[0]]
     n, other, code = _wrench_sums(
-        geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
+        geom,
+        pos,
+        world[:, :3],
+        world[:, 3:],
+        ground,
+        foot_of_geom,
+        p0,
+        points,
+        point_foot,
+        totals,
+        force,
+        foot_force,
     )
     if code != _OK:
         return math.nan, other, code, 0, 0
