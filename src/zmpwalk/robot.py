@@ -697,8 +697,8 @@ class Robot:
         # foot_positions' inputs: each foot's contact geom and its depth below the geom's centre
         # (the sole's half height, or the sphere's radius)
         self._contact_geoms = np.array(self.index.contact_geoms, dtype=np.int64)
-        column = 2 if self.index.foot_kind is FootKind.SOLE else 0
-        self._foot_depth = model.geom_size[self._contact_geoms, column].copy()
+        self._sole = self.index.foot_kind is FootKind.SOLE
+        self._foot_depth = model.geom_size[self._contact_geoms, 2 if self._sole else 0].copy()
 
     @property
     def family(self) -> str:
@@ -759,7 +759,7 @@ class Robot:
         if out is None:
             out = np.empty((self.index.nfeet, 3))
         _foot_points(data.geom_xpos, data.geom_xmat, self._contact_geoms, self._foot_depth,
-                     self.index.foot_kind is FootKind.SOLE, out)  # fmt: skip
+                     self._sole, out)  # fmt: skip
         return out
 
     def sole_corners(self, data: mujoco.MjData, foot: int | str) -> NDArray[np.float64]:

@@ -395,6 +395,15 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
+def _send_if_finite(ctrl: np.ndarray, out: np.ndarray) -> bool:
+    """Copy ctrl into out (the motors' ``data.ctrl``) if every value is finite, in one call."""
+    if not _all_finite(ctrl):
+        return False
+    out[:] = ctrl
+    return True
+
+
+@numba.njit(cache=True)
 def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) -> bool:
     """No MuJoCo warning since the start (their count still ``warnings0``) and a finite qacc."""
     return warning_counts.sum() == warnings0 and _all_finite(qacc)
@@ -540,16 +549,30 @@ def run_scenario(
     warning_counts = data.warning.number  # (mjNWARNING,) a live view of MuJoCo's counters
     warnings_start = warning_counts.copy()
     warnings0 = int(warnings_start.sum())
-    # live views of what the loop reads every tick
-    qacc = data.qacc
-    base = idx.base_body
+    # live views of what the loop reads and logs every tick (MjData's arrays do not move)
+    qpos, qvel, ctrl, qacc = data.qpos, data.qvel, data.ctrl, data.qacc
+    xfrc, xpos, xmat = data.xfrc_applied, data.xpos, data.xmat
+    base, trunk = idx.base_body, idx.trunk_body
     subtree_com, subtree_linvel = data.subtree_com, data.subtree_linvel
     subtree_angmom = data.subtree_angmom
+    # the logs written every tick, bound once (a dict lookup each costs as much as the copy)
+    log_qpos, log_qvel, log_ctrl = ts["qpos"], ts["qvel"], ts["ctrl"]
+    log_zmp, log_force, log_margin = ts["zmp_measured"], ts["contact_force_total"], ts["zmp_margin"]
+    log_foot_force, log_contact = ts["foot_force"], ts["foot_contact"]
+    log_polygon, log_feet = ts["support_polygon"], ts["foot_position"]
+    log_cog, log_com_velocity, log_momentum = ts["cog"], ts["com_velocity"], ts["angular_momentum"]
+    log_zmp_ref, log_cog_ref, log_base_height = ts["zmp_ref"], ts["cog_ref"], ts["base_height"]
+    log_solve_time, log_opt_error = ts["solver_time"], ts["opt_error"]
+    log_solver_status = ts["solver_status"]
+    log_swing_error, log_swing_time = ts["swing_opt_error"], ts["swing_solve_time"]
+    # pushes: the tick's forces are written to xfrc_applied, which nothing else writes (without
+    # pushes it keeps its zeros and so does its log)
+    pushes = list(zip(scenario.disturbances, dist_bodies, strict=True))
     # the measurement's compiled parts, compiled (or loaded from numba's cache) before the clock
     meter(np.empty(2), np.empty(3), np.empty((nf, 3)), np.empty(nf, dtype=bool),
           np.empty((POLYGON_SIZE, 2)))  # fmt: skip
     robot.foot_positions(data)
-    _all_finite(data.ctrl)
+    _send_if_finite(ctrl, ctrl)
     _physics_ok(warning_counts, warnings0, qacc)
     _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
     wall0 = time.perf_counter()
@@ -570,23 +593,23 @@ def run_scenario(
     try:
         for k in range(n_ticks):
             t = k * period
-            data.xfrc_applied[:] = 0.0
-            for d, b in zip(scenario.disturbances, dist_bodies, strict=True):
-                if d.start <= t < d.start + d.duration:
-                    data.xfrc_applied[b, :3] += d.force
+            if pushes:
+                xfrc[:] = 0.0
+                for d, b in pushes:
+                    if d.start <= t < d.start + d.duration:
+                        xfrc[b, :3] += d.force
             c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             c1 = clock()
-            if _all_finite(out.ctrl):
-                data.ctrl[:] = out.ctrl
+            if _send_if_finite(out.ctrl, ctrl):
                 ctrl_streak = 0
             else:  # data.ctrl keeps the previous tick's torques (zero before the first)
                 ctrl_rejected += 1
                 ctrl_streak += 1
             # row k's state, as the controller read it (before mj_step1 checks it, and mj_step2
             # integrates it)
-            ts["qpos"][k] = data.qpos
-            ts["qvel"][k] = data.qvel
+            log_qpos[k] = qpos
+            log_qvel[k] = qvel
             # the tick's first physics step, split: mj_step1 computes the kinematics and
             # contacts of the state, mj_step2 the constraint forces of this state and ctrl (the
             # ones an mj_forward gives, computed once instead of twice), then integrates; what
@@ -596,26 +619,26 @@ def run_scenario(
             mujoco.mj_step1(model, data)
             mujoco.mj_step2(model, data)
             p1 = clock()
-            margin, other = meter(
-                ts["zmp_measured"][k], ts["contact_force_total"][k], ts["foot_force"][k],
-                ts["foot_contact"][k], ts["support_polygon"][k],
-            )  # fmt: skip
+            log_margin[k], other = meter(
+                log_zmp[k], log_force[k], log_foot_force[k], log_contact[k], log_polygon[k]
+            )
             # robot.com_position and robot.momentum, read into the logs
             mujoco.mj_subtreeVel(model, data)
-            ts["cog"][k] = subtree_com[base]
-            ts["com_velocity"][k] = subtree_linvel[base]
-            ts["angular_momentum"][k] = subtree_angmom[base]
-            ts["ctrl"][k] = data.ctrl
-            ts["xfrc_applied"][k] = data.xfrc_applied
-            ts["zmp_ref"][k] = out.reference.zmp
+            log_cog[k] = subtree_com[base]
+            log_com_velocity[k] = subtree_linvel[base]
+            log_momentum[k] = subtree_angmom[base]
+            log_ctrl[k] = ctrl
+            reference = out.reference
+            log_zmp_ref[k] = reference.zmp
+            log_cog_ref[k] = reference.com
             plan = getattr(controller, "last_plan", None)
             if plan is not None:
-                ts["solver_time"][k] = plan.solve_time
-                ts["opt_error"][k] = plan.opt_error
-                ts["solver_status"][k] = plan.status
+                log_solve_time[k] = plan.solve_time
+                log_opt_error[k] = plan.opt_error
+                log_solver_status[k] = plan.status
             if swing_rhc is not None:
-                ts["swing_opt_error"][k] = swing_rhc.opt_error
-                ts["swing_solve_time"][k] = swing_rhc.solve_time
+                log_swing_error[k] = swing_rhc.opt_error
+                log_swing_time[k] = swing_rhc.solve_time
             if predictor is not None and k % HORIZON_EVERY == 0:
                 hc, hz = predictor(t)
                 if horizon_com is None or horizon_zmp is None:
@@ -625,19 +648,15 @@ def run_scenario(
                 horizon_com[n_horizon] = hc
                 horizon_zmp[n_horizon] = hz
                 n_horizon += 1
-            ts["zmp_margin"][k] = margin
-            ts["cog_ref"][k] = out.reference.com
-            robot.foot_positions(data, out=ts["foot_position"][k])
-            if dist_bodies:
-                f = data.xfrc_applied[:, :3]
+            robot.foot_positions(data, out=log_feet[k])
+            if pushes:
+                ts["xfrc_applied"][k] = xfrc
+                f = xfrc[:, :3]
                 arm = data.xipos - subtree_com[base]
                 ts["external_force"][k] = f.sum(axis=0)
-                ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + data.xfrc_applied[
-                    :, 3:
-                ].sum(axis=0)
-            height = meter.plane_height(data.xpos[idx.base_body])
-            ts["base_height"][k] = height
-            trunk_z[k] = z = data.xmat[idx.trunk_body, 8]
+                ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + xfrc[:, 3:].sum(axis=0)
+            log_base_height[k] = height = meter.plane_height(xpos[base])
+            trunk_z[k] = z = xmat[trunk, 8]
             saturated[k] = out.saturated
             if progress is not None and t - last_progress >= 0.1:
                 progress(t, scenario.duration)
@@ -670,8 +689,7 @@ def run_scenario(
                 )
                 break
             c2 = clock()
-            for _ in range(n_sub - 1):
-                mujoco.mj_step(model, data)
+            mujoco.mj_step(model, data, n_sub - 1)  # the tick's other steps, looped in C
             c3 = clock()
             planner_s = plan.solve_time if plan is not None else 0.0
             if swing_rhc is not None and swing_rhc.solve_time == swing_rhc.solve_time:  # not NaN
