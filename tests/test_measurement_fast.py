@@ -235,4 +235,5 @@ def test_point_and_segment_margins_are_signed_margin_bit_for_bit():
             p = rng.normal(0.0, 0.2, 2)
             if m and rng.random() < 0.1:
                 p = v[-1].copy()  # on the support
-            assert zmp_mod._point_or_segment_margin(p, v) == geometry.signed_margin(p, v)
+            got, want = zmp_mod._point_or_segment_margin(p, v), geometry.signed_margin(p, v)
+            assert np.float64(got).tobytes() == np.float64(want).tobytes()  # zeros' signs too

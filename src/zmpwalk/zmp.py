@@ -311,10 +311,11 @@ class ZmpMeter:
       ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot between
       :func:`_wrench_sums` and :func:`_support`, the two halves of the flat kernel.
 
-    The margin to a point or segment support (the trot's diagonal) takes the numpy dot
-    products of ``geometry.signed_margin`` (:func:`_point_or_segment_margin`); whatever else is
-    off the common path (a non-finite wrench, a hull whose area test is borderline, a ZMP not
-    strictly inside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
+    The margin to a point or segment support (the trot's diagonal) takes the dot products of
+    ``geometry.signed_margin`` as numpy computes them (:func:`_point_or_segment_margin`),
+    compiled too; whatever else is off the common path (a non-finite wrench, a hull whose area
+    test is borderline, a ZMP not strictly inside its polygon) is handed to :func:`measure` or
+    :mod:`zmpwalk.geometry`.
 
     Args:
         robot: The robot.
@@ -466,10 +467,8 @@ class ZmpMeter:
             return margin, other
         if code == _NON_FINITE:
             return self._general(zmp, force, foot_force, in_contact, polygon)
-        if code == _MARGIN:  # a point or segment support, or the ZMP not inside the polygon
+        if code == _MARGIN:  # the ZMP not strictly inside the polygon
             hull = scratch[2, :n_hull].copy()
-            if n_hull <= 2:  # the trot's diagonal support, every tick
-                return _point_or_segment_margin(zmp.copy(), hull), other
         else:  # a degenerate hull's area near its threshold: convex_hull decides
             hull = geometry.convex_hull(scratch[0, :n_support].copy())
             m = min(len(hull), len(polygon))
@@ -487,23 +486,6 @@ class ZmpMeter:
         in_contact[:] = meas.in_contact
         polygon[:] = meas.support.padded(len(polygon))
         return meas.margin, meas.other_contact
-
-
-def _point_or_segment_margin(p: NDArray[np.float64], v: NDArray[np.float64]) -> float:
-    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2), the
-    same numpy dot products (BLAS's rounding), without its checks and copies (~20 µs)."""
-    if len(v) == 0:
-        return -math.inf
-    if len(v) == 1:
-        d = p - v[0]
-        return -math.sqrt(float(d @ d))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
-    # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
-    a = v[0]
-    ab = v[1] - a
-    denom = float(ab @ ab)
-    s = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab / denom), 0.0), 1.0)
-    d = p - (a + s * ab)
-    return -math.sqrt(float(d @ d))
 
 
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
@@ -541,6 +523,40 @@ def _frame_t_dot(frame, x, y, z):
     wy = _fma(frame[7], z, _fma(frame[4], y, _fma(frame[1], x, 0.0)))
     wz = _fma(frame[8], z, _fma(frame[5], y, _fma(frame[2], x, 0.0)))
     return wx, wy, wz
+
+
+@numba.njit(cache=True)
+def _dot2(ax, ay, bx, by):
+    """numpy's dot of the 2-vectors a and b: OpenBLAS's ddot, fused multiply-adds from +0
+    (``test_point_and_segment_margins_are_signed_margin_bit_for_bit`` checks it against
+    numpy on the machine that runs the tests)."""
+    return _fma(ay, by, _fma(ax, bx, 0.0))
+
+
+@numba.njit(cache=True)
+def _point_or_segment_margin(p, v):
+    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2): its
+    numpy dot products (:func:`_dot2`) and elementwise operations, compiled (the trot's
+    diagonal support, every tick: ~15 µs a tick in numpy)."""
+    px, py = p[0], p[1]
+    if v.shape[0] == 0:
+        return -math.inf
+    if v.shape[0] == 1:
+        dx, dy = px - v[0, 0], py - v[0, 1]
+        return -math.sqrt(_dot2(dx, dy, dx, dy))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
+    # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
+    ax, ay = v[0, 0], v[0, 1]
+    abx, aby = v[1, 0] - ax, v[1, 1] - ay
+    denom = _dot2(abx, aby, abx, aby)
+    s = 0.0
+    if denom != 0.0:
+        s = _dot2(px - ax, py - ay, abx, aby) / denom
+        if 0.0 > s:  # Python's max(s, 0.0) and min(…, 1.0): a −0 stays −0
+            s = 0.0
+        if 1.0 < s:
+            s = 1.0
+    dx, dy = px - (ax + s * abx), py - (ay + s * aby)
+    return -math.sqrt(_dot2(dx, dy, dx, dy))
 
 
 @numba.njit(cache=True)
@@ -680,7 +696,8 @@ def _support(
     components are those dots); scratch (3, n, 2): support points, sorted points, hull.
 
     Returns:
-        The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN), the numbers
+        The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN: the ZMP not
+        strictly inside a polygon), the numbers
         of support points and hull vertices (in scratch[0] and scratch[2]).
     """
     nfeet = foot_force.shape[0]
@@ -721,7 +738,9 @@ def _support(
         polygon[j, 1] = math.nan
     if not finite:
         return math.nan, _OK, ns, nh
-    margin = _inside_margin(zx, zy, hull[:nh]) if is_polygon else math.nan
+    if not is_polygon:  # a point or segment support (the trot's diagonal), or none
+        return _point_or_segment_margin(zmp, hull[:nh]), _OK, ns, nh
+    margin = _inside_margin(zx, zy, hull[:nh])
     return margin, _OK if margin == margin else _MARGIN, ns, nh
 
 
