@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import mujoco
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 from numpy.typing import ArrayLike, NDArray
 
 from zmpwalk import geometry
@@ -186,13 +188,14 @@ def contact_wrench_on_robot(
     """Force (3,) [N] and torque (3,) [N·m] of contact ``i`` on the robot, world frame.
 
     The torque is the contact's own torsional/rolling torque (zero for condim 3) about the
-    contact point ``data.contact[i].pos``.
+    contact point ``data.contact[i].pos``. Both are ``frame.T @ f`` as :func:`_frame_t_dot`
+    computes it (the control loop's :class:`ZmpMeter` rotates with the same function).
     """
     f6 = np.zeros(6)
     mujoco.mj_contactForce(model, data, i, f6)
-    frame = data.contact[i].frame.reshape(3, 3)  # rows: normal, tangent 1, tangent 2
-    force = frame.T @ f6[:3]  # force on geom 1
-    torque = frame.T @ f6[3:]
+    frame = data.contact[i].frame  # (9,) rows: normal, tangent 1, tangent 2
+    force = np.array(_frame_t_dot(frame, f6[0], f6[1], f6[2]))  # frame.T @ f: on geom 1
+    torque = np.array(_frame_t_dot(frame, f6[3], f6[4], f6[5]))
     if robot_geom_is_first:
         force, torque = -force, -torque
     return force, torque
@@ -293,14 +296,13 @@ class ZmpMeter:
     The control loop logs, per tick, the ZMP, its margin, the total and per-foot ground forces,
     the contact flags and the support polygon. This computes exactly those, with the same
     numbers as :func:`measure` bit for bit (a run's log must not depend on which path computed
-    it), in two compiled calls and one numpy call a tick instead of a FootContact,
+    it), in one compiled call a tick (on a flat floor) instead of a FootContact,
     SupportPolygon and ZmpMeasurement and a Python call per contact. Every value goes through
     the same floating-point operations in the same order as in :func:`measure`:
 
     * ``mj_contactForce`` as MuJoCo computes it (:func:`_contact_forces`: the pyramid's rows
-      summed, or the elliptic cone's copied); ``frame.T @ f`` batched over the contacts by
-      numpy (its matmul calls the same BLAS gemv for each item of a stack as for one matrix:
-      a compiled product could round differently, e.g. with or without FMA);
+      summed, or the elliptic cone's copied), and ``frame.T @ f`` by the same compiled
+      :func:`_frame_t_dot` that :func:`contact_wrench_on_robot` calls;
     * the moments, sums (contact by contact, from 0), ZMP, hull (the same monotone chain) and
       inside margin (the same edge distances) in :func:`_flat_measurement`, with the IEEE
       operations of :func:`measure`'s Python and numpy float64 scalars (numba fuses no
@@ -309,10 +311,11 @@ class ZmpMeter:
       ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot between
       :func:`_wrench_sums` and :func:`_support`, the two halves of the flat kernel.
 
-    The margin to a point or segment support (the trot's diagonal) takes the numpy dot
-    products of ``geometry.signed_margin`` (:func:`_point_or_segment_margin`); whatever else is
-    off the common path (a non-finite wrench, a hull whose area test is borderline, a ZMP not
-    strictly inside its polygon) is handed to :func:`measure` or :mod:`zmpwalk.geometry`.
+    The margin to a point or segment support (the trot's diagonal) takes the dot products of
+    ``geometry.signed_margin`` as numpy computes them (:func:`_point_or_segment_margin`),
+    compiled too; whatever else is off the common path (a non-finite wrench, a hull whose area
+    test is borderline, a ZMP not strictly inside its polygon) is handed to :func:`measure` or
+    :mod:`zmpwalk.geometry`.
 
     Args:
         robot: The robot.
@@ -353,8 +356,8 @@ class ZmpMeter:
     def _grow(self, n: int) -> None:
         """Scratch arrays for n contacts (grown on demand, so a tick allocates nothing)."""
         self._capacity = n
-        self._f6 = np.zeros((n, 6))  # mj_contactForce per contact
-        self._zero_torque = np.zeros((n, 3))  # the torque of torque-free contacts: +0
+        # per contact: mj_contactForce (contact frame), then the world force and torque
+        self._wrench = np.zeros((2, n, 6))
         self._points = np.zeros((n, 2))  # the feet's contact points, in contact order
         self._point_foot = np.zeros(n, dtype=np.int64)
         self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
@@ -393,31 +396,24 @@ class ZmpMeter:
         if ncon > self._capacity:
             self._grow(max(ncon, 2 * self._capacity))
         con = data.contact
-        f6 = self._f6[:ncon]
-        if ncon:
-            _contact_forces(
-                data.efc_force, con.efc_address, con.dim, con.friction, self._pyramidal, f6
-            )
-            frame_t = con.frame.reshape(ncon, 3, 3).transpose(0, 2, 1)  # (ncon, 3, 3)
-            f = np.matmul(frame_t, f6[:, :3, None])[:, :, 0]  # (ncon, 3) force on geom 1
-            if self._torque_free:  # mj_contactForce left f6[:, 3:] = 0: frame.T @ 0 is +0
-                tau = self._zero_torque[:ncon]
-            else:
-                tau = np.matmul(frame_t, f6[:, 3:, None])[:, :, 0]
-        else:
-            f = tau = self._zero_torque[:0]
-        totals, scratch = self._totals, self._scratch
+        totals, scratch, wrench = self._totals, self._scratch, self._wrench
         if self._flat:
             margin, other, code, n_support, n_hull = _flat_measurement(
+                data.efc_force,
+                con.efc_address,
+                con.dim,
+                con.friction,
+                con.frame,
                 con.geom,
                 con.pos,
-                f,
-                tau,
+                self._pyramidal,
+                self._torque_free,
                 self._ground,
                 self._foot_of_geom,
                 self._p0,
                 self._normal,
                 self._limit,
+                wrench,
                 self._points,
                 self._point_foot,
                 scratch,
@@ -429,11 +425,14 @@ class ZmpMeter:
                 polygon,
             )
         else:
+            _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
+                              self._pyramidal, self._torque_free, wrench)  # fmt: skip
+            world = wrench[1, :ncon]
             n_points, other, code = _wrench_sums(
                 con.geom,
                 con.pos,
-                f,
-                tau,
+                world[:, :3],
+                world[:, 3:],
                 self._ground,
                 self._foot_of_geom,
                 self._p0,
@@ -468,10 +467,8 @@ class ZmpMeter:
             return margin, other
         if code == _NON_FINITE:
             return self._general(zmp, force, foot_force, in_contact, polygon)
-        if code == _MARGIN:  # a point or segment support, or the ZMP not inside the polygon
+        if code == _MARGIN:  # the ZMP not strictly inside the polygon
             hull = scratch[2, :n_hull].copy()
-            if n_hull <= 2:  # the trot's diagonal support, every tick
-                return _point_or_segment_margin(zmp.copy(), hull), other
         else:  # a degenerate hull's area near its threshold: convex_hull decides
             hull = geometry.convex_hull(scratch[0, :n_support].copy())
             m = min(len(hull), len(polygon))
@@ -491,29 +488,96 @@ class ZmpMeter:
         return meas.margin, meas.other_contact
 
 
-def _point_or_segment_margin(p: NDArray[np.float64], v: NDArray[np.float64]) -> float:
-    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2), the
-    same numpy dot products (BLAS's rounding), without its checks and copies (~20 µs)."""
-    if len(v) == 0:
-        return -math.inf
-    if len(v) == 1:
-        d = p - v[0]
-        return -math.sqrt(float(d @ d))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
-    # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
-    a = v[0]
-    ab = v[1] - a
-    denom = float(ab @ ab)
-    s = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab / denom), 0.0), 1.0)
-    d = p - (a + s * ab)
-    return -math.sqrt(float(d @ d))
-
-
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
 # area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
 # margin left to geometry.signed_margin (the ZMP not strictly inside a polygon)
 _OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once (``llvm.fma``) in compiled code: numba has no ``math.fma``."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def _frame_t_dot(frame, x, y, z):
+    """``frame.T @ (x, y, z)`` of a contact frame (9,) (rows: normal, tangent 1, tangent 2).
+
+    Each component is a chain of fused multiply-adds from +0 over the rows in order: what
+    numpy's ``frame.T @ f`` gave with its OpenBLAS gemv on FMA hardware (checked bit for bit,
+    signed zeros included), now computed the same whatever BLAS numpy uses, and from compiled
+    code (the loop's meter rotates its contacts in the kernel that sums them).
+
+    Returns:
+        The world components (3 floats).
+    """
+    wx = _fma(frame[6], z, _fma(frame[3], y, _fma(frame[0], x, 0.0)))
+    wy = _fma(frame[7], z, _fma(frame[4], y, _fma(frame[1], x, 0.0)))
+    wz = _fma(frame[8], z, _fma(frame[5], y, _fma(frame[2], x, 0.0)))
+    return wx, wy, wz
+
+
+@numba.njit(cache=True)
+def _dot2(ax, ay, bx, by):
+    """numpy's dot of the 2-vectors a and b: OpenBLAS's ddot, fused multiply-adds from +0
+    (``test_point_and_segment_margins_are_signed_margin_bit_for_bit`` checks it against
+    numpy on the machine that runs the tests)."""
+    return _fma(ay, by, _fma(ax, bx, 0.0))
+
+
+@numba.njit(cache=True)
+def _point_or_segment_margin(p, v):
+    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2): its
+    numpy dot products (:func:`_dot2`) and elementwise operations, compiled (the trot's
+    diagonal support, every tick: ~15 µs a tick in numpy)."""
+    px, py = p[0], p[1]
+    if v.shape[0] == 0:
+        return -math.inf
+    if v.shape[0] == 1:
+        dx, dy = px - v[0, 0], py - v[0, 1]
+        return -math.sqrt(_dot2(dx, dy, dx, dy))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
+    # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
+    ax, ay = v[0, 0], v[0, 1]
+    abx, aby = v[1, 0] - ax, v[1, 1] - ay
+    denom = _dot2(abx, aby, abx, aby)
+    s = 0.0
+    if denom != 0.0:
+        s = _dot2(px - ax, py - ay, abx, aby) / denom
+        if 0.0 > s:  # Python's max(s, 0.0) and min(…, 1.0): a −0 stays −0
+            s = 0.0
+        if 1.0 < s:
+            s = 1.0
+    dx, dy = px - (ax + s * abx), py - (ay + s * aby)
+    return -math.sqrt(_dot2(dx, dy, dx, dy))
+
+
+@numba.njit(cache=True)
+def _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, out):
+    """:func:`contact_wrench_on_robot` of every contact, before its sign, into out (2, ≥ ncon, 6).
+
+    out[0]: ``mj_contactForce`` (:func:`_contact_forces`); out[1]: the world force and torque
+    on geom 1 (:func:`_frame_t_dot`). frame (ncon, 9); the rest as in :func:`_contact_forces`.
+    A torque-free model's torques are +0, what the rotation of mj_contactForce's zeros gives.
+    """
+    n = efc_address.shape[0]
+    f6, world = out[0, :n], out[1, :n]
+    _contact_forces(efc_force, efc_address, dim, friction, pyramidal, f6)
+    for i in range(n):
+        world[i, 0], world[i, 1], world[i, 2] = _frame_t_dot(frame[i], f6[i, 0], f6[i, 1], f6[i, 2])
+        if torque_free:
+            world[i, 3] = world[i, 4] = world[i, 5] = 0.0
+        else:
+            world[i, 3], world[i, 4], world[i, 5] = _frame_t_dot(
+                frame[i], f6[i, 3], f6[i, 4], f6[i, 5]
+            )
 
 
 @numba.njit(cache=True)
@@ -632,7 +696,8 @@ def _support(
     components are those dots); scratch (3, n, 2): support points, sorted points, hull.
 
     Returns:
-        The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN), the numbers
+        The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN: the ZMP not
+        strictly inside a polygon), the numbers
         of support points and hull vertices (in scratch[0] and scratch[2]).
     """
     nfeet = foot_force.shape[0]
@@ -673,21 +738,29 @@ def _support(
         polygon[j, 1] = math.nan
     if not finite:
         return math.nan, _OK, ns, nh
-    margin = _inside_margin(zx, zy, hull[:nh]) if is_polygon else math.nan
+    if not is_polygon:  # a point or segment support (the trot's diagonal), or none
+        return _point_or_segment_margin(zmp, hull[:nh]), _OK, ns, nh
+    margin = _inside_margin(zx, zy, hull[:nh])
     return margin, _OK if margin == margin else _MARGIN, ns, nh
 
 
 @numba.njit(cache=True)
 def _flat_measurement(
+    efc_force,
+    efc_address,
+    dim,
+    friction,
+    frame,
     geom,
     pos,
-    f,
-    tau,
+    pyramidal,
+    torque_free,
     ground,
     foot_of_geom,
     p0,
     normal,
     limit,
+    wrench,
     points,
     point_foot,
     scratch,
@@ -698,14 +771,27 @@ def _flat_measurement(
     zmp,
     polygon,
 ):
-    """:func:`_wrench_sums` then :func:`_support` on a plane of normal e_z (``normal``, as
-    the plane gives it: its zeros' signs kept), in one call.
+    """:func:`_contact_wrenches`, :func:`_wrench_sums` then :func:`_support` on a plane of
+    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call.
 
     Returns:
         margin, other contact, outcome (with _NON_FINITE), support points, hull vertices.
     """
+    _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
+    world = wrench[1, : geom.shape[0]]
     n, other, code = _wrench_sums(
-        geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
+        geom,
+        pos,
+        world[:, :3],
+        world[:, 3:],
+        ground,
+        foot_of_geom,
+        p0,
+        points,
+        point_foot,
+        totals,
+        force,
+        foot_force,
     )
     if code != _OK:
         return math.nan, other, code, 0, 0
