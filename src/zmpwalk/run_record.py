@@ -105,16 +105,26 @@ def record_run(
         [Shape("box", (10.0, 10.0, 0.001), (0.0, 0.0, -0.001), (1.0, 0.0, 0.0, 0.0),
                (0.8, 0.85, 0.8, 1.0))],
     )  # fmt: skip
-    # body poses every tick, from the logged qpos (forward kinematics, after the loop)
+    # body poses every tick, from the logged qpos (forward kinematics, after the loop): every
+    # body's pose copied whole per row into a block of rows, the robot's picked per block (a
+    # fancy index per row cost twice the kinematics)
     data = mujoco.MjData(model)
     bodies = list(robot_bodies)
+    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat
     pos = np.zeros((len(t), len(bodies), 3))
     quat = np.zeros((len(t), len(bodies), 4))
-    for k, q in enumerate(ts["qpos"]):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        pos[k] = data.xpos[bodies]
-        quat[k] = data.xquat[bodies]
+    block = 1024
+    block_pos = np.zeros((block, model.nbody, 3))
+    block_quat = np.zeros((block, model.nbody, 4))
+    for start in range(0, len(t), block):
+        rows = ts["qpos"][start : start + block]
+        for k, q in enumerate(rows):
+            qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            block_pos[k] = xpos
+            block_quat[k] = xquat
+        pos[start : start + len(rows)] = block_pos[: len(rows), bodies]
+        quat[start : start + len(rows)] = block_quat[: len(rows), bodies]
     for j, b in enumerate(bodies):
         entity = f"world/robot/{model.body(b).name or f'body{b}'}"
         recorder.shapes(entity, _body_shapes(model, b))
