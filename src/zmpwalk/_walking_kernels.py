@@ -209,11 +209,20 @@ def _cop_rows(a, b, row, col, ax, ay, w):
 @numba.njit(cache=True)
 def _foot_task(a, b, row, nv, jac, jac_dot, qvel, k, target, w):
     """Rows row..row + 5: J_k q̈ = target − J̇_k q̇ (foot k's 6D acceleration), weight w."""
-    jk = jac[6 * k : 6 * k + 6]
     jb = jac_dot[6 * k : 6 * k + 6] @ qvel
     for i in range(6):
-        a[row + i, :nv] = w * jk[i]
+        for c in range(nv):
+            a[row + i, c] = w * jac[6 * k + i, c]
         b[row + i] = w * (target[i] - jb[i])
+
+
+@numba.njit(cache=True)
+def _is_held(held, k):
+    """Whether foot k is among the held feet (nh,)."""
+    for j in range(held.shape[0]):
+        if held[j] == k:
+            return True
+    return False
 
 
 @numba.njit(cache=True)
@@ -264,7 +273,6 @@ def assemble(
     rows = 6 + n_lam + 2 * nh + (3 if nh == 2 else 0) + 3 + nh + 6 * n_free + 3 + nu
     a = np.zeros((rows, n))
     b = np.zeros(rows)
-    passive = -damping * qvel
     # stance feet: Jacobians J_c (n_lam, nv) and J̇_c q̇; wrench columns λ_j = [f_j, n_j]
     jc = np.empty((n_lam, nv))
     jcd = np.empty(n_lam)
@@ -275,14 +283,17 @@ def assemble(
     # base rows of the equations of motion: M_b q̈ − J_c,bᵀ λ = −h_b
     for i in range(6):
         d = base_dof + i
-        a[r + i, :nv] = w_hard * mass_matrix[d]
-        a[r + i, nv:] = -w_hard * jc[:, d]
-        b[r + i] = -w_hard * (bias[d] - passive[d])
+        for c in range(nv):
+            a[r + i, c] = w_hard * mass_matrix[d, c]
+        for c in range(n_lam):
+            a[r + i, nv + c] = -w_hard * jc[c, d]
+        b[r + i] = -w_hard * (bias[d] + damping[d] * qvel[d])  # h − q_passive
     r += 6
     # stance feet still: J_c q̈ = −J̇_c q̇ − k J_c q̇
     vc = jc @ qvel
     for i in range(n_lam):
-        a[r + i, :nv] = w_hard * jc[i]
+        for c in range(nv):
+            a[r + i, c] = w_hard * jc[i, c]
         b[r + i] = w_hard * (-jcd[i] - kd * vc[i])
     r += n_lam
     # each foot's CoP at its share's point (soft)
@@ -329,7 +340,7 @@ def assemble(
         _foot_task(a, b, r, nv, jac, jac_dot, qvel, swing, target, w_swing)
         r += 6
     for k in range(nfeet):  # a planned stance foot that has not landed yet: descend
-        if k == swing or (held == k).any():
+        if k == swing or _is_held(held, k):
             continue
         v = jac[6 * k : 6 * k + 6] @ qvel
         rot = foot_rot[k]
@@ -350,7 +361,8 @@ def assemble(
     jrd = trunk_jrd @ qvel
     ang = rot_error(trunk_rot, heading)
     for i in range(3):
-        a[r + i, :nv] = w_trunk * trunk_jr[i]
+        for c in range(nv):
+            a[r + i, c] = w_trunk * trunk_jr[i, c]
         b[r + i] = w_trunk * ((-wt * wt * ang[i] - 2 * wt * omega[i]) - jrd[i])
     r += 3
     # joint posture (light)
@@ -388,10 +400,12 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
     """
     nv, nu = qvel.shape[0], dof.shape[0]
     qacc = y[:nv].copy()
-    gen = mass_matrix @ qacc + bias + damping * qvel - jc.T @ y[nv:]
+    mq = mass_matrix @ qacc
+    jl = jc.T @ y[nv:]
     raw = np.empty(nu)
-    for i in range(nu):
-        raw[i] = gen[dof[i]] / gear[i]
+    for i in range(nu):  # only the joint rows of the generalised force
+        d = dof[i]
+        raw[i] = (mq[d] + bias[d] + damping[d] * qvel[d] - jl[d]) / gear[i]
     if not np.all(np.isfinite(raw)):
         raw[:] = 0.0  # never send non-finite torques
     ctrl = np.minimum(np.maximum(raw, low), high)
@@ -401,23 +415,24 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
 @numba.njit(cache=True)
 def _gram(a, b, g, r, start, stop):
     """g += A[start:stop]ᵀ A[start:stop] (upper triangle) and r += A[start:stop]ᵀ b[start:stop],
-    row by row over each row's nonzeros (most rows have a few: a zero adds nothing)."""
+    row by row, for each of a row's nonzeros p over the columns p..(its last nonzero).
+
+    Most rows have a few nonzeros, at the start (the q̈ columns) or in a short range: a row's
+    zeros beyond its last nonzero add nothing and are skipped, the ones between are added as
+    exact zeros (each entry's sum, in row order, is the same to the bit as over the nonzeros
+    alone), so that the inner loop runs over contiguous columns and vectorises."""
     n = a.shape[1]
-    cols = np.empty(n, dtype=np.int64)
     for i in range(start, stop):
-        row = a[i]
-        m = 0
-        for j in range(n):
-            if row[j] != 0.0:
-                cols[m] = j
-                m += 1
+        last = n - 1
+        while last >= 0 and a[i, last] == 0.0:
+            last -= 1
         bi = b[i]
-        for p in range(m):
-            cp = cols[p]
-            v = row[cp]
-            r[cp] += v * bi
-            for q in range(p, m):
-                g[cp, cols[q]] += v * row[cols[q]]
+        for p in range(last + 1):
+            v = a[i, p]
+            if v != 0.0:
+                r[p] += v * bi
+                for q in range(p, last + 1):
+                    g[p, q] += v * a[i, q]
 
 
 @numba.njit(cache=True)
@@ -496,10 +511,13 @@ def _solve_gram(g0, r0, a, b, start, stop, ridge):
     _gram(a, b, g, r, start, stop)
     for i in range(n):
         g[i, i] += ridge
-    y = r.copy()
-    if _cholesky_solve(g.copy(), y):
-        return y
+    if _cholesky_solve(g, r):
+        return r
+    g = g0.copy()  # spoilt by the attempt: again, for LU (rare: no copy kept on every solve)
+    r = r0.copy()
+    _gram(a, b, g, r, start, stop)
     for i in range(n):
+        g[i, i] += ridge
         for j in range(i):
             g[i, j] = g[j, i]
     return _lu_solve(g, r)
@@ -746,10 +764,19 @@ def interp_sum(t, tau, weights, xp, fp):
     """(2,) Σ_k weights[k] p(t + tau[k]) of the piecewise-linear table p: times xp (K,),
     increasing, values fp (K, 2); tau (n,) increasing. Each p(·) is np.interp's, to the bit
     (its formula, its ends held); one call instead of one np.interp per column, whose
-    per-call cost would be most of the tick's footstep-adjustment test."""
+    per-call cost would be most of the tick's footstep-adjustment test. The first knot after
+    t + tau[0] is found by bisection (the tables span the whole walk: a scan from their start
+    cost more than the sum, and grew with t), the later ones by stepping on from it."""
     out = np.zeros(2)
     m = xp.shape[0]
-    j = 0
+    j, hi = 0, m  # bisection for the first knot after t + tau[0] (xp[j] <= x: step on)
+    x0 = t + tau[0]
+    while j < hi:
+        mid = (j + hi) // 2
+        if xp[mid] <= x0:
+            j = mid + 1
+        else:
+            hi = mid
     for k in range(tau.shape[0]):
         x = t + tau[k]
         while j < m and xp[j] <= x:  # j: the first knot after x (x increases with k)

@@ -391,10 +391,10 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
-def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData, collision: bool = True) -> None:
     """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M, the
-    contact list (for touch-down), velocities and the bias h = C q̇ + g into ``qfrc_bias``
-    (RNE without acceleration).
+    contact list (for touch-down; ``collision`` False leaves it to the caller), velocities and
+    the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
 
     The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
     actuation and passive forces (the controllers use their own q_passive).
@@ -402,7 +402,8 @@ def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     mujoco.mj_makeM(model, data)
-    mujoco.mj_collision(model, data)
+    if collision:
+        mujoco.mj_collision(model, data)
     mujoco.mj_comVel(model, data)
     mujoco.mj_rne(model, data, 0, data.qfrc_bias)
 
@@ -577,24 +578,33 @@ class WalkingController:
         return points, rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
-        """(nfeet,) the feet touching a ground geom (closer than 2 mm)."""
+        """(nfeet,) the feet touching a ground geom (closer than 2 mm).
+
+        The collision detection is here, not in the tick's kinematics: only a planned stance
+        foot not held yet needs it (:meth:`_support`), a few ticks of each step, and with the
+        contact list's read it was a tenth of the controller's own cost on every tick.
+        """
+        mujoco.mj_collision(self.robot.model, self._data)
         contact = self._data.contact
         return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
                             self._nfeet)  # fmt: skip
 
     # ------------------------------------------------------------------ schedule
 
-    def _support(self, t: float, contact) -> tuple[NDArray[np.int64], int | None]:
-        """Held feet (nh,) and the swinging foot (None in double support) at t; ``contact``
-        (nfeet,) the feet touching the ground."""
+    def _support(self, t: float) -> tuple[NDArray[np.int64], int | None]:
+        """Held feet (nh,) and the swinging foot (None in double support) at t: the phase's
+        planned stance feet that were held already or touch the ground now."""
         # the gait's phase_at, with the phase starts listed once
         i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
         phase = self.gait.phases[i]
         self._phase, self._phase_index = phase, i
         planned, swing = self._plan_of[phase.kind]
-        held = tuple(k for k in planned if k in self._held or contact[k])
-        if not held:  # never let go of everything the plan stands on
-            held = planned
+        held = planned
+        if not all(k in self._held for k in planned):  # one to land: which touch the ground
+            contact = self._in_contact()
+            held = tuple(k for k in planned if k in self._held or contact[k])
+            if not held:  # never let go of everything the plan stands on
+                held = planned
         self._held = held
         return self._held_ids[held], swing
 
@@ -729,7 +739,7 @@ class WalkingController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        control_kinematics(model, data)
+        control_kinematics(model, data, collision=False)  # only _support may need contacts
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
         com_vel = self._jcom @ qvel
@@ -741,7 +751,7 @@ class WalkingController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        held, swing = self._support(t, self._in_contact())
+        held, swing = self._support(t)
         if swing is not None:
             self._adjust_step(t, com, com_vel)
         mujoco.mj_fullM(model, data, self._mass)
