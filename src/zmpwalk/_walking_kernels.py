@@ -64,18 +64,15 @@ def contact_feet(geom, dist, is_ground, foot_of_geom, nfeet):
 
 
 @numba.njit(cache=True)
-def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth):
-    """Sole centres (nfeet, 3) and rotations (nfeet, 9): each contact geom's centre less its
-    z axis times the box's half height ``depth`` (nfeet,) (as Robot.foot_pose)."""
-    nf = contact_geoms.shape[0]
-    points = np.empty((nf, 3))
-    rot = np.empty((nf, 9))
-    for k in range(nf):
+def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, points, rot):
+    """Sole centres into points (nfeet, 3) and rotations into rot (nfeet, 9): each contact
+    geom's centre less its z axis times the box's half height ``depth`` (nfeet,) (as
+    Robot.foot_pose). In place: the controller hands views of them to MuJoCo."""
+    for k in range(contact_geoms.shape[0]):
         g = contact_geoms[k]
         rot[k] = geom_xmat[g]
         for i in range(3):
             points[k, i] = geom_xpos[g, i] - rot[k, 3 * i + 2] * depth[k]
-    return points, rot
 
 
 @numba.njit(cache=True)
@@ -792,3 +789,26 @@ def interp_sum(t, tau, weights, xp, fp):
                 v = slope * (x - xp[i]) + fp[i, c]
             out[c] += weights[k] * v
     return out
+
+
+@numba.njit(cache=True)
+def step_residual(t, remaining, yaw, com, com_vel, omega, share_x, share_y, tau, weights, xp, fp):
+    """(rx, ry) [m]: what of the capture point's error at touchdown the stance sole's ZMP
+    cannot take back, in the stance foot's frame (heading yaw) (:class:`~zmpwalk.walking.
+    StepAdjustment`).
+
+    The error e = c + ċ/ω − ξ_ref (com, com_vel (3,), ξ_ref = Σ_k weights[k] p(t + tau[k]) of
+    the ZMP plan's table xp (K,), fp (K, 2), as :func:`interp_sum`) grows by g = e^{ω T} over
+    the ``remaining`` T [s]; the ZMP offset held at share_x, share_y [m] takes off
+    share (g − 1) of each axis. Compiled with the integral: most single-support ticks end at
+    this test, whose float arithmetic in Python cost as much as the integral.
+    """
+    ref = interp_sum(t, tau, weights, xp, fp)
+    ex = com[0] + com_vel[0] / omega - ref[0]  # the error, world
+    ey = com[1] + com_vel[1] / omega - ref[1]
+    c, s = math.cos(yaw), math.sin(yaw)
+    grow = math.exp(omega * remaining)
+    tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
+    rx = math.copysign(max(abs(tx) - share_x * (grow - 1.0), 0.0), tx)
+    ry = math.copysign(max(abs(ty) - share_y * (grow - 1.0), 0.0), ty)
+    return rx, ry

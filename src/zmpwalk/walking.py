@@ -48,7 +48,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import GAIN_FIELDS, contact_feet, control, interp_sum, sole_frames
+from zmpwalk._walking_kernels import (
+    GAIN_FIELDS,
+    contact_feet,
+    control,
+    interp_sum,
+    sole_frames,
+    step_residual,
+)
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
@@ -473,6 +480,11 @@ class WalkingController:
              self._jac_dot[6 * k : 6 * k + 3], self._jac_dot[6 * k + 3 : 6 * k + 6])
             for k in range(nf)
         ]  # fmt: skip
+        # the sole centres (nf, 3) and rotations (nf, 9), and per foot its body, sole centre
+        # and J, J̇ views, as _frames hands them to MuJoCo (made once: views are not free)
+        self._points, self._rot = np.zeros((nf, 3)), np.zeros((nf, 9))
+        self._foot_frames = [(idx.foot_bodies[k], self._points[k], *self._jac_views[k])
+                             for k in range(nf)]  # fmt: skip
         self._trunk_jr = np.zeros((3, nv))
         self._trunk_jrd = np.zeros((3, nv))
         self._zero3 = np.zeros(3)
@@ -496,6 +508,11 @@ class WalkingController:
         self._phase_starts = [p.start for p in gait.phases]  # (footstep changes keep them)
         self._last_phase = len(gait.phases) - 1
         self._nfeet = nf
+        # the contact test's kernel compiled (or loaded from numba's cache) now: its first use
+        # is the first landing, well inside the loop's clock
+        self._data.qpos[:] = stance_qpos
+        mujoco.mj_kinematics(model, self._data)
+        self._in_contact()
         left, right = self._side[Side.LEFT], self._side[Side.RIGHT]
         # each phase kind's planned stance feet and swinging foot; each held set as an array
         self._plan_of = {SupportPhase.DOUBLE: ((left, right), None),
@@ -567,14 +584,15 @@ class WalkingController:
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
         centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once.
         """
-        model, data, idx = self.robot.model, self._data, self.robot.index
-        points, rot = sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms,
-                                  self._sole_depth)  # fmt: skip
-        for k, (jp, jr, jpd, jrd) in enumerate(self._jac_views):
-            mujoco.mj_jac(model, data, jp, jr, points[k], idx.foot_bodies[k])
-            mujoco.mj_jacDot(model, data, jpd, jrd, points[k], idx.foot_bodies[k])
-        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, idx.trunk_body)
-        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, idx.trunk_body)
+        model, data, trunk = self.robot.model, self._data, self.robot.index.trunk_body
+        points, rot = self._points, self._rot  # filled in place, as the views below
+        sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
+                    points, rot)  # fmt: skip
+        for body, point, jp, jr, jpd, jrd in self._foot_frames:
+            mujoco.mj_jac(model, data, jp, jr, point, body)
+            mujoco.mj_jacDot(model, data, jpd, jrd, point, body)
+        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
+        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
         return points, rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
@@ -586,8 +604,10 @@ class WalkingController:
         """
         mujoco.mj_collision(self.robot.model, self._data)
         contact = self._data.contact
-        return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
-                            self._nfeet)  # fmt: skip
+        # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
+        # layout is a kernel of its own to compile (or load) on its first call
+        geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
+        return contact_feet(geom, dist, self._is_ground, self._foot_of_geom, self._nfeet)
 
     # ------------------------------------------------------------------ schedule
 
@@ -600,7 +620,8 @@ class WalkingController:
         self._phase, self._phase_index = phase, i
         planned, swing = self._plan_of[phase.kind]
         held = planned
-        if not all(k in self._held for k in planned):  # one to land: which touch the ground
+        # one to land (a planned foot not held): which touch the ground
+        if planned != self._held and not all(k in self._held for k in planned):
             contact = self._in_contact()
             held = tuple(k for k in planned if k in self._held or contact[k])
             if not held:  # never let go of everything the plan stands on
@@ -639,22 +660,16 @@ class WalkingController:
         remaining = phase.end - t
         if not cfg.enabled or remaining <= cfg.freeze or phase.swing_to is None:
             return
-        w = self._omega
         track = self.planner.track
-        # (2,) of the point mass's ZMP plan: the track's table (what track(t + τ) interpolates)
-        ref = interp_sum(t, self._dcm_tau, self._dcm_w, track.t, track.xy)
-        ex = float(com[0]) + float(com_vel[0]) / w - float(ref[0])  # the error, world
-        ey = float(com[1]) + float(com_vel[1]) / w - float(ref[1])
         stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
-        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
-        grow = math.exp(w * remaining)
-        # at touchdown, in the stance foot's frame, less what the sole's ZMP takes back (in
-        # floats: most ticks end here, and numpy's per-call cost would dominate)
-        tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
-        rx = math.copysign(max(abs(tx) - self._share_x * (grow - 1.0), 0.0), tx)
-        ry = math.copysign(max(abs(ty) - self._share_y * (grow - 1.0), 0.0), ty)
+        # at touchdown, in the stance foot's frame, less what the sole's ZMP takes back; ξ_ref
+        # from the point mass's ZMP plan: the track's table (what track(t + τ) interpolates)
+        rx, ry = step_residual(t, remaining, stance.yaw, com, com_vel, self._omega,
+                               self._share_x, self._share_y, self._dcm_tau, self._dcm_w,
+                               track.t, track.xy)  # fmt: skip
         if abs(rx) < cfg.tolerance and abs(ry) < cfg.tolerance:
             return
+        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
         residual = np.array([rx, ry])
         i = self._phase_index
         before = self._step_shift.get(i, np.zeros(2))
@@ -762,7 +777,7 @@ class WalkingController:
         # as far as the trunk's orientation allows (soft), which is how the multibody effects
         # the point mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC
         # re-plans from next tick, not by the ZMP
-        fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
+        fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
         zmp_ref = plan.zmp + self._zmp_offset(t)
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
@@ -790,7 +805,7 @@ class WalkingController:
             self._mass, self._qfrc_bias, qvel, qpos, self._damping,
             idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
             self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held,
-            -1 if swing is None else swing, self._half, np.asarray(zmp, dtype=float), acc_des,
+            -1 if swing is None else swing, self._half, zmp, acc_des,
             fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, heading,
             self._foot_ground, self._foot_pitch, self.mass, self.gravity, self._gains,
             self._gear, self._low, self._high,
