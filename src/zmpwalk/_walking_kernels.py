@@ -43,6 +43,10 @@ GAIN_FIELDS = (
     "w_hard", "w_force", "w_cop", "w_swing", "w_trunk", "w_posture", "w_wrench",
     "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
 )  # fmt: skip
+# order of the params vector handed to control: the gains, then the robot's mass [kg], gravity
+# [m/s²] and the half sizes of the sole's CoP box [m]
+PARAM_FIELDS = (*GAIN_FIELDS, "mass", "gravity", "half_x", "half_y")
+N_GAINS = len(GAIN_FIELDS)
 
 
 @numba.njit(cache=True)
@@ -531,15 +535,20 @@ def solve_normal(a, b, ridge):
 
 @numba.njit(cache=True)
 def control(
-    mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
-    jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
-    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
-    ground, pitch, mass, gravity, gains, gear, low, high,
+    kin, bias, qvel, qpos, damping, base_dof, joint_index, joint_params, params, points,
+    foot_rot, trunk_rot, held, swing, zmp, acc_des, fz, swing_pos, swing_vel, swing_acc,
+    swing_yaw, swing_pitch, heading, ground, pitch,
 ):  # fmt: skip
     """One tick of the biped's tracking: :func:`assemble`, the normal equations
     (AᵀA + 1e-9 I) y = Aᵀb, :func:`pin_cops` and, if it pinned any, the solve again, then
-    :func:`torques`. Arguments as :func:`assemble`'s, then gear, low, high (nu,) as
-    :func:`torques`'.
+    :func:`torques`.
+
+    Arguments as :func:`assemble`'s, with the arrays that are the same every tick packed (the
+    dispatch of a compiled call costs per argument: 36 of them were some 4 µs a tick in the
+    loop): kin (nv + 12 nfeet + 6, nv) stacks M, J, J̇ of the feet and the trunk's rotational
+    J and J̇; joint_index (2, nu) the actuated joints' dof and qpos addresses; joint_params
+    (4, nu) their posture q_nom, gears and ctrl range low, high (as :func:`torques`'); params
+    the PARAM_FIELDS (the gains in GAIN_FIELDS order, mass, gravity, the CoP box's half sizes).
 
     The rows other than the CoP rows are summed into AᵀA once: the pinned CoPs change only
     those rows.
@@ -547,13 +556,23 @@ def control(
     Returns:
         ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
     """
+    nv, nf = qvel.shape[0], points.shape[0]
+    mass_matrix = kin[:nv]
+    jac = kin[nv : nv + 6 * nf]
+    jac_dot = kin[nv + 6 * nf : nv + 12 * nf]
+    trunk_jr = kin[nv + 12 * nf : nv + 12 * nf + 3]
+    trunk_jrd = kin[nv + 12 * nf + 3 : nv + 12 * nf + 6]
+    dof, joint_qpos = joint_index[0], joint_index[1]
+    q_nom, gear, low, high = joint_params[0], joint_params[1], joint_params[2], joint_params[3]
+    ng = N_GAINS
+    gains, mass, gravity, half = params[:ng], params[ng], params[ng + 1], params[ng + 2 : ng + 4]
     a, b, jc, cop_row, zmp_command = assemble(
         mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
         jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
         zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
         ground, pitch, mass, gravity, gains,
     )  # fmt: skip
-    nv, n = qvel.shape[0], a.shape[1]
+    n = a.shape[1]
     c0, c1 = cop_row[0], cop_row[0] + 2 * held.shape[0]  # the CoP rows, one block
     g0 = np.zeros((n, n))
     r0 = np.zeros(n)

@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
+    PARAM_FIELDS,
     contact_feet,
     control,
     interp_sum,
@@ -458,23 +459,32 @@ class WalkingController:
         model = robot.model
         idx = robot.index
         self._data = mujoco.MjData(model)
-        self._q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
+        q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
         self.mass = robot.total_mass()
         self.gravity = float(np.linalg.norm(model.opt.gravity))
         self._side = {Side.LEFT: robot.foot_names.index("left_foot"),
                       Side.RIGHT: robot.foot_names.index("right_foot")}  # fmt: skip
         nv, nf = model.nv, idx.nfeet
-        self._dof = idx.actuator_dof
-        self._joint_qpos = idx.actuator_qpos
-        self._gear = idx.actuator_gear
-        self._gains = np.array([getattr(gains, name) for name in GAIN_FIELDS], dtype=float)
         self._half = 0.5 * robot.sole_size(0) - gains.cop_margin  # (2,) the CoP's box
-        # the tick's matrices, filled in place: M, the CoM Jacobian, the feet's J and J̇
-        # (rows 6k..6k+5 of foot k) through per-foot views MuJoCo writes into, the trunk's
-        self._mass = np.zeros((nv, nv))
+        # the tracker's constants as the kernel takes them (see control): the actuated joints'
+        # dof and qpos addresses (2, nu); their posture, gears and ctrl range (4, nu); the
+        # gains, mass, gravity and the CoP's box (PARAM_FIELDS); each argument of a compiled
+        # call costs its dispatch, every tick
+        self._joint_index = np.array([idx.actuator_dof, idx.actuator_qpos], dtype=np.int64)
+        self._joint_params = np.array([q_nom, idx.actuator_gear, idx.ctrl_low,
+                                       idx.ctrl_high], dtype=float)  # fmt: skip
+        values = {name: getattr(gains, name) for name in GAIN_FIELDS}
+        values.update(mass=self.mass, gravity=self.gravity, half_x=self._half[0],
+                      half_y=self._half[1])  # fmt: skip
+        self._params = np.array([values[name] for name in PARAM_FIELDS], dtype=float)
+        # the tick's matrices, filled in place: M, the feet's J and J̇ (rows 6k..6k+5 of foot
+        # k) through per-foot views MuJoCo writes into, the trunk's rotational J and J̇, all
+        # views of one (nv + 12 nf + 6, nv) array, the kernel's one argument for them
+        self._kin = np.zeros((nv + 12 * nf + 6, nv))
+        self._mass, self._jac, self._jac_dot, self._trunk_jr, self._trunk_jrd = np.split(
+            self._kin, np.cumsum([nv, 6 * nf, 6 * nf, 3])
+        )
         self._jcom = np.zeros((3, nv))
-        self._jac = np.zeros((6 * nf, nv))
-        self._jac_dot = np.zeros((6 * nf, nv))
         self._jac_views = [
             (self._jac[6 * k : 6 * k + 3], self._jac[6 * k + 3 : 6 * k + 6],
              self._jac_dot[6 * k : 6 * k + 3], self._jac_dot[6 * k + 3 : 6 * k + 6])
@@ -485,8 +495,6 @@ class WalkingController:
         self._points, self._rot = np.zeros((nf, 3)), np.zeros((nf, 9))
         self._foot_frames = [(idx.foot_bodies[k], self._points[k], *self._jac_views[k])
                              for k in range(nf)]  # fmt: skip
-        self._trunk_jr = np.zeros((3, nv))
-        self._trunk_jrd = np.zeros((3, nv))
         self._zero3 = np.zeros(3)
         # views into _data (its buffers never move), made once: each attribute access of an
         # MjData array makes a new view, which adds up over the tick's reads
@@ -530,7 +538,6 @@ class WalkingController:
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
-        self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self.last_plan = None
         self.last_zmp_command = np.zeros(2)
         # ground height and sole pitch under each foot's planned footstep, filled per tick
@@ -757,7 +764,7 @@ class WalkingController:
         control_kinematics(model, data, collision=False)  # only _support may need contacts
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
-        com_vel = self._jcom @ qvel
+        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
@@ -802,13 +809,11 @@ class WalkingController:
         phase = self._phase
         heading = 0.5 * (phase.left.yaw + phase.right.yaw)  # the trunk's: the feet's mean
         ctrl, saturated, qacc, self.last_zmp_command = control(
-            self._mass, self._qfrc_bias, qvel, qpos, self._damping,
-            idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
-            self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held,
-            -1 if swing is None else swing, self._half, zmp, acc_des,
-            fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, heading,
-            self._foot_ground, self._foot_pitch, self.mass, self.gravity, self._gains,
-            self._gear, self._low, self._high,
+            self._kin, self._qfrc_bias, qvel, qpos, self._damping, idx.base_dof,
+            self._joint_index, self._joint_params, self._params, points, rot,
+            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, fz, pos, vel,
+            acc, yaw, self._pitch if swing is not None else 0.0, heading, self._foot_ground,
+            self._foot_pitch,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
