@@ -2,8 +2,8 @@
 
 The walking controllers' per-tick core (:mod:`zmpwalk._walking_kernels`) replaced numpy and
 geometry calls by compiled ones: the normal equations' solve, np.interp on the ZMP tables, and
-the quadruped's projection of the reference ZMP into its support polygon. Each is checked here
-against the computation it replaced.
+the quadruped's projection of the reference ZMP into its support polygon, the footstep
+adjustment's test. Each is checked here against the computation it replaced.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from zmpwalk._walking_kernels import (
     interp_sum,
     project_into_support,
     solve_normal,
+    step_residual,
 )
 from zmpwalk.geometry import convex_hull, signed_margin
 
@@ -104,3 +105,38 @@ def test_lu_solves_what_cholesky_cannot():
     a = np.array([[1.0, 1.0], [1.0, 1.0]])  # rank 1
     y = solve_normal(a, np.array([1.0, 1.0]), RIDGE)
     np.testing.assert_allclose(y, [0.5, 0.5], rtol=1e-6)  # the minimum-norm solution
+
+
+def _step_residual_reference(t, remaining, yaw, com, com_vel, omega, share, tau, weights, xp, fp):
+    """The footstep-adjustment test as WalkingController._adjust_step computed it in Python:
+    np.interp per column (its weighted sum term by term, as interp_sum's), then the capture
+    point's error at touchdown less the sole's share."""
+    ref = [0.0, 0.0]
+    for c in range(2):
+        for w, v in zip(weights, np.interp(t + tau, xp, fp[:, c]), strict=True):
+            ref[c] += float(w) * float(v)
+    ex = float(com[0]) + float(com_vel[0]) / omega - float(ref[0])
+    ey = float(com[1]) + float(com_vel[1]) / omega - float(ref[1])
+    c, s = math.cos(yaw), math.sin(yaw)
+    grow = math.exp(omega * remaining)
+    tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
+    rx = math.copysign(max(abs(tx) - share[0] * (grow - 1.0), 0.0), tx)
+    ry = math.copysign(max(abs(ty) - share[1] * (grow - 1.0), 0.0), ty)
+    return rx, ry
+
+
+def test_step_residual_is_the_python_test():
+    rng = np.random.default_rng(3)
+    xp = np.arange(0.0, 4.0005, 1e-3)
+    fp = np.cumsum(rng.normal(scale=1e-3, size=(len(xp), 2)), axis=0)
+    tau = np.linspace(0.0, 2.0, 201)
+    weights = np.exp(-3.5 * tau)
+    weights /= weights.sum()
+    for _ in range(300):
+        t, remaining, yaw = rng.uniform(0.0, 3.0), rng.uniform(0.0, 0.6), rng.uniform(-3, 3)
+        com, com_vel = rng.normal(scale=0.1, size=3), rng.normal(scale=0.3, size=3)
+        share = rng.uniform(0.0, 0.1, 2)
+        args = (t, remaining, yaw, com, com_vel, 3.5)
+        got = step_residual(*args, share[0], share[1], tau, weights, xp, fp)
+        want = _step_residual_reference(*args, share, tau, weights, xp, fp)
+        assert got == want  # the same floats: to the bit

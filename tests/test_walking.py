@@ -151,3 +151,28 @@ def test_a_solver_the_loop_does_not_run_is_a_scenario_error():
 
     with pytest.raises(ScenarioError, match=r"planner\.solver.*'sweep'"):
         run_scenario(load_scenario("biped_walk", overrides=['planner.solver="sweep"']))
+
+
+def test_held_feet_follow_every_ticks_contacts(monkeypatch):
+    # the controller detects collisions only while a planned stance foot is not held yet;
+    # on every tick its held feet must be those the rule with every tick's contacts gives
+    from zmpwalk.walking import WalkingController
+
+    support = WalkingController._support
+    landings = []
+
+    def checked(self, t):
+        before = self._held
+        out = support(self, t)
+        planned, _ = self._phase_plans[self._phase_index]
+        contact = self._in_contact()  # the same kinematics: this tick's contacts
+        want = tuple(k for k in planned if k in before or contact[k]) or planned
+        assert self._held == want, t
+        if not set(planned) <= set(before):
+            landings.append(t)
+        return out
+
+    monkeypatch.setattr(WalkingController, "_support", checked)
+    result = run_scenario(load_scenario("biped_walk", overrides=["duration=1.6"]))
+    assert result.status is RunStatus.OK, result.summary.get("reason")
+    assert landings  # a foot landed: the contact test itself ran

@@ -522,10 +522,13 @@ class WalkingController:
         mujoco.mj_kinematics(model, self._data)
         self._in_contact()
         left, right = self._side[Side.LEFT], self._side[Side.RIGHT]
-        # each phase kind's planned stance feet and swinging foot; each held set as an array
-        self._plan_of = {SupportPhase.DOUBLE: ((left, right), None),
-                         SupportPhase.LEFT: ((left,), right),
-                         SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
+        # each phase's planned stance feet and swinging foot, listed by phase (an Enum's hash,
+        # for a lookup by kind, is Python code; footstep changes keep the kinds); each held
+        # set as an array
+        plan_of = {SupportPhase.DOUBLE: ((left, right), None),
+                   SupportPhase.LEFT: ((left,), right),
+                   SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
+        self._phase_plans = [plan_of[p.kind] for p in gait.phases]
         self._held_ids = {
             held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
         }
@@ -625,7 +628,7 @@ class WalkingController:
         i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
         phase = self.gait.phases[i]
         self._phase, self._phase_index = phase, i
-        planned, swing = self._plan_of[phase.kind]
+        planned, swing = self._phase_plans[i]
         held = planned
         # one to land (a planned foot not held): which touch the ground
         if planned != self._held and not all(k in self._held for k in planned):
