@@ -1,7 +1,8 @@
 """The tracking layer's compiled fast paths against naive references kept here.
 
 The walking controllers' per-tick core (:mod:`zmpwalk._walking_kernels`) replaced numpy and
-geometry calls by compiled ones: the normal equations' solve, np.interp on the ZMP tables, and
+geometry calls by compiled ones: the normal equations' solve (and its second solve, after
+the CoPs are pinned, from the first's shared factor rows), np.interp on the ZMP tables, and
 the quadruped's projection of the reference ZMP into its support polygon, the footstep
 adjustment's test. Each is checked here against the computation it replaced.
 """
@@ -15,7 +16,11 @@ import pytest
 
 from zmpwalk._walking_kernels import (
     RIDGE,
+    _cholesky_rows,
+    _gram,
     _lu_solve,
+    _solve_cops,
+    _solve_gram,
     interp_sum,
     project_into_support,
     solve_normal,
@@ -140,3 +145,27 @@ def test_step_residual_is_the_python_test():
         got = step_residual(*args, share[0], share[1], tau, weights, xp, fp)
         want = _step_residual_reference(*args, share, tau, weights, xp, fp)
         assert got == want  # the same floats: to the bit
+
+
+def test_cop_rows_solve_shares_the_factors_first_rows():
+    # control's two solves share the Cholesky factor's q̈ rows: rows nonzero only in the last
+    # columns (b zero there) leave them as they are, so the result is _solve_gram's to the bit
+    rng = np.random.default_rng(4)
+    n, k0 = 24, 18
+    for _ in range(200):
+        a = rng.normal(size=(40, n))
+        a[rng.uniform(size=a.shape) < 0.5] = 0.0
+        a[:6] *= 1e3
+        start, stop = 20, 22
+        a[start:stop, :k0] = 0.0  # the CoP rows: wrench columns only
+        b = rng.normal(size=40)
+        b[start:stop] = 0.0
+        g0, r0 = np.zeros((n, n)), np.zeros(n)
+        _gram(a, b, g0, r0, 0, start)
+        _gram(a, b, g0, r0, stop, 40)
+        u0, z0 = g0.copy(), r0.copy()
+        u0[np.arange(k0), np.arange(k0)] += RIDGE
+        shared = _cholesky_rows(u0, z0, 0, k0)
+        assert shared
+        got = _solve_cops(u0, z0, shared, g0, r0, a, b, start, stop, k0, RIDGE)
+        np.testing.assert_array_equal(got, _solve_gram(g0, r0, a, b, start, stop, RIDGE))

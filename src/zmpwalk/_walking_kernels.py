@@ -468,12 +468,12 @@ def _lu_solve(g, r):
 
 
 @numba.njit(cache=True)
-def _cholesky_solve(g, r):
-    """Solve g y = r (n, n) in place by Cholesky, g's upper triangle read (g = UᵀU, U over
-    it); returns False, g and r spoilt, if a pivot is not positive (g not numerically positive
-    definite)."""
+def _cholesky_rows(g, r, start, stop):
+    """Rows start..stop − 1 of the Cholesky factor U (g = UᵀU, g's upper triangle read, U
+    written over it) and of z (Uᵀ z = r, over r), the rows above them done already; False, g
+    and r spoilt, if a pivot is not positive (g not numerically positive definite)."""
     n = g.shape[0]
-    for k in range(n):
+    for k in range(start, stop):
         d = g[k, k]
         for m in range(k):
             d -= g[m, k] * g[m, k]
@@ -486,16 +486,34 @@ def _cholesky_solve(g, r):
             for m in range(k):
                 v -= g[m, k] * g[m, j]
             g[k, j] = v / d
-    for k in range(n):  # Uᵀ z = r
+    for k in range(start, stop):  # Uᵀ z = r
         v = r[k]
         for m in range(k):
             v -= g[m, k] * r[m]
         r[k] = v / g[k, k]
-    for k in range(n - 1, -1, -1):  # U y = z
+    return True
+
+
+@numba.njit(cache=True)
+def _back_substitute(g, r):
+    """Solve U y = z in place (U over g's upper triangle, z in r); returns y (r)."""
+    n = g.shape[0]
+    for k in range(n - 1, -1, -1):
         v = r[k]
         for j in range(k + 1, n):
             v -= g[k, j] * r[j]
         r[k] = v / g[k, k]
+    return r
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(g, r):
+    """Solve g y = r (n, n) in place by Cholesky, g's upper triangle read (g = UᵀU, U over
+    it); returns False, g and r spoilt, if a pivot is not positive (g not numerically positive
+    definite)."""
+    if not _cholesky_rows(g, r, 0, g.shape[0]):
+        return False
+    _back_substitute(g, r)
     return True
 
 
@@ -525,6 +543,26 @@ def _solve_gram(g0, r0, a, b, start, stop, ridge):
 
 
 @numba.njit(cache=True)
+def _solve_cops(u0, z0, shared, g0, r0, a, b, start, stop, k0, ridge):
+    """y of :func:`_solve_gram` (g0, r0, a, b, start, stop, ridge), where rows start..stop of
+    A are nonzero only in columns k0 and after, and b zero there: those rows leave the first
+    k0 rows of the Cholesky factor and of z as they are, given in u0 and z0 (the rest of u0
+    and z0: g0 and r0, the ridge on u0's diagonal up to k0) when ``shared`` (their
+    factorisation went through). Only the factor's last rows are computed: the same floats as
+    the whole factorisation."""
+    n = g0.shape[0]
+    if shared:
+        g = u0.copy()
+        r = z0.copy()
+        _gram(a, b, g, r, start, stop)
+        for i in range(k0, n):
+            g[i, i] += ridge
+        if _cholesky_rows(g, r, k0, n):
+            return _back_substitute(g, r)
+    return _solve_gram(g0, r0, a, b, start, stop, ridge)  # (Cholesky fails alike, then LU)
+
+
+@numba.njit(cache=True)
 def solve_normal(a, b, ridge):
     """y of the normal equations (AᵀA + ridge I) y = Aᵀb (A (m, n), b (m,))."""
     n = a.shape[1]
@@ -550,8 +588,8 @@ def control(
     (4, nu) their posture q_nom, gears and ctrl range low, high (as :func:`torques`'); params
     the PARAM_FIELDS (the gains in GAIN_FIELDS order, mass, gravity, the CoP box's half sizes).
 
-    The rows other than the CoP rows are summed into AᵀA once: the pinned CoPs change only
-    those rows.
+    The rows other than the CoP rows are summed into AᵀA once, and the q̈ rows of its
+    Cholesky factor computed once: the pinned CoPs change only the CoP rows.
 
     Returns:
         ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
@@ -578,9 +616,17 @@ def control(
     r0 = np.zeros(n)
     _gram(a, b, g0, r0, 0, c0)
     _gram(a, b, g0, r0, c1, a.shape[0])
-    y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+    # the CoP rows (nonzero only in wrench columns, b = 0 there) change neither the q̈ rows of
+    # the Cholesky factor nor their z: those rows (most of the factorisation's work, n³/6
+    # with n − nv = 6 nh rows left) are computed once for both solves
+    u0 = g0.copy()
+    z0 = r0.copy()
+    for i in range(nv):
+        u0[i, i] += RIDGE
+    shared = _cholesky_rows(u0, z0, 0, nv)
+    y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     if pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, gains[0] / mass):
-        y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+        y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
     return ctrl, saturated, qacc, zmp_command
 
