@@ -43,6 +43,10 @@ GAIN_FIELDS = (
     "w_hard", "w_force", "w_cop", "w_swing", "w_trunk", "w_posture", "w_wrench",
     "swing_omega", "trunk_omega", "posture_omega", "stance_damping",
 )  # fmt: skip
+# order of the params vector handed to control: the gains, then the robot's mass [kg], gravity
+# [m/s²] and the half sizes of the sole's CoP box [m]
+PARAM_FIELDS = (*GAIN_FIELDS, "mass", "gravity", "half_x", "half_y")
+N_GAINS = len(GAIN_FIELDS)
 
 
 @numba.njit(cache=True)
@@ -64,18 +68,15 @@ def contact_feet(geom, dist, is_ground, foot_of_geom, nfeet):
 
 
 @numba.njit(cache=True)
-def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth):
-    """Sole centres (nfeet, 3) and rotations (nfeet, 9): each contact geom's centre less its
-    z axis times the box's half height ``depth`` (nfeet,) (as Robot.foot_pose)."""
-    nf = contact_geoms.shape[0]
-    points = np.empty((nf, 3))
-    rot = np.empty((nf, 9))
-    for k in range(nf):
+def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, points, rot):
+    """Sole centres into points (nfeet, 3) and rotations into rot (nfeet, 9): each contact
+    geom's centre less its z axis times the box's half height ``depth`` (nfeet,) (as
+    Robot.foot_pose). In place: the controller hands views of them to MuJoCo."""
+    for k in range(contact_geoms.shape[0]):
         g = contact_geoms[k]
         rot[k] = geom_xmat[g]
         for i in range(3):
             points[k, i] = geom_xpos[g, i] - rot[k, 3 * i + 2] * depth[k]
-    return points, rot
 
 
 @numba.njit(cache=True)
@@ -209,11 +210,20 @@ def _cop_rows(a, b, row, col, ax, ay, w):
 @numba.njit(cache=True)
 def _foot_task(a, b, row, nv, jac, jac_dot, qvel, k, target, w):
     """Rows row..row + 5: J_k q̈ = target − J̇_k q̇ (foot k's 6D acceleration), weight w."""
-    jk = jac[6 * k : 6 * k + 6]
     jb = jac_dot[6 * k : 6 * k + 6] @ qvel
     for i in range(6):
-        a[row + i, :nv] = w * jk[i]
+        for c in range(nv):
+            a[row + i, c] = w * jac[6 * k + i, c]
         b[row + i] = w * (target[i] - jb[i])
+
+
+@numba.njit(cache=True)
+def _is_held(held, k):
+    """Whether foot k is among the held feet (nh,)."""
+    for j in range(held.shape[0]):
+        if held[j] == k:
+            return True
+    return False
 
 
 @numba.njit(cache=True)
@@ -264,7 +274,6 @@ def assemble(
     rows = 6 + n_lam + 2 * nh + (3 if nh == 2 else 0) + 3 + nh + 6 * n_free + 3 + nu
     a = np.zeros((rows, n))
     b = np.zeros(rows)
-    passive = -damping * qvel
     # stance feet: Jacobians J_c (n_lam, nv) and J̇_c q̇; wrench columns λ_j = [f_j, n_j]
     jc = np.empty((n_lam, nv))
     jcd = np.empty(n_lam)
@@ -275,14 +284,17 @@ def assemble(
     # base rows of the equations of motion: M_b q̈ − J_c,bᵀ λ = −h_b
     for i in range(6):
         d = base_dof + i
-        a[r + i, :nv] = w_hard * mass_matrix[d]
-        a[r + i, nv:] = -w_hard * jc[:, d]
-        b[r + i] = -w_hard * (bias[d] - passive[d])
+        for c in range(nv):
+            a[r + i, c] = w_hard * mass_matrix[d, c]
+        for c in range(n_lam):
+            a[r + i, nv + c] = -w_hard * jc[c, d]
+        b[r + i] = -w_hard * (bias[d] + damping[d] * qvel[d])  # h − q_passive
     r += 6
     # stance feet still: J_c q̈ = −J̇_c q̇ − k J_c q̇
     vc = jc @ qvel
     for i in range(n_lam):
-        a[r + i, :nv] = w_hard * jc[i]
+        for c in range(nv):
+            a[r + i, c] = w_hard * jc[i, c]
         b[r + i] = w_hard * (-jcd[i] - kd * vc[i])
     r += n_lam
     # each foot's CoP at its share's point (soft)
@@ -329,7 +341,7 @@ def assemble(
         _foot_task(a, b, r, nv, jac, jac_dot, qvel, swing, target, w_swing)
         r += 6
     for k in range(nfeet):  # a planned stance foot that has not landed yet: descend
-        if k == swing or (held == k).any():
+        if k == swing or _is_held(held, k):
             continue
         v = jac[6 * k : 6 * k + 6] @ qvel
         rot = foot_rot[k]
@@ -350,7 +362,8 @@ def assemble(
     jrd = trunk_jrd @ qvel
     ang = rot_error(trunk_rot, heading)
     for i in range(3):
-        a[r + i, :nv] = w_trunk * trunk_jr[i]
+        for c in range(nv):
+            a[r + i, c] = w_trunk * trunk_jr[i, c]
         b[r + i] = w_trunk * ((-wt * wt * ang[i] - 2 * wt * omega[i]) - jrd[i])
     r += 3
     # joint posture (light)
@@ -388,10 +401,12 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
     """
     nv, nu = qvel.shape[0], dof.shape[0]
     qacc = y[:nv].copy()
-    gen = mass_matrix @ qacc + bias + damping * qvel - jc.T @ y[nv:]
+    mq = mass_matrix @ qacc
+    jl = jc.T @ y[nv:]
     raw = np.empty(nu)
-    for i in range(nu):
-        raw[i] = gen[dof[i]] / gear[i]
+    for i in range(nu):  # only the joint rows of the generalised force
+        d = dof[i]
+        raw[i] = (mq[d] + bias[d] + damping[d] * qvel[d] - jl[d]) / gear[i]
     if not np.all(np.isfinite(raw)):
         raw[:] = 0.0  # never send non-finite torques
     ctrl = np.minimum(np.maximum(raw, low), high)
@@ -401,23 +416,24 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
 @numba.njit(cache=True)
 def _gram(a, b, g, r, start, stop):
     """g += A[start:stop]ᵀ A[start:stop] (upper triangle) and r += A[start:stop]ᵀ b[start:stop],
-    row by row over each row's nonzeros (most rows have a few: a zero adds nothing)."""
+    row by row, for each of a row's nonzeros p over the columns p..(its last nonzero).
+
+    Most rows have a few nonzeros, at the start (the q̈ columns) or in a short range: a row's
+    zeros beyond its last nonzero add nothing and are skipped, the ones between are added as
+    exact zeros (each entry's sum, in row order, is the same to the bit as over the nonzeros
+    alone), so that the inner loop runs over contiguous columns and vectorises."""
     n = a.shape[1]
-    cols = np.empty(n, dtype=np.int64)
     for i in range(start, stop):
-        row = a[i]
-        m = 0
-        for j in range(n):
-            if row[j] != 0.0:
-                cols[m] = j
-                m += 1
+        last = n - 1
+        while last >= 0 and a[i, last] == 0.0:
+            last -= 1
         bi = b[i]
-        for p in range(m):
-            cp = cols[p]
-            v = row[cp]
-            r[cp] += v * bi
-            for q in range(p, m):
-                g[cp, cols[q]] += v * row[cols[q]]
+        for p in range(last + 1):
+            v = a[i, p]
+            if v != 0.0:
+                r[p] += v * bi
+                for q in range(p, last + 1):
+                    g[p, q] += v * a[i, q]
 
 
 @numba.njit(cache=True)
@@ -452,12 +468,12 @@ def _lu_solve(g, r):
 
 
 @numba.njit(cache=True)
-def _cholesky_solve(g, r):
-    """Solve g y = r (n, n) in place by Cholesky, g's upper triangle read (g = UᵀU, U over
-    it); returns False, g and r spoilt, if a pivot is not positive (g not numerically positive
-    definite)."""
+def _cholesky_rows(g, r, start, stop):
+    """Rows start..stop − 1 of the Cholesky factor U (g = UᵀU, g's upper triangle read, U
+    written over it) and of z (Uᵀ z = r, over r), the rows above them done already; False, g
+    and r spoilt, if a pivot is not positive (g not numerically positive definite)."""
     n = g.shape[0]
-    for k in range(n):
+    for k in range(start, stop):
         d = g[k, k]
         for m in range(k):
             d -= g[m, k] * g[m, k]
@@ -470,16 +486,34 @@ def _cholesky_solve(g, r):
             for m in range(k):
                 v -= g[m, k] * g[m, j]
             g[k, j] = v / d
-    for k in range(n):  # Uᵀ z = r
+    for k in range(start, stop):  # Uᵀ z = r
         v = r[k]
         for m in range(k):
             v -= g[m, k] * r[m]
         r[k] = v / g[k, k]
-    for k in range(n - 1, -1, -1):  # U y = z
+    return True
+
+
+@numba.njit(cache=True)
+def _back_substitute(g, r):
+    """Solve U y = z in place (U over g's upper triangle, z in r); returns y (r)."""
+    n = g.shape[0]
+    for k in range(n - 1, -1, -1):
         v = r[k]
         for j in range(k + 1, n):
             v -= g[k, j] * r[j]
         r[k] = v / g[k, k]
+    return r
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(g, r):
+    """Solve g y = r (n, n) in place by Cholesky, g's upper triangle read (g = UᵀU, U over
+    it); returns False, g and r spoilt, if a pivot is not positive (g not numerically positive
+    definite)."""
+    if not _cholesky_rows(g, r, 0, g.shape[0]):
+        return False
+    _back_substitute(g, r)
     return True
 
 
@@ -496,13 +530,36 @@ def _solve_gram(g0, r0, a, b, start, stop, ridge):
     _gram(a, b, g, r, start, stop)
     for i in range(n):
         g[i, i] += ridge
-    y = r.copy()
-    if _cholesky_solve(g.copy(), y):
-        return y
+    if _cholesky_solve(g, r):
+        return r
+    g = g0.copy()  # spoilt by the attempt: again, for LU (rare: no copy kept on every solve)
+    r = r0.copy()
+    _gram(a, b, g, r, start, stop)
     for i in range(n):
+        g[i, i] += ridge
         for j in range(i):
             g[i, j] = g[j, i]
     return _lu_solve(g, r)
+
+
+@numba.njit(cache=True)
+def _solve_cops(u0, z0, shared, g0, r0, a, b, start, stop, k0, ridge):
+    """y of :func:`_solve_gram` (g0, r0, a, b, start, stop, ridge), where rows start..stop of
+    A are nonzero only in columns k0 and after, and b zero there: those rows leave the first
+    k0 rows of the Cholesky factor and of z as they are, given in u0 and z0 (the rest of u0
+    and z0: g0 and r0, the ridge on u0's diagonal up to k0) when ``shared`` (their
+    factorisation went through). Only the factor's last rows are computed: the same floats as
+    the whole factorisation."""
+    n = g0.shape[0]
+    if shared:
+        g = u0.copy()
+        r = z0.copy()
+        _gram(a, b, g, r, start, stop)
+        for i in range(k0, n):
+            g[i, i] += ridge
+        if _cholesky_rows(g, r, k0, n):
+            return _back_substitute(g, r)
+    return _solve_gram(g0, r0, a, b, start, stop, ridge)  # (Cholesky fails alike, then LU)
 
 
 @numba.njit(cache=True)
@@ -516,37 +573,60 @@ def solve_normal(a, b, ridge):
 
 @numba.njit(cache=True)
 def control(
-    mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
-    jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
-    zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
-    ground, pitch, mass, gravity, gains, gear, low, high,
+    kin, bias, qvel, qpos, damping, base_dof, joint_index, joint_params, params, points,
+    foot_rot, trunk_rot, held, swing, zmp, acc_des, fz, swing_pos, swing_vel, swing_acc,
+    swing_yaw, swing_pitch, heading, ground, pitch,
 ):  # fmt: skip
     """One tick of the biped's tracking: :func:`assemble`, the normal equations
     (AᵀA + 1e-9 I) y = Aᵀb, :func:`pin_cops` and, if it pinned any, the solve again, then
-    :func:`torques`. Arguments as :func:`assemble`'s, then gear, low, high (nu,) as
-    :func:`torques`'.
+    :func:`torques`.
 
-    The rows other than the CoP rows are summed into AᵀA once: the pinned CoPs change only
-    those rows.
+    Arguments as :func:`assemble`'s, with the arrays that are the same every tick packed (the
+    dispatch of a compiled call costs per argument: 36 of them were some 4 µs a tick in the
+    loop): kin (nv + 12 nfeet + 6, nv) stacks M, J, J̇ of the feet and the trunk's rotational
+    J and J̇; joint_index (2, nu) the actuated joints' dof and qpos addresses; joint_params
+    (4, nu) their posture q_nom, gears and ctrl range low, high (as :func:`torques`'); params
+    the PARAM_FIELDS (the gains in GAIN_FIELDS order, mass, gravity, the CoP box's half sizes).
+
+    The rows other than the CoP rows are summed into AᵀA once, and the q̈ rows of its
+    Cholesky factor computed once: the pinned CoPs change only the CoP rows.
 
     Returns:
         ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
     """
+    nv, nf = qvel.shape[0], points.shape[0]
+    mass_matrix = kin[:nv]
+    jac = kin[nv : nv + 6 * nf]
+    jac_dot = kin[nv + 6 * nf : nv + 12 * nf]
+    trunk_jr = kin[nv + 12 * nf : nv + 12 * nf + 3]
+    trunk_jrd = kin[nv + 12 * nf + 3 : nv + 12 * nf + 6]
+    dof, joint_qpos = joint_index[0], joint_index[1]
+    q_nom, gear, low, high = joint_params[0], joint_params[1], joint_params[2], joint_params[3]
+    ng = N_GAINS
+    gains, mass, gravity, half = params[:ng], params[ng], params[ng + 1], params[ng + 2 : ng + 4]
     a, b, jc, cop_row, zmp_command = assemble(
         mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
         jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
         zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
         ground, pitch, mass, gravity, gains,
     )  # fmt: skip
-    nv, n = qvel.shape[0], a.shape[1]
+    n = a.shape[1]
     c0, c1 = cop_row[0], cop_row[0] + 2 * held.shape[0]  # the CoP rows, one block
     g0 = np.zeros((n, n))
     r0 = np.zeros(n)
     _gram(a, b, g0, r0, 0, c0)
     _gram(a, b, g0, r0, c1, a.shape[0])
-    y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+    # the CoP rows (nonzero only in wrench columns, b = 0 there) change neither the q̈ rows of
+    # the Cholesky factor nor their z: those rows (most of the factorisation's work, n³/6
+    # with n − nv = 6 nh rows left) are computed once for both solves
+    u0 = g0.copy()
+    z0 = r0.copy()
+    for i in range(nv):
+        u0[i, i] += RIDGE
+    shared = _cholesky_rows(u0, z0, 0, nv)
+    y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     if pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, gains[0] / mass):
-        y = _solve_gram(g0, r0, a, b, c0, c1, RIDGE)
+        y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
     return ctrl, saturated, qacc, zmp_command
 
@@ -746,10 +826,19 @@ def interp_sum(t, tau, weights, xp, fp):
     """(2,) Σ_k weights[k] p(t + tau[k]) of the piecewise-linear table p: times xp (K,),
     increasing, values fp (K, 2); tau (n,) increasing. Each p(·) is np.interp's, to the bit
     (its formula, its ends held); one call instead of one np.interp per column, whose
-    per-call cost would be most of the tick's footstep-adjustment test."""
+    per-call cost would be most of the tick's footstep-adjustment test. The first knot after
+    t + tau[0] is found by bisection (the tables span the whole walk: a scan from their start
+    cost more than the sum, and grew with t), the later ones by stepping on from it."""
     out = np.zeros(2)
     m = xp.shape[0]
-    j = 0
+    j, hi = 0, m  # bisection for the first knot after t + tau[0] (xp[j] <= x: step on)
+    x0 = t + tau[0]
+    while j < hi:
+        mid = (j + hi) // 2
+        if xp[mid] <= x0:
+            j = mid + 1
+        else:
+            hi = mid
     for k in range(tau.shape[0]):
         x = t + tau[k]
         while j < m and xp[j] <= x:  # j: the first knot after x (x increases with k)
@@ -765,3 +854,26 @@ def interp_sum(t, tau, weights, xp, fp):
                 v = slope * (x - xp[i]) + fp[i, c]
             out[c] += weights[k] * v
     return out
+
+
+@numba.njit(cache=True)
+def step_residual(t, remaining, yaw, com, com_vel, omega, share_x, share_y, tau, weights, xp, fp):
+    """(rx, ry) [m]: what of the capture point's error at touchdown the stance sole's ZMP
+    cannot take back, in the stance foot's frame (heading yaw) (:class:`~zmpwalk.walking.
+    StepAdjustment`).
+
+    The error e = c + ċ/ω − ξ_ref (com, com_vel (3,), ξ_ref = Σ_k weights[k] p(t + tau[k]) of
+    the ZMP plan's table xp (K,), fp (K, 2), as :func:`interp_sum`) grows by g = e^{ω T} over
+    the ``remaining`` T [s]; the ZMP offset held at share_x, share_y [m] takes off
+    share (g − 1) of each axis. Compiled with the integral: most single-support ticks end at
+    this test, whose float arithmetic in Python cost as much as the integral.
+    """
+    ref = interp_sum(t, tau, weights, xp, fp)
+    ex = com[0] + com_vel[0] / omega - ref[0]  # the error, world
+    ey = com[1] + com_vel[1] / omega - ref[1]
+    c, s = math.cos(yaw), math.sin(yaw)
+    grow = math.exp(omega * remaining)
+    tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
+    rx = math.copysign(max(abs(tx) - share_x * (grow - 1.0), 0.0), tx)
+    ry = math.copysign(max(abs(ty) - share_y * (grow - 1.0), 0.0), ty)
+    return rx, ry

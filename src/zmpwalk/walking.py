@@ -48,7 +48,15 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._walking_kernels import GAIN_FIELDS, contact_feet, control, interp_sum, sole_frames
+from zmpwalk._walking_kernels import (
+    GAIN_FIELDS,
+    PARAM_FIELDS,
+    contact_feet,
+    control,
+    interp_sum,
+    sole_frames,
+    step_residual,
+)
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
@@ -391,10 +399,10 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
-def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData, collision: bool = True) -> None:
     """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M, the
-    contact list (for touch-down), velocities and the bias h = C q̇ + g into ``qfrc_bias``
-    (RNE without acceleration).
+    contact list (for touch-down; ``collision`` False leaves it to the caller), velocities and
+    the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
 
     The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
     actuation and passive forces (the controllers use their own q_passive).
@@ -402,7 +410,8 @@ def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     mujoco.mj_makeM(model, data)
-    mujoco.mj_collision(model, data)
+    if collision:
+        mujoco.mj_collision(model, data)
     mujoco.mj_comVel(model, data)
     mujoco.mj_rne(model, data, 0, data.qfrc_bias)
 
@@ -450,30 +459,42 @@ class WalkingController:
         model = robot.model
         idx = robot.index
         self._data = mujoco.MjData(model)
-        self._q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
+        q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
         self.mass = robot.total_mass()
         self.gravity = float(np.linalg.norm(model.opt.gravity))
         self._side = {Side.LEFT: robot.foot_names.index("left_foot"),
                       Side.RIGHT: robot.foot_names.index("right_foot")}  # fmt: skip
         nv, nf = model.nv, idx.nfeet
-        self._dof = idx.actuator_dof
-        self._joint_qpos = idx.actuator_qpos
-        self._gear = idx.actuator_gear
-        self._gains = np.array([getattr(gains, name) for name in GAIN_FIELDS], dtype=float)
         self._half = 0.5 * robot.sole_size(0) - gains.cop_margin  # (2,) the CoP's box
-        # the tick's matrices, filled in place: M, the CoM Jacobian, the feet's J and J̇
-        # (rows 6k..6k+5 of foot k) through per-foot views MuJoCo writes into, the trunk's
-        self._mass = np.zeros((nv, nv))
+        # the tracker's constants as the kernel takes them (see control): the actuated joints'
+        # dof and qpos addresses (2, nu); their posture, gears and ctrl range (4, nu); the
+        # gains, mass, gravity and the CoP's box (PARAM_FIELDS); each argument of a compiled
+        # call costs its dispatch, every tick
+        self._joint_index = np.array([idx.actuator_dof, idx.actuator_qpos], dtype=np.int64)
+        self._joint_params = np.array([q_nom, idx.actuator_gear, idx.ctrl_low,
+                                       idx.ctrl_high], dtype=float)  # fmt: skip
+        values = {name: getattr(gains, name) for name in GAIN_FIELDS}
+        values.update(mass=self.mass, gravity=self.gravity, half_x=self._half[0],
+                      half_y=self._half[1])  # fmt: skip
+        self._params = np.array([values[name] for name in PARAM_FIELDS], dtype=float)
+        # the tick's matrices, filled in place: M, the feet's J and J̇ (rows 6k..6k+5 of foot
+        # k) through per-foot views MuJoCo writes into, the trunk's rotational J and J̇, all
+        # views of one (nv + 12 nf + 6, nv) array, the kernel's one argument for them
+        self._kin = np.zeros((nv + 12 * nf + 6, nv))
+        self._mass, self._jac, self._jac_dot, self._trunk_jr, self._trunk_jrd = np.split(
+            self._kin, np.cumsum([nv, 6 * nf, 6 * nf, 3])
+        )
         self._jcom = np.zeros((3, nv))
-        self._jac = np.zeros((6 * nf, nv))
-        self._jac_dot = np.zeros((6 * nf, nv))
         self._jac_views = [
             (self._jac[6 * k : 6 * k + 3], self._jac[6 * k + 3 : 6 * k + 6],
              self._jac_dot[6 * k : 6 * k + 3], self._jac_dot[6 * k + 3 : 6 * k + 6])
             for k in range(nf)
         ]  # fmt: skip
-        self._trunk_jr = np.zeros((3, nv))
-        self._trunk_jrd = np.zeros((3, nv))
+        # the sole centres (nf, 3) and rotations (nf, 9), and per foot its body, sole centre
+        # and J, J̇ views, as _frames hands them to MuJoCo (made once: views are not free)
+        self._points, self._rot = np.zeros((nf, 3)), np.zeros((nf, 9))
+        self._foot_frames = [(idx.foot_bodies[k], self._points[k], *self._jac_views[k])
+                             for k in range(nf)]  # fmt: skip
         self._zero3 = np.zeros(3)
         # views into _data (its buffers never move), made once: each attribute access of an
         # MjData array makes a new view, which adds up over the tick's reads
@@ -495,11 +516,19 @@ class WalkingController:
         self._phase_starts = [p.start for p in gait.phases]  # (footstep changes keep them)
         self._last_phase = len(gait.phases) - 1
         self._nfeet = nf
+        # the contact test's kernel compiled (or loaded from numba's cache) now: its first use
+        # is the first landing, well inside the loop's clock
+        self._data.qpos[:] = stance_qpos
+        mujoco.mj_kinematics(model, self._data)
+        self._in_contact()
         left, right = self._side[Side.LEFT], self._side[Side.RIGHT]
-        # each phase kind's planned stance feet and swinging foot; each held set as an array
-        self._plan_of = {SupportPhase.DOUBLE: ((left, right), None),
-                         SupportPhase.LEFT: ((left,), right),
-                         SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
+        # each phase's planned stance feet and swinging foot, listed by phase (an Enum's hash,
+        # for a lookup by kind, is Python code; footstep changes keep the kinds); each held
+        # set as an array
+        plan_of = {SupportPhase.DOUBLE: ((left, right), None),
+                   SupportPhase.LEFT: ((left,), right),
+                   SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
+        self._phase_plans = [plan_of[p.kind] for p in gait.phases]
         self._held_ids = {
             held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
         }
@@ -512,7 +541,6 @@ class WalkingController:
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
-        self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self.last_plan = None
         self.last_zmp_command = np.zeros(2)
         # ground height and sole pitch under each foot's planned footstep, filled per tick
@@ -566,35 +594,48 @@ class WalkingController:
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
         centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once.
         """
-        model, data, idx = self.robot.model, self._data, self.robot.index
-        points, rot = sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms,
-                                  self._sole_depth)  # fmt: skip
-        for k, (jp, jr, jpd, jrd) in enumerate(self._jac_views):
-            mujoco.mj_jac(model, data, jp, jr, points[k], idx.foot_bodies[k])
-            mujoco.mj_jacDot(model, data, jpd, jrd, points[k], idx.foot_bodies[k])
-        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, idx.trunk_body)
-        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, idx.trunk_body)
+        model, data, trunk = self.robot.model, self._data, self.robot.index.trunk_body
+        points, rot = self._points, self._rot  # filled in place, as the views below
+        sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
+                    points, rot)  # fmt: skip
+        for body, point, jp, jr, jpd, jrd in self._foot_frames:
+            mujoco.mj_jac(model, data, jp, jr, point, body)
+            mujoco.mj_jacDot(model, data, jpd, jrd, point, body)
+        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
+        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
         return points, rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
-        """(nfeet,) the feet touching a ground geom (closer than 2 mm)."""
+        """(nfeet,) the feet touching a ground geom (closer than 2 mm).
+
+        The collision detection is here, not in the tick's kinematics: only a planned stance
+        foot not held yet needs it (:meth:`_support`), a few ticks of each step, and with the
+        contact list's read it was a tenth of the controller's own cost on every tick.
+        """
+        mujoco.mj_collision(self.robot.model, self._data)
         contact = self._data.contact
-        return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
-                            self._nfeet)  # fmt: skip
+        # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
+        # layout is a kernel of its own to compile (or load) on its first call
+        geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
+        return contact_feet(geom, dist, self._is_ground, self._foot_of_geom, self._nfeet)
 
     # ------------------------------------------------------------------ schedule
 
-    def _support(self, t: float, contact) -> tuple[NDArray[np.int64], int | None]:
-        """Held feet (nh,) and the swinging foot (None in double support) at t; ``contact``
-        (nfeet,) the feet touching the ground."""
+    def _support(self, t: float) -> tuple[NDArray[np.int64], int | None]:
+        """Held feet (nh,) and the swinging foot (None in double support) at t: the phase's
+        planned stance feet that were held already or touch the ground now."""
         # the gait's phase_at, with the phase starts listed once
         i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
         phase = self.gait.phases[i]
         self._phase, self._phase_index = phase, i
-        planned, swing = self._plan_of[phase.kind]
-        held = tuple(k for k in planned if k in self._held or contact[k])
-        if not held:  # never let go of everything the plan stands on
-            held = planned
+        planned, swing = self._phase_plans[i]
+        held = planned
+        # one to land (a planned foot not held): which touch the ground
+        if planned != self._held and not all(k in self._held for k in planned):
+            contact = self._in_contact()
+            held = tuple(k for k in planned if k in self._held or contact[k])
+            if not held:  # never let go of everything the plan stands on
+                held = planned
         self._held = held
         return self._held_ids[held], swing
 
@@ -629,22 +670,16 @@ class WalkingController:
         remaining = phase.end - t
         if not cfg.enabled or remaining <= cfg.freeze or phase.swing_to is None:
             return
-        w = self._omega
         track = self.planner.track
-        # (2,) of the point mass's ZMP plan: the track's table (what track(t + τ) interpolates)
-        ref = interp_sum(t, self._dcm_tau, self._dcm_w, track.t, track.xy)
-        ex = float(com[0]) + float(com_vel[0]) / w - float(ref[0])  # the error, world
-        ey = float(com[1]) + float(com_vel[1]) / w - float(ref[1])
         stance = phase.left if phase.kind is SupportPhase.LEFT else phase.right
-        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
-        grow = math.exp(w * remaining)
-        # at touchdown, in the stance foot's frame, less what the sole's ZMP takes back (in
-        # floats: most ticks end here, and numpy's per-call cost would dominate)
-        tx, ty = (c * ex + s * ey) * grow, (-s * ex + c * ey) * grow
-        rx = math.copysign(max(abs(tx) - self._share_x * (grow - 1.0), 0.0), tx)
-        ry = math.copysign(max(abs(ty) - self._share_y * (grow - 1.0), 0.0), ty)
+        # at touchdown, in the stance foot's frame, less what the sole's ZMP takes back; ξ_ref
+        # from the point mass's ZMP plan: the track's table (what track(t + τ) interpolates)
+        rx, ry = step_residual(t, remaining, stance.yaw, com, com_vel, self._omega,
+                               self._share_x, self._share_y, self._dcm_tau, self._dcm_w,
+                               track.t, track.xy)  # fmt: skip
         if abs(rx) < cfg.tolerance and abs(ry) < cfg.tolerance:
             return
+        c, s = math.cos(stance.yaw), math.sin(stance.yaw)
         residual = np.array([rx, ry])
         i = self._phase_index
         before = self._step_shift.get(i, np.zeros(2))
@@ -729,10 +764,10 @@ class WalkingController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        control_kinematics(model, data)
+        control_kinematics(model, data, collision=False)  # only _support may need contacts
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
-        com_vel = self._jcom @ qvel
+        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
@@ -741,7 +776,7 @@ class WalkingController:
             wc = g.com_omega
             acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
 
-        held, swing = self._support(t, self._in_contact())
+        held, swing = self._support(t)
         if swing is not None:
             self._adjust_step(t, com, com_vel)
         mujoco.mj_fullM(model, data, self._mass)
@@ -752,7 +787,7 @@ class WalkingController:
         # as far as the trunk's orientation allows (soft), which is how the multibody effects
         # the point mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC
         # re-plans from next tick, not by the ZMP
-        fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
+        fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
         zmp_ref = plan.zmp + self._zmp_offset(t)
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
@@ -777,13 +812,11 @@ class WalkingController:
         phase = self._phase
         heading = 0.5 * (phase.left.yaw + phase.right.yaw)  # the trunk's: the feet's mean
         ctrl, saturated, qacc, self.last_zmp_command = control(
-            self._mass, self._qfrc_bias, qvel, qpos, self._damping,
-            idx.base_dof, self._dof, self._joint_qpos, self._q_nom, self._jac, self._jac_dot,
-            self._trunk_jr, self._trunk_jrd, points, rot, self._trunk_xmat, held,
-            -1 if swing is None else swing, self._half, np.asarray(zmp, dtype=float), acc_des,
-            fz, pos, vel, acc, yaw, self._pitch if swing is not None else 0.0, heading,
-            self._foot_ground, self._foot_pitch, self.mass, self.gravity, self._gains,
-            self._gear, self._low, self._high,
+            self._kin, self._qfrc_bias, qvel, qpos, self._damping, idx.base_dof,
+            self._joint_index, self._joint_params, self._params, points, rot,
+            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, fz, pos, vel,
+            acc, yaw, self._pitch if swing is not None else 0.0, heading, self._foot_ground,
+            self._foot_pitch,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
