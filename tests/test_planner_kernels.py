@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from zmpwalk._planner_kernels import line_params, pair_paths
+from zmpwalk._planner_kernels import interp_at, knot_index, line_params, pair_paths
 from zmpwalk.errors import SolverError
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
@@ -134,6 +134,24 @@ def test_parameter_pair_is_two_evaluations_bit_for_bit():
     bad = ParameterTrack(3, np.zeros(3), lambda times: np.zeros((len(times), 2)), 6)
     with pytest.raises(SolverError, match=r"returned shape \(12, 2\), expected \(12, 3\)"):
         bad.at_pair(0.0, 1.0, 1e-8, 1.0, 5)
+
+
+def test_knot_search_interpolates_as_numpy_bit_for_bit():
+    # the stage parameters' table lookups: runs of increasing queries, restarting below
+    rng = np.random.default_rng(7)
+    xp = np.unique(np.concatenate([np.arange(0.0, 3.0, 1e-3), rng.uniform(0.0, 3.0, 50)]))
+    fp = rng.normal(size=xp.size)
+    fp[100:120] = 0.25  # flat stretches
+    runs = [np.sort(rng.uniform(-0.2, 3.2, 41)) for _ in range(30)]
+    runs += [t0 + np.linspace(0.0, 1.0, 41) for t0 in (0.0, 1.5, 2.5)]
+    queries = np.concatenate([*runs, xp[::97], [xp[0], xp[-1], np.nan, -1.0, 9.0]])
+    expected = np.interp(queries, xp, fp)
+    j = 0
+    got = np.empty_like(queries)
+    for k, x in enumerate(queries):
+        j = knot_index(x, xp, j) if x == x else j
+        got[k] = interp_at(x, xp, fp, j)
+    np.testing.assert_array_equal(got, expected)
 
 
 def test_swing_positions_match_numpy():

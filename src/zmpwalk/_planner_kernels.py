@@ -33,6 +33,60 @@ def _height(t, stand, walk, ramp_end):
 
 
 @numba.njit(cache=True)
+def knot_index(x, xp, j):
+    """The knot np.interp interpolates x from on the increasing table xp (K,): i with
+    xp[i] <= x < xp[i + 1], K − 1 at xp[K − 1], −1 below xp[0], K above xp[K − 1]; searched
+    forward from a previous answer j (doubling steps, then bisection), from the start when x
+    lies before xp[j]. Queries in increasing runs (a horizon's nodes, 25 ms apart on a table of
+    1 ms rows) touch a few cache lines each; np.interp bisects from its previous answer only
+    within 8 rows, else over the whole remaining table: some 14 rows a query, and in the
+    control loop, where the table is out of the cache, that was most of the stage
+    parameters' cost."""
+    n = xp.shape[0]
+    if x > xp[n - 1]:
+        return n
+    if x < xp[0]:
+        return -1
+    lo = j if 0 <= j < n and xp[j] <= x else 0  # xp[lo] <= x
+    step = 1
+    hi = lo + 1
+    while hi < n and xp[hi] <= x:
+        lo = hi
+        step *= 2
+        hi = lo + step
+    hi = min(hi, n)  # xp[lo] <= x < xp[hi] (or hi = n)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def interp_at(x, xp, fp, j):
+    """np.interp(x, xp, fp) given x's knot j (:func:`knot_index`), to the bit: numpy's
+    formula and its special cases (the ends held, x on a knot, NaN)."""
+    n = xp.shape[0]
+    if math.isnan(x):
+        return x
+    if j == -1:
+        return fp[0]
+    if j == n:
+        return fp[n - 1]
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    v = slope * (x - xp[j]) + fp[j]
+    if math.isnan(v):  # numpy's: try from the other end
+        v = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(v) and fp[j] == fp[j + 1]:
+            v = fp[j]
+    return v
+
+
+@numba.njit(cache=True)
 def cog_params(times, base, track_t, track_x, track_y, cols, stand, walk, ramp_end):
     """(K, np) the CoG RHC's stage parameters at times (K,): ``base`` (np,) with the ZMP
     target (track_t, track_x, track_y: the table, less the multibody offset) in the columns
@@ -40,14 +94,16 @@ def cog_params(times, base, track_t, track_x, track_y, cols, stand, walk, ramp_e
     ramp_end: :class:`~zmpwalk.planner.HeightProfile`) in x_f z."""
     K = times.shape[0]
     p = np.empty((K, base.shape[0]))
-    x = np.interp(times, track_t, track_x)
-    y = np.interp(times, track_t, track_y)
+    j = 0
     for k in range(K):
+        j = knot_index(times[k], track_t, j)
+        x = interp_at(times[k], track_t, track_x, j)
+        y = interp_at(times[k], track_t, track_y, j)
         p[k, :] = base
-        p[k, cols[0]] = x[k]
-        p[k, cols[2]] = x[k]
-        p[k, cols[1]] = y[k]
-        p[k, cols[3]] = y[k]
+        p[k, cols[0]] = x
+        p[k, cols[2]] = x
+        p[k, cols[1]] = y
+        p[k, cols[3]] = y
         p[k, cols[4]] = _height(times[k], stand, walk, ramp_end)
     return p
 
