@@ -125,8 +125,9 @@ class SimConfig:
 
     timestep: float = _key(
         "float",
-        "MuJoCo physics step; smaller is more accurate and slower",
-        0.0005,
+        "MuJoCo physics step (two per 2 ms tick; every bundled scenario's criteria hold alike at "
+        "0.5 ms); smaller is more accurate and slower",
+        0.001,
         unit="s",
         low=0.0,
         high=0.002,
