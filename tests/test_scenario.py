@@ -68,7 +68,7 @@ def test_minimal_document_takes_documented_defaults(tmp_path):
     assert s.duration == 2.0 and isinstance(s.duration, float)  # int-like TOML floats are floats
     assert s.seed == 0
     assert s.initial_perturbation == 0.002
-    assert (s.sim.timestep, s.sim.control_period) == (0.001, 0.002)
+    assert (s.sim.timestep, s.sim.control_period) == (0.0005, 0.002)
     assert s.gait.kind == "stand" and s.gait.step_width == 0.2 and s.gait.n_steps == 0
     assert (s.planner.kind, s.planner.solver, s.planner.n_div) == ("rhc", "cgmres", 40)
     assert s.terrain.slope == 0.0

@@ -125,9 +125,8 @@ class SimConfig:
 
     timestep: float = _key(
         "float",
-        "MuJoCo physics step (two per 2 ms tick; every bundled scenario's criteria hold alike at "
-        "0.5 ms); smaller is more accurate and slower",
-        0.001,
+        "MuJoCo physics step; smaller is more accurate and slower",
+        0.0005,
         unit="s",
         low=0.0,
         high=0.002,
