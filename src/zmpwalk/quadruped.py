@@ -306,6 +306,11 @@ class QuadrupedController:
         self._is_ground[list(idx.ground_geoms)] = True
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
         self._held: tuple[int, ...] = tuple(range(nf))
+        # the contact test's kernel compiled (or loaded from numba's cache) now: its first use
+        # is the first landing, inside the loop's clock
+        data.qpos[:] = stance_qpos
+        mujoco.mj_kinematics(model, data)
+        self._in_contact()
         # foot → (its lift-off point (x, y, z), the phase start)
         self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
         # the swinging pair's paths for the swing-leg RHC: (phase start, lift-offs, footholds)
@@ -365,9 +370,18 @@ class QuadrupedController:
         return points
 
     def _in_contact(self) -> NDArray[np.bool_]:
-        """(nfeet,) the feet touching a ground geom (closer than 2 mm)."""
+        """(nfeet,) the feet touching a ground geom (closer than 2 mm).
+
+        The collision detection is here, not in the tick's kinematics: only a planned stance
+        foot not held yet needs it (:meth:`update`), a few ticks of each phase (as the biped's
+        :meth:`~zmpwalk.walking.WalkingController._in_contact`).
+        """
+        mujoco.mj_collision(self.robot.model, self._data)
         contact = self._data.contact
-        return contact_feet(contact.geom, contact.dist, self._is_ground, self._foot_of_geom,
+        # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
+        # layout is a kernel of its own to compile (or load) on its first call
+        geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
+        return contact_feet(geom, dist, self._is_ground, self._foot_of_geom,
                             self._nfeet)  # fmt: skip
 
     def _feet(self, i: int, held: tuple[int, ...]) -> tuple:
@@ -486,14 +500,16 @@ class QuadrupedController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        control_kinematics(model, data)
+        control_kinematics(model, data, collision=False)  # only the held feet may need contacts
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
         com_vel = self._jcom @ qvel
         i = self.gait.phase_index(t)
-        contact = self._in_contact()
         planned = self._planned[i]
-        held = tuple(k for k in planned if k in self._held or contact[k]) or planned
+        held = planned
+        if not all(k in self._held for k in planned):  # one to land: which touch the ground
+            contact = self._in_contact()
+            held = tuple(k for k in planned if k in self._held or contact[k]) or planned
         self._held = held
         mujoco.mj_fullM(model, data, self._mass)
         points = self._points()
