@@ -62,6 +62,22 @@ def _close(a, b):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
+def test_stage_kernel_stacks_hu_hx_and_c_against_finite_differences(problem, seed):
+    # C/GMRES's backward sweep calls it instead of hu, hx and c: H_u and H_x of the
+    # Hamiltonian by central differences, C itself
+    ocp = problem
+    x, u, lmd, rho, p = _point(ocp, seed)
+    stage = ocp.evaluate("stage", x, u, lmd, rho, p)
+    assert stage.shape == (ocp.nu + ocp.nx + ocp.nc,)
+    h = lambda xx, uu: _hamiltonian(ocp, xx, uu, lmd, rho, p)  # noqa: E731
+    _close(stage[: ocp.nu], _num_jac(lambda z: np.array([h(x, z)]), u)[0])
+    _close(stage[ocp.nu : ocp.nu + ocp.nx], _num_jac(lambda z: np.array([h(z, u)]), x)[0])
+    # the same expressions as c's, only their common terms shared: rounding apart
+    np.testing.assert_allclose(stage[ocp.nu + ocp.nx :], ocp.constraint(x, u, p), rtol=1e-13,
+                               atol=1e-13)  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", [0, 1])
 def test_first_derivatives_match_finite_differences(problem, seed):
     ocp = problem
     x, u, lmd, rho, p = _point(ocp, seed)

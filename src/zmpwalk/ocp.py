@@ -17,6 +17,7 @@ Every generated kernel writes into a caller-owned output array, so solver loops 
     fu(x, u, p, out)           out (nx, nu)
     hx(x, u, lmd, rho, p, out) out (nx,)
     hu(x, u, lmd, rho, p, out) out (nu,)
+    stage(x, u, lmd, rho, p, out)  out (nu + nx + nc,): [H_u; H_x; C], sharing their terms
     hxx / hxu / huu(...)       out (nx, nx) / (nx, nu) / (nu, nu)
     c(x, u, p, out)            out (nc,)
     cx / cu(x, u, p, out)      out (nc, nx) / (nc, nu)
@@ -138,7 +139,7 @@ class CompiledOcp:
             "hx": (self.nx,), "hu": (self.nu,), "hxx": (self.nx, self.nx),
             "hxu": (self.nx, self.nu), "huu": (self.nu, self.nu), "c": (self.nc,),
             "cx": (self.nc, self.nx), "cu": (self.nc, self.nu), "phix": (self.nx,),
-            "phixx": (self.nx, self.nx),
+            "phixx": (self.nx, self.nx), "stage": (self.nu + self.nx + self.nc,),
         }  # fmt: skip
         if name not in shapes:
             raise SolverError(f"unknown kernel {name!r}; expected one of {sorted(shapes)}")
