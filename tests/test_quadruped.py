@@ -340,3 +340,34 @@ def test_quadruped_trot_is_deterministic():
     other = run_scenario(load_scenario("quadruped_trot", ["duration=1.6", "gait.n_steps=3",
                                                           "seed=7"])).timeseries  # fmt: skip
     assert not np.array_equal(a["qpos"], other["qpos"])
+
+
+def test_held_feet_are_the_planned_ones_down_or_held_and_contacts_read_only_to_land():
+    robot = load_robot("quadruped")
+    scenario = load_scenario("quadruped_crawl")
+    controller = quadruped_controller(scenario, robot, robot.stand_qpos())
+    i = next(k for k, p in enumerate(controller._planned) if len(p) == 3)
+    planned = controller._planned[i]
+    reads = []
+
+    def contacts(down):
+        def read():
+            reads.append(down)
+            return np.array([k in down for k in range(4)])
+
+        return read
+
+    # every planned foot held already: the plan, the contacts not read
+    controller._held = planned
+    controller._in_contact = contacts(())
+    assert controller._support(i) == planned and not reads
+    # one to land, not down yet: left out; down: held
+    landing, *rest = planned
+    controller._held = tuple(rest)
+    assert controller._support(i) == tuple(rest) and reads == [()]
+    controller._in_contact = contacts((landing,))
+    assert controller._support(i) == planned  # held since, as the rest
+    # none held and none down: the plan (never let go of everything it stands on)
+    controller._held = ()
+    controller._in_contact = contacts(())
+    assert controller._support(i) == planned

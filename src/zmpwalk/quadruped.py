@@ -384,6 +384,18 @@ class QuadrupedController:
         return contact_feet(geom, dist, self._is_ground, self._foot_of_geom,
                             self._nfeet)  # fmt: skip
 
+    def _support(self, i: int) -> tuple[int, ...]:
+        """The feet held in phase i: its planned stance feet that were held already or touch
+        the ground now (all of them if none does). The contacts are read only while one of
+        them is not held yet: once all are, the rule gives them whatever the contacts."""
+        planned = self._planned[i]
+        held = planned
+        if not all(k in self._held for k in planned):  # one to land: which touch the ground
+            contact = self._in_contact()
+            held = tuple(k for k in planned if k in self._held or contact[k]) or planned
+        self._held = held
+        return held
+
     def _feet(self, i: int, held: tuple[int, ...]) -> tuple:
         """The tick's feet in phase i with ``held`` held, made once per (i, held) and
         re-used: held (nh,) and free (nfree,) as arrays, descend (nfree,) whether a free foot
@@ -505,12 +517,7 @@ class QuadrupedController:
         com = self._com.copy()
         com_vel = self._jcom @ qvel
         i = self.gait.phase_index(t)
-        planned = self._planned[i]
-        held = planned
-        if not all(k in self._held for k in planned):  # one to land: which touch the ground
-            contact = self._in_contact()
-            held = tuple(k for k in planned if k in self._held or contact[k]) or planned
-        self._held = held
+        held = self._support(i)
         mujoco.mj_fullM(model, data, self._mass)
         points = self._points()
         plan = self.planner.update(t, com, com_vel)
