@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._planner_kernels import ankle_positions
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
     PARAM_FIELDS,
@@ -61,7 +62,6 @@ from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
-    ankle_path,
     local_plan,
     relative_swing_task,
 )
@@ -724,11 +724,16 @@ class WalkingController:
         hip, ankle, hip_vel, ankle_vel = self._leg_views
         rhc.measure(math.atan2(rot[3], rot[0]), com, hip, ankle, hip_vel, ankle_vel,
                     self.ground)  # fmt: skip
-        phase, height, sole = self._phase, self.gait.swing_height, rhc.legs[0].sole
+        phase, sole, to = self._phase, rhc.legs[0].sole, self._phase.swing_to
         p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
+        # ankle_path's positions (leg_planner), its arguments converted once a tick, not a call
+        end = np.array((*to.position, self.ground), dtype=float)
+        timing = (phase.start, phase.duration)
+        shape = (float(self.gait.swing_height), float(yaw0), float(to.yaw), float(sole[0]),
+                 float(sole[1]))  # fmt: skip
 
         def path(times):
-            return ankle_path(phase, times, self.ground, height, sole, p0, yaw0)[:, None, :]
+            return ankle_positions(p0, end, *timing, times, *shape)[:, None, :]
 
         plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
         rhc.update(t, phase.start, path, plan)
