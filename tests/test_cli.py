@@ -345,6 +345,7 @@ def test_sigterm_mid_run_keeps_what_was_computed(tmp_path):
     finally:
         os.close(master)
     assert proc.returncode not in (0, None), err
+    assert (out / "summary.json").is_file(), (proc.returncode, err.decode(errors="replace"))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted", summary
     ts = np.load(out / "timeseries.npz")
