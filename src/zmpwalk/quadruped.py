@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from zmpwalk._planner_kernels import line_params, pair_paths
 from zmpwalk._quadruped_kernels import contact_points
-from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, contact_feet, control_point_feet
+from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
@@ -56,7 +56,7 @@ from zmpwalk.planner import RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
 from zmpwalk.tracking import PostureReference, TrackingOutput
-from zmpwalk.walking import _blend, control_kinematics, lumped_leg
+from zmpwalk.walking import _blend, control_kinematics, feet_in_contact, held_feet, lumped_leg
 
 __all__ = ["LinePlanner", "QuadrupedController", "QuadrupedGains", "quadruped_controller"]
 
@@ -370,30 +370,13 @@ class QuadrupedController:
         return points
 
     def _in_contact(self) -> NDArray[np.bool_]:
-        """(nfeet,) the feet touching a ground geom (closer than 2 mm).
-
-        The collision detection is here, not in the tick's kinematics: only a planned stance
-        foot not held yet needs it (:meth:`update`), a few ticks of each phase (as the biped's
-        :meth:`~zmpwalk.walking.WalkingController._in_contact`).
-        """
-        mujoco.mj_collision(self.robot.model, self._data)
-        contact = self._data.contact
-        # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
-        # layout is a kernel of its own to compile (or load) on its first call
-        geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
-        return contact_feet(geom, dist, self._is_ground, self._foot_of_geom,
-                            self._nfeet)  # fmt: skip
+        """(nfeet,) the feet touching a ground geom (:func:`~zmpwalk.walking.feet_in_contact`)."""
+        return feet_in_contact(self.robot.model, self._data, self._is_ground,
+                               self._foot_of_geom, self._nfeet)  # fmt: skip
 
     def _support(self, i: int) -> tuple[int, ...]:
-        """The feet held in phase i: its planned stance feet that were held already or touch
-        the ground now (all of them if none does). The contacts are read only while one of
-        them is not held yet: once all are, the rule gives them whatever the contacts."""
-        planned = self._planned[i]
-        held = planned
-        if not all(k in self._held for k in planned):  # one to land: which touch the ground
-            contact = self._in_contact()
-            held = tuple(k for k in planned if k in self._held or contact[k]) or planned
-        self._held = held
+        """The feet held in phase i (:func:`~zmpwalk.walking.held_feet` of its plan)."""
+        self._held = held = held_feet(self._planned[i], self._held, self._in_contact)
         return held
 
     def _feet(self, i: int, held: tuple[int, ...]) -> tuple:
@@ -512,7 +495,7 @@ class QuadrupedController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        control_kinematics(model, data, collision=False)  # only the held feet may need contacts
+        control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
         com_vel = self._jcom @ qvel

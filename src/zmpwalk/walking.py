@@ -399,21 +399,44 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
-def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData, collision: bool = True) -> None:
-    """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M, the
-    contact list (for touch-down; ``collision`` False leaves it to the caller), velocities and
-    the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M,
+    velocities and the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
 
     The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
-    actuation and passive forces (the controllers use their own q_passive).
+    actuation and passive forces (the controllers use their own q_passive), and without the
+    collision detection, which only the held-feet test needs (:func:`feet_in_contact`).
     """
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     mujoco.mj_makeM(model, data)
-    if collision:
-        mujoco.mj_collision(model, data)
     mujoco.mj_comVel(model, data)
     mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+
+
+def feet_in_contact(model: mujoco.MjModel, data: mujoco.MjData, is_ground, foot_of_geom,
+                    nfeet: int) -> NDArray[np.bool_]:  # fmt: skip
+    """(nfeet,) the feet touching a ground geom (closer than 2 mm), collisions detected here
+    from data's kinematics: is_ground (ngeom,) bool, foot_of_geom (ngeom,) each geom's foot
+    (−1: none)."""
+    mujoco.mj_collision(model, data)
+    contact = data.contact
+    # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
+    # layout is a kernel of its own to compile (or load) on its first call
+    geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
+    return contact_feet(geom, dist, is_ground, foot_of_geom, nfeet)
+
+
+def held_feet(planned: tuple[int, ...], held: tuple[int, ...], in_contact) -> tuple[int, ...]:
+    """The feet to hold this tick: the planned stance feet that were held already or touch the
+    ground now (all of them if none does, never letting go of everything the plan stands
+    on). ``in_contact()`` → (nfeet,) bool is called only while a planned foot is not held
+    yet, a few ticks of each landing: once all are, the rule gives them whatever the
+    contacts, and the collision detection was a tenth of a controller's own cost a tick."""
+    if all(k in held for k in planned):
+        return planned
+    contact = in_contact()
+    return tuple(k for k in planned if k in held or contact[k]) or planned
 
 
 class WalkingController:
@@ -606,18 +629,9 @@ class WalkingController:
         return points, rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
-        """(nfeet,) the feet touching a ground geom (closer than 2 mm).
-
-        The collision detection is here, not in the tick's kinematics: only a planned stance
-        foot not held yet needs it (:meth:`_support`), a few ticks of each step, and with the
-        contact list's read it was a tenth of the controller's own cost on every tick.
-        """
-        mujoco.mj_collision(self.robot.model, self._data)
-        contact = self._data.contact
-        # contiguous copies: MuJoCo's views are strided but for one contact or none, and each
-        # layout is a kernel of its own to compile (or load) on its first call
-        geom, dist = np.ascontiguousarray(contact.geom), np.ascontiguousarray(contact.dist)
-        return contact_feet(geom, dist, self._is_ground, self._foot_of_geom, self._nfeet)
+        """(nfeet,) the feet touching a ground geom (:func:`feet_in_contact`)."""
+        return feet_in_contact(self.robot.model, self._data, self._is_ground,
+                               self._foot_of_geom, self._nfeet)  # fmt: skip
 
     # ------------------------------------------------------------------ schedule
 
@@ -629,14 +643,7 @@ class WalkingController:
         phase = self.gait.phases[i]
         self._phase, self._phase_index = phase, i
         planned, swing = self._phase_plans[i]
-        held = planned
-        # one to land (a planned foot not held): which touch the ground
-        if planned != self._held and not all(k in self._held for k in planned):
-            contact = self._in_contact()
-            held = tuple(k for k in planned if k in self._held or contact[k])
-            if not held:  # never let go of everything the plan stands on
-                held = planned
-        self._held = held
+        self._held = held = held_feet(planned, self._held, self._in_contact)
         return self._held_ids[held], swing
 
     def _swing_target(self, foot: int, t: float, position, rotation):
@@ -769,7 +776,7 @@ class WalkingController:
         qpos, qvel = self._qpos, self._qvel
         qpos[:] = state.qpos
         qvel[:] = state.qvel
-        control_kinematics(model, data, collision=False)  # only _support may need contacts
+        control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
