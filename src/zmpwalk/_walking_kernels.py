@@ -36,6 +36,10 @@ import math
 import numba
 import numpy as np
 
+# the planners' table lookup, np.interp's to the bit (numba's cache of a caller here does not
+# follow edits there: clear __pycache__ after changing them)
+from zmpwalk._planner_kernels import interp_at, knot_index
+
 RIDGE = 1e-9  # the normal equations' Tikhonov term (AᵀA + RIDGE I), about AᵀA's rounding
 
 # order of the gains vector handed to assemble (the controller builds it once)
@@ -825,34 +829,17 @@ def control_point_feet(
 def interp_sum(t, tau, weights, xp, fp):
     """(2,) Σ_k weights[k] p(t + tau[k]) of the piecewise-linear table p: times xp (K,),
     increasing, values fp (K, 2); tau (n,) increasing. Each p(·) is np.interp's, to the bit
-    (its formula, its ends held); one call instead of one np.interp per column, whose
-    per-call cost would be most of the tick's footstep-adjustment test. The first knot after
-    t + tau[0] is found by bisection (the tables span the whole walk: a scan from their start
-    cost more than the sum, and grew with t), the later ones by stepping on from it."""
+    (:func:`~zmpwalk._planner_kernels.interp_at`), its knot searched forward from the last
+    one (:func:`~zmpwalk._planner_kernels.knot_index`: the tables span the whole walk); one
+    call instead of one np.interp per column, whose per-call cost would be most of the tick's
+    footstep-adjustment test."""
     out = np.zeros(2)
-    m = xp.shape[0]
-    j, hi = 0, m  # bisection for the first knot after t + tau[0] (xp[j] <= x: step on)
-    x0 = t + tau[0]
-    while j < hi:
-        mid = (j + hi) // 2
-        if xp[mid] <= x0:
-            j = mid + 1
-        else:
-            hi = mid
+    j = 0
     for k in range(tau.shape[0]):
         x = t + tau[k]
-        while j < m and xp[j] <= x:  # j: the first knot after x (x increases with k)
-            j += 1
+        j = knot_index(x, xp, j)
         for c in range(2):
-            if j == 0:
-                v = fp[0, c]
-            elif j == m or xp[j - 1] == x:
-                v = fp[j - 1, c]
-            else:
-                i = j - 1
-                slope = (fp[i + 1, c] - fp[i, c]) / (xp[i + 1] - xp[i])
-                v = slope * (x - xp[i]) + fp[i, c]
-            out[c] += weights[k] * v
+            out[c] += weights[k] * interp_at(x, xp, fp[:, c], j)
     return out
 
 
