@@ -231,8 +231,7 @@ class SwingLegRhc:
         self._ut = 3 + 2 * np.arange(n)  # u_θ1 of each leg
         self._ut2 = np.stack([self._ut, self._ut + 1], axis=1)  # (n, 2) u_θ1, u_θ2
         # the same columns as ints, for the per-tick reads (numpy's indices cost more)
-        self._th_list, self._w_list, self._ut_list = (c.tolist() for c in (self._th, self._w,
-                                                                           self._ut))  # fmt: skip
+        self._th_list, self._w_list = self._th.tolist(), self._w.tolist()
         base = np.asarray(self.ocp.default_params, dtype=float).copy()
         q = np.zeros(self.ocp.nx)
         q[0:2] = st.cog
@@ -413,11 +412,7 @@ class SwingLegRhc:
         plan, in the heading plane (no lateral part): J(Θ) Θ̈ + J̇ Θ̇ at the measured Θ, Θ̇.
         (The hip's own acceleration is the CoG RHC's and the tracker's business: the seed's
         hip receives the CoG's.)"""
-        if self.settings.nonlinear:
-            a1, a2 = self.joint_accelerations()[k].tolist()
-        else:  # the linear leg's inputs are its accelerations (joint_accelerations, one row)
-            m = self._ut_list[k]
-            a1, a2 = self.u[m], self.u[m + 1]
+        a1, a2 = self.joint_accelerations()[k].tolist()
         l1, l2 = self.legs[k].lengths
         c, s = self.heading
         return _kernels.end_acceleration(self.x, self._th_list[k], self._w_list[k], a1, a2,
