@@ -53,6 +53,7 @@ __all__ = [
     "SwingLegRhc",
     "SwingLegSettings",
     "ankle_path",
+    "ankle_path_fn",
     "leg_angles",
     "local_plan",
     "relative_swing_task",
@@ -160,15 +161,25 @@ def ankle_path(
     footstep on the ground), the sole's centre ``sole`` (forward, down) [m] from the ankle.
     ``start`` (3,) and ``start_yaw``: the sole's centre and yaw where the foot lifted off (the
     tracker's; default: the phase's lift-off footstep on the ground)."""
+    return ankle_path_fn(phase, ground, swing_height, sole, start, start_yaw)(times)
+
+
+def ankle_path_fn(phase: Phase, ground: float, swing_height: float, sole, start=None,
+                  start_yaw=None):  # fmt: skip
+    """:func:`ankle_path` as a function of the times alone, its other arguments converted
+    once (the swing-leg RHC's provider evaluates it at every call)."""
     a, b = phase.swing_from, phase.swing_to
     p0 = (a.position[0], a.position[1], ground) if start is None else start
-    yaw0 = a.yaw if start_yaw is None else start_yaw
+    p0 = np.asarray(p0, dtype=float)
     end = np.array((*b.position, ground), dtype=float)
-    return ankle_positions(
-        np.asarray(p0, dtype=float), end, phase.start, phase.duration,
-        np.asarray(times, dtype=float), float(swing_height), float(yaw0), float(b.yaw),
-        float(sole[0]), float(sole[1]),
-    )  # fmt: skip
+    timing = (phase.start, phase.duration)
+    yaw0 = a.yaw if start_yaw is None else start_yaw
+    shape = (float(swing_height), float(yaw0), float(b.yaw), float(sole[0]), float(sole[1]))
+
+    def path(times) -> NDArray:
+        return ankle_positions(p0, end, *timing, np.asarray(times, dtype=float), *shape)
+
+    return path
 
 
 def relative_swing_task(heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path, rel_acc):

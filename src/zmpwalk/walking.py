@@ -48,7 +48,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import ankle_positions
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
     PARAM_FIELDS,
@@ -62,6 +61,7 @@ from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
+    ankle_path_fn,
     local_plan,
     relative_swing_task,
 )
@@ -731,16 +731,13 @@ class WalkingController:
         hip, ankle, hip_vel, ankle_vel = self._leg_views
         rhc.measure(math.atan2(rot[3], rot[0]), com, hip, ankle, hip_vel, ankle_vel,
                     self.ground)  # fmt: skip
-        phase, sole, to = self._phase, rhc.legs[0].sole, self._phase.swing_to
+        phase = self._phase
         p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
-        # ankle_path's positions (leg_planner), its arguments converted once a tick, not a call
-        end = np.array((*to.position, self.ground), dtype=float)
-        timing = (phase.start, phase.duration)
-        shape = (float(self.gait.swing_height), float(yaw0), float(to.yaw), float(sole[0]),
-                 float(sole[1]))  # fmt: skip
+        ankle = ankle_path_fn(phase, self.ground, self.gait.swing_height, rhc.legs[0].sole,
+                              p0, yaw0)  # fmt: skip
 
         def path(times):
-            return ankle_positions(p0, end, *timing, times, *shape)[:, None, :]
+            return ankle(times)[:, None, :]
 
         plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
         rhc.update(t, phase.start, path, plan)
