@@ -149,7 +149,7 @@ class FakeSimulation(types.ModuleType):
         self.error = error
         self.calls: list = []
 
-    def run_scenario(self, scenario, *, recorder, progress=None):
+    def run_scenario(self, scenario, *, recorder, progress=None, stop=None):
         self.calls.append((scenario, recorder, progress))
         if self.error is not None:
             raise self.error

@@ -185,10 +185,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     else:
         recorder = NullRecorder()
+    # SIGTERM during the run asks its loop to stop at the next tick: main's handler raises
+    # wherever the signal lands (inside a kernel compiling, a library's lock), and in CI one
+    # run so signalled lost its run directory and another did not end within a minute
+    stop = threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     try:
         with recorder:
-            result = simulation.run_scenario(scenario, recorder=recorder, progress=progress)
+            result = simulation.run_scenario(scenario, recorder=recorder, progress=progress,
+                                             stop=stop)  # fmt: skip
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         if progress is not None:
             progress.finish()
     write_run_dir(out_dir, result, scenario)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 from collections.abc import Callable
 from copy import deepcopy
@@ -444,6 +445,7 @@ def run_scenario(
     *,
     recorder: Recorder = NullRecorder(),  # noqa: B008 (stateless)
     progress: Callable[[float, float], None] | None = None,
+    stop: threading.Event | None = None,
 ) -> RunResult:
     """Run one closed-loop scenario.
 
@@ -461,6 +463,10 @@ def run_scenario(
         recorder: Receives the run's arrays in batched calls at the end.
         progress: Called as ``progress(t_sim, duration)`` at most every 0.1 s of simulated
             time (and once at the end).
+        stop: Once set, the loop stops before its next tick as on Ctrl-C (status
+            ``interrupted``, the ticks done kept): a request (the CLI's SIGTERM) that, unlike
+            an exception raised by a signal handler, never lands inside other code (a kernel
+            compiling, a library's lock).
 
     Returns:
         Status, summary (``results.make_summary``), the per-tick arrays of DESIGN.md §5 plus
@@ -592,6 +598,8 @@ def run_scenario(
     stage = [0.0, 0.0, 0.0, 0.0]  # planner, tracking, physics, measurement and logging [s]
     try:
         for k in range(n_ticks):
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt  # handled below, as Ctrl-C
             t = k * period
             if pushes:
                 xfrc[:] = 0.0
