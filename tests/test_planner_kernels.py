@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from zmpwalk._planner_kernels import interp_at, knot_index, line_params, pair_paths
+from zmpwalk._planner_kernels import interp_at, knot_index, leg_paths, line_params
 from zmpwalk.errors import SolverError
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
@@ -21,6 +21,7 @@ from zmpwalk.leg_planner import (
     SwingLegRhc,
     ankle_path,
     leg_angles,
+    leg_path,
     local_plan,
     relative_swing_task,
     swing_positions,
@@ -41,6 +42,22 @@ def ref_swing_positions(p0, p1, start, duration, times, height):
     pos = p0 + blend[:, None] * (p1 - p0)
     pos[:, 2] += height * np.sin(np.pi * s) ** 2
     return pos, blend
+
+
+def ref_leg_paths(spec, times):
+    """(K, n, 3) each leg's end point along its path (the spec's rows: p0, p1, start,
+    duration, height, yaw0, yaw1, back, up, depth), in numpy."""
+    out = []
+    for p0, p1, (start, duration, height, yaw0, yaw1, back, up, depth) in zip(
+        spec[:, 0:3], spec[:, 3:6], spec[:, 6:], strict=True
+    ):
+        pos, blend = ref_swing_positions(p0, p1, start, duration, times, height)
+        yaw = yaw0 + blend * (yaw1 - yaw0)
+        pos[:, 0] -= back * np.cos(yaw)
+        pos[:, 1] -= back * np.sin(yaw)
+        pos[:, 2] += up - depth * blend
+        out.append(pos)
+    return np.stack(out, axis=1)
 
 
 def ref_leg_angles_many(forward, up, lengths, knee):
@@ -69,7 +86,7 @@ def ref_swing_params(rhc: SwingLegRhc, times):
     height = np.interp(times, plan_t, states[:, 2]) - rhc.plane
     zmp_f = cog_f - rhc.shift[0] - height * acc_f / u_z
     K = len(times)
-    ends = rhc._paths(np.concatenate((times - DELTA, times, times + DELTA)))
+    ends = ref_leg_paths(rhc._paths, np.concatenate((times - DELTA, times, times + DELTA)))
     # each hip from its measured position and velocity, moved as the plan moves the CoG
     t0 = np.array([rhc._t])
     plan_f = c * states[:, 0] + s * states[:, 1]
@@ -231,12 +248,13 @@ def test_swing_params_match_numpy(n_legs):
     rhc.measure(yaw, com, hips, ends, hip_vels, rng.normal(0, 0.1, (n_legs, 3)), 0.01)
     acc = rng.normal(0, 0.5, 3)
     rhc._plan = local_plan(1.0, com, (0.3, 0.05, 0.0), acc, 0.1)
-    path0 = ends + rng.normal(0, 0.01, ends.shape)
-
-    def paths(times):
-        return path0[None] + (times[:, None, None] - 1.0) * np.array([0.4 * c, 0.4 * s, 0.1])
-
-    rhc._paths = paths
+    # each leg on its way from near its measured end to 0.2 m ahead, turning, lifted
+    ahead = np.array([0.2 * c, 0.2 * s, 0.0])
+    rhc._paths = np.array([
+        leg_path(end + rng.normal(0, 0.01, 3), end + ahead, 0.8, 0.5, 0.05,
+                 yaw0=yaw, yaw1=yaw + 0.2, back=0.03, up=0.04, depth=0.003)
+        for end in ends
+    ])  # fmt: skip
     rhc._t = 1.0
     # the model's hips plus the measured deviations are the measured hips (forward and up
     # above the model's floor), and so are their velocities
@@ -407,7 +425,7 @@ def test_swing_references_put_each_end_on_its_path_from_its_measured_hip():
     rhc.measure(yaw, com, hips, ends, np.zeros((2, 3)), np.zeros((2, 3)), 0.0)
     rhc._plan = local_plan(2.0, com, (0.0, 0.0, 0.0), np.zeros(3), 0.1)
     target = ends + np.array([0.02 * c, 0.02 * s, 0.01])
-    rhc._paths = lambda times: np.broadcast_to(target, (len(times), 2, 3))
+    rhc._paths = np.array([leg_path(p, p, 0.0, 1.0, 0.0) for p in target])  # held there
     rhc._t = 2.0
     p = rhc._params(np.array([2.0]))[0]
     xf = rhc._layout["xf"].start
@@ -421,12 +439,17 @@ def test_swing_references_put_each_end_on_its_path_from_its_measured_hip():
         assert abs(f - (c * rel[0] + s * rel[1])) < 1e-9 and abs(z - rel[2]) < 1e-9
 
 
-def test_pair_paths_are_each_legs_swing_path_lifted_and_ending_under_the_ground():
+def test_leg_paths_match_numpy():
+    # the swing-leg RHC's paths: the biped's ankle behind its sole's centre along the blended
+    # yaw, the quadruped's feet ending under the ground, a leg held still (the warm-up's)
     rng = np.random.default_rng(7)
-    p0s, holds = rng.normal(size=(2, 2, 3))
-    times = 1.0 + rng.uniform(-0.1, 0.4, 13)
-    got = pair_paths(p0s, holds, 1.0, 0.3, times, 0.06, 0.025, 0.003)
-    for j in range(2):
-        pos, blend = ref_swing_positions(p0s[j], holds[j], 1.0, 0.3, times, 0.06)
-        pos[:, 2] += 0.025 - 0.003 * blend
-        np.testing.assert_allclose(got[:, j], pos, rtol=0, atol=TOL)
+    times = 1.0 + rng.uniform(-0.1, 0.4, 13)  # clamped at both ends too
+    p0s, holds = rng.normal(size=(2, 3, 3))
+    spec = np.array([
+        leg_path(p0s[0], holds[0], 1.0, 0.3, 0.06, yaw0=0.3, yaw1=-0.4, back=0.03, up=0.04),
+        leg_path(p0s[1], holds[1], 1.0, 0.3, 0.06, up=0.025, depth=0.003),
+        leg_path(p0s[2], p0s[2], 0.0, 1.0, 0.0),
+    ])  # fmt: skip
+    got = leg_paths(spec, times)
+    np.testing.assert_allclose(got, ref_leg_paths(spec, times), rtol=0, atol=TOL)
+    np.testing.assert_array_equal(got[:, 2], np.broadcast_to(p0s[2], (13, 3)))

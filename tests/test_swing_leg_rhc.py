@@ -14,7 +14,13 @@ import numpy as np
 import pytest
 
 from zmpwalk.gait import Footstep, Phase, Side, SupportPhase, plan_biped_walk
-from zmpwalk.leg_planner import LegGeometry, SwingLegRhc, ankle_path, leg_angles
+from zmpwalk.leg_planner import (
+    LegGeometry,
+    SwingLegRhc,
+    ankle_path,
+    ankle_path_spec,
+    leg_angles,
+)
 from zmpwalk.results import RunStatus
 from zmpwalk.scenario import load_scenario
 from zmpwalk.simulation import run_scenario
@@ -80,8 +86,7 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
         inputs[:, 3] = states[:-1, 0]
         return times, states, inputs
 
-    def path(times):
-        return ankle_path(phase, times, 0.0, gait.swing_height, geometry.sole)[:, None, :]
+    path = ankle_path_spec(phase, 0.0, gait.swing_height, geometry.sole)[None]
 
     t = phase.start
     com = np.array([0.02, 0.05, 0.92])  # the plan's CoG at lift-off
@@ -98,7 +103,7 @@ def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
         fwd = x[0] + rhc.hip_offsets[0, 0] + forward(x[2], x[3])[0]
         up = x[1] + rhc.hip_offsets[0, 1] + forward(x[2], x[3])[1]  # above the floor
         heights.append(up)
-        ref = path(np.array([t]))[0, 0]
+        ref = ankle_path(phase, [t], 0.0, gait.swing_height, geometry.sole)[0]
         deviation.append((fwd - ref[0], up + rhc.floor - ref[2]))
         x = x + 0.002 * rhc.ocp.dynamics(x, rhc.u)
         t += 0.002

@@ -9,9 +9,11 @@ cost four times the solver's own update. These kernels compute the same numbers 
   ZMP target as the ZMP's and the CoG's reference, the CoG height profile);
 - :func:`swing_params`: :meth:`zmpwalk.leg_planner.SwingLegRhc._params` (the CoG RHC's plan
   in the heading plane, the ZMP of its motion, the joint angles that put each leg's end on
-  its path, their rates and accelerations by central differences);
-- :func:`swing_path` and :func:`ankle_positions`: :func:`zmpwalk.leg_planner.swing_positions`
-  (minimum-jerk blend plus sin² lift) and :func:`~zmpwalk.leg_planner.ankle_path`.
+  its path, their rates and accelerations by central differences, the paths evaluated
+  inside from their spec);
+- :func:`swing_path` and :func:`leg_paths`: :func:`zmpwalk.leg_planner.swing_positions`
+  (minimum-jerk blend plus sin² lift) and the legs' end points along it
+  (:func:`~zmpwalk.leg_planner.leg_path`).
 
 The formulas are the numpy versions', term for term (the tests compare them). No MuJoCo.
 """
@@ -125,23 +127,38 @@ def swing_path(p0, p1, start, duration, times, height):
     return pos, blend
 
 
+# the columns of a leg path's row (``leg_paths``' spec; :func:`zmpwalk.leg_planner.leg_path`)
+PATH_COLUMNS = 14
+
+
 @numba.njit(cache=True)
-def ankle_positions(p0, p1, start, duration, times, height, yaw0, yaw1, sole_f, sole_z):
-    """(K, 3) :func:`zmpwalk.leg_planner.ankle_path`: the sole centre on :func:`swing_path`
-    from p0 to p1 (3,), the ankle ``sole_f`` behind it along the yaw blended from yaw0 to
-    yaw1 and ``sole_z`` above it."""
-    pos, blend = swing_path(p0, p1, start, duration, times, height)
-    for k in range(times.shape[0]):
-        yaw = yaw0 + blend[k] * (yaw1 - yaw0)
-        pos[k, 0] -= sole_f * math.cos(yaw)
-        pos[k, 1] -= sole_f * math.sin(yaw)
-        pos[k, 2] += sole_z
-    return pos
+def leg_paths(spec, times):
+    """(K, n, 3) each leg's end point along its swing path at times (K,), spec (n, 14) one
+    row per leg: p0 (3), p1 (3), start, duration, height, yaw0, yaw1, back, up, depth.
+
+    The point is :func:`swing_path`'s from p0 to p1, ``back`` behind it along the yaw blended
+    from yaw0 to yaw1 (the biped's ankle behind its sole's centre), ``up`` above it, less
+    ``depth`` by the path's own blend (the quadruped's feet end under the ground). The
+    swing-leg RHC's stage parameters evaluate the paths inside their kernel from this spec
+    (a Python callable there cost as much as the kernel)."""
+    n = spec.shape[0]
+    K = times.shape[0]
+    out = np.empty((K, n, 3))
+    for j in range(n):
+        row = spec[j]
+        pos, blend = swing_path(row[0:3], row[3:6], row[6], row[7], times, row[8])
+        yaw0, yaw1, back, up, depth = row[9], row[10], row[11], row[12], row[13]
+        for k in range(K):
+            yaw = yaw0 + blend[k] * (yaw1 - yaw0)
+            out[k, j, 0] = pos[k, 0] - back * math.cos(yaw)
+            out[k, j, 1] = pos[k, 1] - back * math.sin(yaw)
+            out[k, j, 2] = (pos[k, 2] + up) - depth * blend[k]
+    return out
 
 
 @numba.njit(cache=True)
 def swing_params(
-    times, base, plan_t, states, inputs, c, s, shift, plane, lift, ends, hip_offsets,
+    times, base, plan_t, states, inputs, c, s, shift, plane, lift, paths, hip_offsets,
     lengths, knees, xf, uf, th, w, d, ut, delta, t0, x, hip_dev, hip_vel_dev,
 ):  # fmt: skip
     """(K, np) the swing-leg RHC's stage parameters at times (K,) (see
@@ -149,20 +166,26 @@ def swing_params(
 
     plan_t (M,), states (M, 6), inputs (M − 1, 5): the CoG RHC's plan; (c, s) the heading;
     shift (2,) the model CoG's offset from the plan; ``plane`` the ground height and ``lift``
-    the floor the model's heights are above; ends (3K, n, 3) each leg's path at times − δ,
-    times, times + δ; hip_offsets (n, 2), lengths (n, 2), knees (n,) the legs; xf, uf the
-    first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and u_θ1 columns;
-    t0 the time of the measurement; x the model's state, hip_dev and hip_vel_dev (n, 2) each
-    hip's measured position (forward, up above ``lift``) and velocity less the model's rigid
-    hip in it (:func:`swing_state`): the joint references are taken from each hip, the rigid
-    one plus that deviation, moved from there as the plan moves the CoG (with the measured
-    velocity's difference from the plan's held), so each end follows its path in the world
-    whatever the trunk does to its hip (from the CoG plan's hips the feet landed at 0.1 m/s,
-    the trot's at 0.75 m/s, and a calf struck the ground).
+    the floor the model's heights are above; paths (n, 14) each leg's path (:func:`leg_paths`),
+    taken at times − δ, times, times + δ; hip_offsets (n, 2), lengths (n, 2), knees (n,) the
+    legs; xf, uf the first columns of x_f and u_f; th, w, d, ut (n,) each leg's θ1, θ̇1, d and
+    u_θ1 columns; t0 the time of the measurement; x the model's state, hip_dev and hip_vel_dev
+    (n, 2) each hip's measured position (forward, up above ``lift``) and velocity less the
+    model's rigid hip in it (:func:`swing_state`): the joint references are taken from each hip,
+    the rigid one plus that deviation, moved from there as the plan moves the CoG (with the
+    measured velocity's difference from the plan's held), so each end follows its path in the
+    world whatever the trunk does to its hip (from the CoG plan's hips the feet landed at
+    0.1 m/s, the trot's at 0.75 m/s, and a calf struck the ground).
     """
     K = times.shape[0]
     M = plan_t.shape[0]
     n = hip_offsets.shape[0]
+    around = np.empty(3 * K)  # before, now, after
+    for k in range(K):
+        around[k] = times[k] - delta
+        around[K + k] = times[k]
+        around[2 * K + k] = times[k] + delta
+    ends = leg_paths(paths, around)  # (3K, n, 3)
     hips = np.empty((n, 2))
     hip_vels = np.empty((n, 2))
     for j in range(n):
@@ -400,19 +423,3 @@ def relative_swing_task(c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, p
         out_v[i] = velocity[i] + nrm[i] * dv
         out_a[i] = rel_acc[i] + nrm[i] * da
     return out_p, out_v, out_a
-
-
-@numba.njit(cache=True)
-def pair_paths(p0s, targets, start, duration, times, height, lift, depth):
-    """(K, n, 3) each leg's :func:`swing_path` from p0s to targets (n, 3) at times (K,),
-    ``lift`` higher (the contact point to the foot's centre) and ending ``depth`` under
-    its target by the path's own blend (the quadruped's swing-leg RHC references)."""
-    n = p0s.shape[0]
-    out = np.empty((times.shape[0], n, 3))
-    for j in range(n):
-        pos, blend = swing_path(p0s[j], targets[j], start, duration, times, height)
-        for k in range(times.shape[0]):
-            out[k, j, 0] = pos[k, 0]
-            out[k, j, 1] = pos[k, 1]
-            out[k, j, 2] = pos[k, 2] + lift - depth * blend[k]
-    return out

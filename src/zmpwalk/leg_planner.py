@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from zmpwalk import _planner_kernels as _kernels
-from zmpwalk._planner_kernels import ankle_positions, swing_params, swing_path
+from zmpwalk._planner_kernels import PATH_COLUMNS, leg_paths, swing_params, swing_path
 from zmpwalk.gait import Phase
 from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
@@ -53,8 +53,10 @@ __all__ = [
     "SwingLegRhc",
     "SwingLegSettings",
     "ankle_path",
-    "ankle_path_fn",
+    "ankle_path_spec",
     "leg_angles",
+    "leg_path",
+    "leg_paths",
     "local_plan",
     "relative_swing_task",
 ]
@@ -153,33 +155,40 @@ def swing_positions(p0, p1, start: float, duration: float, times, height: float)
                       float(duration), np.asarray(times, dtype=float), float(height))  # fmt: skip
 
 
+def leg_path(p0, p1, start: float, duration: float, height: float, *, yaw0: float = 0.0,
+             yaw1: float = 0.0, back: float = 0.0, up: float = 0.0,
+             depth: float = 0.0) -> NDArray[np.float64]:  # fmt: skip
+    """(14,) a leg's swing path as :func:`leg_paths` evaluates it (the swing-leg RHC's
+    ``paths`` rows): :func:`swing_positions` from p0 to p1 (3,), the end point ``back``
+    behind it along the yaw blended from yaw0 to yaw1, ``up`` above it, ending ``depth``
+    under p1 by the path's own blend."""
+    spec = np.empty(PATH_COLUMNS)
+    spec[0:3] = p0
+    spec[3:6] = p1
+    spec[6:] = (start, duration, height, yaw0, yaw1, back, up, depth)
+    return spec
+
+
+def ankle_path_spec(phase: Phase, ground: float, swing_height: float, sole, start=None,
+                    start_yaw=None) -> NDArray[np.float64]:  # fmt: skip
+    """(14,) the swing ankle's :func:`leg_path` along the tracker's swing path: the sole's
+    centre from the lift-off point to the touchdown footstep on the ground, the ankle at
+    ``sole`` (forward, down) [m] from it. ``start`` (3,) and ``start_yaw``: the sole's centre
+    and yaw where the foot lifted off (the tracker's; default: the phase's lift-off footstep
+    on the ground)."""
+    a, b = phase.swing_from, phase.swing_to
+    p0 = (a.position[0], a.position[1], ground) if start is None else start
+    yaw0 = a.yaw if start_yaw is None else start_yaw
+    return leg_path(p0, (*b.position, ground), phase.start, phase.duration, swing_height,
+                    yaw0=yaw0, yaw1=b.yaw, back=sole[0], up=sole[1])  # fmt: skip
+
+
 def ankle_path(
     phase: Phase, times, ground: float, swing_height: float, sole, start=None, start_yaw=None
 ) -> NDArray:
-    """(K, 3) the swing ankle's world positions at times along the tracker's swing path
-    (:func:`swing_positions` of the sole's centre, from the lift-off point to the touchdown
-    footstep on the ground), the sole's centre ``sole`` (forward, down) [m] from the ankle.
-    ``start`` (3,) and ``start_yaw``: the sole's centre and yaw where the foot lifted off (the
-    tracker's; default: the phase's lift-off footstep on the ground)."""
-    return ankle_path_fn(phase, ground, swing_height, sole, start, start_yaw)(times)
-
-
-def ankle_path_fn(phase: Phase, ground: float, swing_height: float, sole, start=None,
-                  start_yaw=None):  # fmt: skip
-    """:func:`ankle_path` as a function of the times alone, its other arguments converted
-    once (the swing-leg RHC's provider evaluates it at every call)."""
-    a, b = phase.swing_from, phase.swing_to
-    p0 = (a.position[0], a.position[1], ground) if start is None else start
-    p0 = np.asarray(p0, dtype=float)
-    end = np.array((*b.position, ground), dtype=float)
-    timing = (phase.start, phase.duration)
-    yaw0 = a.yaw if start_yaw is None else start_yaw
-    shape = (float(swing_height), float(yaw0), float(b.yaw), float(sole[0]), float(sole[1]))
-
-    def path(times) -> NDArray:
-        return ankle_positions(p0, end, *timing, np.asarray(times, dtype=float), *shape)
-
-    return path
+    """(K, 3) the swing ankle's world positions at times along :func:`ankle_path_spec`."""
+    spec = ankle_path_spec(phase, ground, swing_height, sole, start, start_yaw)
+    return leg_paths(spec[None], np.asarray(times, dtype=float))[:, 0]
 
 
 def relative_swing_task(heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path, rel_acc):
@@ -264,6 +273,7 @@ class SwingLegRhc:
         base[lay["uf"]] = uf
         base[lay["baumgarte"]] = np.tile([st.baumgarte**2, 2.0 * st.baumgarte], n)
         self._base = base
+        self._xf, self._uf = lay["xf"].start, lay["uf"].start  # x_f's and u_f's first columns
         self._lengths = np.array([g.lengths for g in legs], dtype=float)  # (n, 2)
         self._knees = np.array([g.knee for g in legs], dtype=float)
         # each hip's measured position and velocity (forward, up) less the model's rigid hip
@@ -291,7 +301,7 @@ class SwingLegRhc:
         self.plane = 0.0
         self.shift = np.zeros(2)
         self._key: object = None
-        self._paths = None
+        self._paths = np.zeros((n, PATH_COLUMNS))
         self._plan: tuple | None = None  # the CoG RHC's plan of the tick
 
     # ------------------------------------------------------------------ state
@@ -327,20 +337,16 @@ class SwingLegRhc:
         angles that put each end point on its path from its hip, as measured and moved as the
         plan moves the CoG, in x_f(Θ), their
         rates (central differences over ±DELTA) in x_f(Θ̇) and accelerations in u_f(u_θ): no
-        lag behind the path. One compiled call (:func:`zmpwalk._planner_kernels.swing_params`)
-        besides the paths'."""
+        lag behind the path. One compiled call (:func:`zmpwalk._planner_kernels.swing_params`),
+        the paths evaluated inside it."""
         times = np.asarray(times, dtype=float)
         c, s = self.heading
         plan_t, states, inputs = self._plan
         lift = self.plane + self.floor
-        ends = np.ascontiguousarray(
-            self._paths(np.concatenate((times - DELTA, times, times + DELTA))), dtype=float
-        )  # (3K, n, 3): before, now, after
-        lay = self._layout
         return swing_params(
             times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
-            ends, self.hip_offsets, self._lengths, self._knees, lay["xf"].start,
-            lay["uf"].start, self._th, self._w, self._d, self._ut, DELTA, self._t,
+            self._paths, self.hip_offsets, self._lengths, self._knees, self._xf, self._uf,
+            self._th, self._w, self._d, self._ut, DELTA, self._t,
             self.x, self._hip_dev, self._hip_vel_dev,
         )  # fmt: skip
 
@@ -349,10 +355,12 @@ class SwingLegRhc:
     def update(self, t: float, key, paths, plan) -> None:
         """Re-plan at t from the last :meth:`measure`, along the CoG RHC's ``plan`` (its
         :meth:`~zmpwalk.planner.RhcPlanner.plan_states`, or :func:`local_plan`) and ``paths``
-        (times (K,) → the legs' end points' world references (K, n, 3)). ``key`` names the
+        ((n, 14), each leg's :func:`leg_path`: its end point's world reference). ``key`` names the
         swing (its lift-off time): a new one starts the solution afresh with the horizon
         growing from 0 there (the seed's T(t), Table 3), where the zero-horizon solution is
         exact. ``ready`` says whether the plan may drive the legs."""
+        if paths.shape != (self.n, PATH_COLUMNS) or paths.dtype != np.float64:
+            raise ValueError(f"paths must be ({self.n}, {PATH_COLUMNS}) floats (leg_path rows)")
         self._plan = plan
         self._paths = paths
         self._t = float(t)
@@ -388,7 +396,8 @@ class SwingLegRhc:
         ends = hips - np.array([0.0, 0.0, reach])
         self.measure(0.0, (0.0, 0.0, 1.0), hips, ends, np.zeros((n, 3)), np.zeros((n, 3)), 0.0)
         plan = local_plan(0.0, (0.0, 0.0, 1.0), np.zeros(3), np.zeros(3), self.settings.horizon)
-        self.update(0.0, 0.0, lambda times: np.broadcast_to(ends, (len(times), n, 3)), plan)
+        still = np.array([leg_path(end, end, 0.0, 1.0, 0.0) for end in ends])  # held in place
+        self.update(0.0, 0.0, still, plan)
         self.solver.reset()
         self._key = None
         self.active = self.ready = False

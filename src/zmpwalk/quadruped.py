@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import line_params, pair_paths
+from zmpwalk._planner_kernels import line_params
 from zmpwalk._quadruped_kernels import contact_points
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
@@ -48,6 +48,7 @@ from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
     SwingLegSettings,
+    leg_path,
     relative_swing_task,
 )
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
@@ -314,7 +315,7 @@ class QuadrupedController:
         # foot → (its lift-off point (x, y, z), the phase start)
         self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
         # the swinging pair's paths for the swing-leg RHC: (phase start, lift-offs, footholds)
-        self._pair_paths: tuple = (math.nan, None, None)
+        self._pair_paths: tuple = (math.nan, None)
         self._low, self._high = idx.ctrl_low, idx.ctrl_high
         self._gains = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
         self.last_plan = None
@@ -452,19 +453,17 @@ class QuadrupedController:
         rhc.measure(yaw, com, pos[0], pos[1], vel[0], vel[1], self.ground)
         start, dur, _, _ = self._timing[i]
         if self._pair_paths[0] != start:  # the pair's lift-off points and footholds
-            starts = np.array([self._swing_start[self._foot[n]][0] for n in pair])
-            holds = np.array([(*self._footholds[i][n], self.ground) for n in pair], dtype=float)
-            self._pair_paths = (start, starts, holds)
-        _, starts, holds = self._pair_paths
-        args = (start, dur)
-        more = (self.gait.swing_height, rhc.legs[0].sole[1], TOUCHDOWN_DEPTH)
-
-        def paths(times):
-            """(K, 2, 3) the feet's centres along their paths (:meth:`_swing_targets`'
-            positions, after the phase their footholds), as the swing-leg RHC follows them:
-            ending ``TOUCHDOWN_DEPTH`` under the ground, by the paths' own blend."""
-            return pair_paths(starts, holds, *args, times, *more)
-
+            # the feet's centres along their paths (_swing_targets' positions, after the
+            # phase their footholds), as the swing-leg RHC follows them: ending
+            # TOUCHDOWN_DEPTH under the ground, by the paths' own blend
+            height, up = self.gait.swing_height, rhc.legs[0].sole[1]
+            paths = np.array([
+                leg_path(self._swing_start[self._foot[n]][0], (*self._footholds[i][n], self.ground),
+                         start, dur, height, up=up, depth=TOUCHDOWN_DEPTH)
+                for n in pair
+            ])  # fmt: skip
+            self._pair_paths = (start, paths)
+        _, paths = self._pair_paths
         # the CoG RHC's own plan (the local extrapolation of its first input, which the biped
         # uses, tipped the trot over a calf at 10 s)
         rhc.update(t, start, paths, self.planner.plan_states(t))

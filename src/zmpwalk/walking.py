@@ -61,7 +61,7 @@ from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
-    ankle_path_fn,
+    ankle_path_spec,
     local_plan,
     relative_swing_task,
 )
@@ -733,14 +733,10 @@ class WalkingController:
                     self.ground)  # fmt: skip
         phase = self._phase
         p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
-        ankle = ankle_path_fn(phase, self.ground, self.gait.swing_height, rhc.legs[0].sole,
-                              p0, yaw0)  # fmt: skip
-
-        def path(times):
-            return ankle(times)[:, None, :]
-
+        path = ankle_path_spec(phase, self.ground, self.gait.swing_height, rhc.legs[0].sole,
+                               p0, yaw0)  # fmt: skip
         plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
-        rhc.update(t, phase.start, path, plan)
+        rhc.update(t, phase.start, path[None], plan)
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
