@@ -215,6 +215,18 @@ def test_leg_angles_match_numpy():
             assert abs(th1 - r1[0]) < TOL and abs(th2 - r2[0]) < TOL
 
 
+def test_zmp_track_interpolates_as_numpy_bit_for_bit():
+    # the track's lookups (a preview's 801 times, a horizon's, any shape, off the table's ends,
+    # NaN) through the forward knot search, and the planner's predicted ZMP offsets
+    track = ZmpTrack(_walk())
+    rng = np.random.default_rng(11)
+    for times in (0.3, np.linspace(-0.5, track.t[-1] + 0.5, 801), rng.uniform(-1, 9, (7, 5)),
+                  np.array([np.nan, 1.0, 0.2]), track.t[::50]):  # fmt: skip
+        want = np.stack([np.interp(times, track.t, track._x), np.interp(times, track.t, track._y)],
+                        axis=-1)  # fmt: skip
+        np.testing.assert_array_equal(track(times), want)
+
+
 def test_cog_params_match_numpy():
     gait = _walk()
     track = ZmpTrack(gait)

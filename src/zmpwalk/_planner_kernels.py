@@ -89,6 +89,22 @@ def interp_at(x, xp, fp, j):
 
 
 @numba.njit(cache=True)
+def interp_pair(times, xp, fx, fy):
+    """(K, 2) np.interp of the columns fx, fy (G,) of the table xp (G,) at times (K,), to
+    the bit, the knots searched forward (:func:`knot_index`): the ZMP track's lookups of a
+    horizon's or a preview's times, whose bisections on the out-of-cache table cost ~1 us a
+    query in the loop."""
+    K = times.shape[0]
+    out = np.empty((K, 2))
+    j = 0
+    for k in range(K):
+        j = knot_index(times[k], xp, j)
+        out[k, 0] = interp_at(times[k], xp, fx, j)
+        out[k, 1] = interp_at(times[k], xp, fy, j)
+    return out
+
+
+@numba.njit(cache=True)
 def cog_params(times, base, track_t, track_x, track_y, cols, stand, walk, ramp_end):
     """(K, np) the CoG RHC's stage parameters at times (K,): ``base`` (np,) with the ZMP
     target (track_t, track_x, track_y: the table, less the multibody offset) in the columns

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import cog_params
+from zmpwalk._planner_kernels import cog_params, interp_pair
 from zmpwalk.gait import BipedGait
 from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
@@ -133,9 +133,11 @@ class ZmpTrack:
         return np.array([np.interp(t, self.t, self._ox), np.interp(t, self.t, self._oy)])
 
     def __call__(self, times) -> NDArray[np.float64]:
-        """(K, 2) the point mass's ZMP targets at times (the gait's, less the offset)."""
+        """(K, 2) the point mass's ZMP targets at times (the gait's, less the offset):
+        np.interp's values, the knots searched forward (:func:`interp_pair`)."""
         ts = np.asarray(times, dtype=float)
-        return np.stack([np.interp(ts, self.t, self._x), np.interp(ts, self.t, self._y)], axis=-1)
+        flat = np.ascontiguousarray(ts.reshape(-1))
+        return interp_pair(flat, self.t, self._x, self._y).reshape(*ts.shape, 2)
 
 
 @dataclass(frozen=True)
@@ -245,11 +247,8 @@ class RhcPlanner:
         com[:, 2] += self._plane
         n = inputs.shape[0]
         times = t + np.arange(n) * (self.solver.horizon(t) / n)
-        offsets = np.stack(
-            [np.interp(times, self.track.t, self.track._ox),
-             np.interp(times, self.track.t, self.track._oy)], axis=-1,
-        )  # fmt: skip
-        return com, inputs[:, 3:5] + offsets
+        track = self.track
+        return com, inputs[:, 3:5] + interp_pair(times, track.t, track._ox, track._oy)
 
     def plan_states(self, t: float):
         """The last update's plan over its horizon: node times (N+1,), the point mass's
