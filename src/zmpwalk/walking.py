@@ -601,6 +601,7 @@ class WalkingController:
                                self._leg_vels[1:])  # fmt: skip
             self._leg_jacs = np.zeros((2, 3, nv))  # hip, ankle
             self._hip_jac_dot = np.zeros((3, nv))
+            self._swing_path: tuple = (None, None, None)  # phase, lift-off, leg_path rows
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -731,12 +732,15 @@ class WalkingController:
         hip, ankle, hip_vel, ankle_vel = self._leg_views
         rhc.measure(math.atan2(rot[3], rot[0]), com, hip, ankle, hip_vel, ankle_vel,
                     self.ground)  # fmt: skip
-        phase = self._phase
-        p0, yaw0, _ = self._swing_start[swing]  # where the tracker's path starts
-        path = ankle_path_spec(phase, self.ground, self.gait.swing_height, rhc.legs[0].sole,
-                               p0, yaw0)  # fmt: skip
+        phase, start = self._phase, self._swing_start[swing]  # where the tracker's path starts
+        cached = self._swing_path  # the path changes with the phase (footstep adjustments)
+        if cached[0] is not phase or cached[1] is not start:
+            p0, yaw0, _ = start
+            path = ankle_path_spec(phase, self.ground, self.gait.swing_height,
+                                   rhc.legs[0].sole, p0, yaw0)  # fmt: skip
+            cached = self._swing_path = (phase, start, path[None])
         plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
-        rhc.update(t, phase.start, path[None], plan)
+        rhc.update(t, phase.start, cached[2], plan)
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
