@@ -47,6 +47,7 @@ from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.solvers import CGMRES, HorizonSchedule
+from zmpwalk.solvers.base import all_finite
 
 __all__ = [
     "LegGeometry",
@@ -377,7 +378,7 @@ class SwingLegRhc:
         u = self.solver.update(t, self.x)
         self.solve_time = time.perf_counter() - start
         self.opt_error = float(self.solver.opt_error)
-        if not (np.all(np.isfinite(u)) and self.opt_error <= self.max_residual):
+        if not (all_finite(u) and self.opt_error <= self.max_residual):
             self.active = False  # the rest of this swing follows the path
             self.fallbacks += 1
             return

@@ -31,8 +31,19 @@ __all__ = [
     "RecedingHorizonSolver",
     "SolverResult",
     "SolverStatus",
+    "all_finite",
     "horizon_at",
 ]
+
+
+@numba.njit(cache=True)
+def all_finite(x: np.ndarray) -> bool:
+    """``np.isfinite(x).all()`` in one compiled call (numpy's costs ~1.4 us: per update of
+    each RHC, and per tick of the loop's checks)."""
+    for v in x.flat:
+        if not math.isfinite(v):
+            return False
+    return True
 
 
 class SolverStatus(enum.IntEnum):

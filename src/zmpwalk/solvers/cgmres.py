@@ -55,6 +55,7 @@ from zmpwalk.solvers.base import (
     ParamsFn,
     RecedingHorizonSolver,
     SolverStatus,
+    all_finite,
     check_grid,
     check_state,
     horizon_at,
@@ -671,7 +672,7 @@ class CGMRES(RecedingHorizonSolver):
         return self._u.copy()
 
     def _usable(self, err: float, u: np.ndarray) -> bool:
-        return math.isfinite(err) and err <= self.max_residual and bool(np.isfinite(u).all())
+        return math.isfinite(err) and err <= self.max_residual and all_finite(u)
 
     def _rms_residual(self, U: np.ndarray, x: np.ndarray, T: float, P: np.ndarray) -> float:
         out = self._work[0, : U.size]
