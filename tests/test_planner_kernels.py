@@ -217,7 +217,7 @@ def test_leg_angles_match_numpy():
 
 def test_zmp_track_interpolates_as_numpy_bit_for_bit():
     # the track's lookups (a preview's 801 times, a horizon's, any shape, off the table's ends,
-    # NaN) through the forward knot search, and the planner's predicted ZMP offsets
+    # NaN) through the forward knot search (RhcPlanner.predict's offsets take it too)
     track = ZmpTrack(_walk())
     rng = np.random.default_rng(11)
     for times in (0.3, np.linspace(-0.5, track.t[-1] + 0.5, 801), rng.uniform(-1, 9, (7, 5)),

@@ -202,3 +202,37 @@ def test_sweep_update_cancels_the_transversality_drift(ocp):
     # First order cancelled: what is left is O(dt²) plus the O(Δτ) gap between the discrete
     # and the continuous sensitivities (≈ 0.5 % of S here).
     assert drift_with < 0.02 * drift_without
+
+
+@pytest.mark.parametrize("in_f", [True, False])
+def test_predicted_states_use_the_stage_parameters_only_through_f(in_f):
+    # ẋ = u − a x (a a stage parameter in f) or ẋ = u with a in the cost alone: the
+    # prediction asks the provider for parameters only in the first case, and its states
+    # are the explicit Euler integration of f along the stages either way
+    x, u, a = sp.symbols("x u a")
+    definition = OcpDefinition(
+        name=f"predict_{'pf' if in_f else 'pc'}", x=(x,), u=(u,), p=(a,),
+        f=(u - a * x,) if in_f else (u,), stage_cost=x**2 + (1 + a) * u**2,
+        terminal_cost=x**2, default_params=(0.0,),
+    )  # fmt: skip
+    ocp = compile_ocp(definition)
+    assert ocp.dynamics_use_params is in_f
+    calls = []
+
+    def provider(times):
+        calls.append(len(times))
+        return (1.0 + times)[:, None]
+
+    solver = CGMRES(ocp, HorizonSchedule(0.5), n_div=10, dt=0.01, params=provider)
+    for k in range(5):
+        solver.update(0.01 * k, np.array([1.0]))
+    calls.clear()
+    t, x0 = 0.05, 0.8
+    states, inputs = solver.predicted(t, np.array([x0]))
+    assert calls == ([11] if in_f else [])
+    dtau = solver.horizon(t) / 10  # the horizon grows from 0 (the default schedule)
+    want = [x0]
+    for i in range(10):
+        rate = 1.0 + (t + i * dtau) if in_f else 0.0  # the provider's a at stage i
+        want.append(want[-1] + dtau * (inputs[i, 0] - rate * want[-1]))
+    np.testing.assert_allclose(states[:, 0], want, rtol=0, atol=1e-14)  # rounding only

@@ -113,6 +113,14 @@ class CompiledOcp:
     def name(self) -> str:
         return self.definition.name
 
+    @property
+    def dynamics_use_params(self) -> bool:
+        """Whether f depends on the stage parameters (the point masses' does not: their
+        references enter the costs and the ZMP the constraints), so a prediction of the states
+        needs them."""
+        d = self.definition
+        return bool(set().union(*(sp.sympify(e).free_symbols for e in d.f)) & set(d.p))
+
     # Python-level conveniences (tests, plants, logging); solvers call the kernels directly.
     def dynamics(self, x, u, p=None) -> np.ndarray:
         """ẋ = f(x, u, p), (nx,)."""

@@ -566,6 +566,7 @@ class CGMRES(RecedingHorizonSolver):
         nb = ocp.nu + ocp.nc
         n = self.n_div * nb
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
+        self._predict_params = ocp.dynamics_use_params  # whether predicted needs them
         self.U = np.zeros(n)  # (N*(nu+nc),) inputs and multipliers per stage
         self.Udot = np.zeros(n)
         self._X = np.zeros((self.n_div * self.substeps + 1, ocp.nx))
@@ -726,7 +727,9 @@ class CGMRES(RecedingHorizonSolver):
         """States (N+1, nx) and inputs (N, nu) predicted over the horizon by the current U."""
         x = check_state(x, self.ocp.nx)
         T = self.horizon(t)
-        P = self._params.at(t, T, self.n_div)
+        # the states need the stage parameters only through f (the residual's rest is not kept)
+        track, N = self._params, self.n_div
+        P = track.at(t, T, N) if self._predict_params else track.constant[: N + 1]
         out = np.zeros(self.U.size)
         self._residual(self.U, x, T, P, self.n_div, self._X, self._L, self._dx, out)
         nb = self.ocp.nu + self.ocp.nc
