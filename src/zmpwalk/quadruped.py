@@ -172,6 +172,11 @@ class LinePlanner(RhcPlanner):
         self._t0 = float(grid[0])
         self._table = np.stack(tables, axis=-1)  # (G, 5) on the uniform 1 ms grid
         self._rows = self._table.tolist()  # the same, for one row at a time
+        h = self.height
+        self._line_args = (self._base, self._t0, self._table, self._il, self._ixf, self._iz,
+                           h.stand, h.walk, h.ramp_end)  # fmt: skip
+        # the last request's times (as bytes) and rows (see _params)
+        self._last: tuple[bytes, NDArray[np.float64]] = (b"", self._table[:0])
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
@@ -182,12 +187,20 @@ class LinePlanner(RhcPlanner):
         """(K, np) stage parameters at times (K,): the line in its columns (point a, the
         target; unit direction d; freedom m: the tables interpolated linearly, d
         renormalised), its point as the CoG target, the height profile (one compiled call:
-        :func:`zmpwalk._planner_kernels.line_params`)."""
-        h = self.height
-        return line_params(
-            np.asarray(times, dtype=float), self._base, self._t0, self._table, self._il,
-            self._ixf, self._iz, h.stand, h.walk, h.ramp_end,
-        )  # fmt: skip
+        :func:`zmpwalk._planner_kernels.line_params`).
+
+        Times that begin the last request's, bit for bit, get its rows (a view, to be read
+        only; each row is a function of its own time alone): C/GMRES's update asks for the
+        nodes at t and t + h, and the plan over the horizon at t (:meth:`plan_states`,
+        :meth:`predict`) then for the nodes at t again, each a compiled call of its own."""
+        times = np.asarray(times, dtype=float)
+        key = times.tobytes()
+        last_key, last = self._last
+        if last_key.startswith(key):
+            return last[: len(times)]
+        p = line_params(times, *self._line_args)
+        self._last = (key, p)
+        return p
 
     @staticmethod
     def _zmp(line: NDArray, s, e) -> NDArray[np.float64]:
@@ -315,8 +328,20 @@ class QuadrupedController:
         self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
         # the swinging pair's paths for the swing-leg RHC: (phase start, lift-offs, footholds)
         self._pair_paths: tuple = (math.nan, None, None)
-        self._low, self._high = idx.ctrl_low, idx.ctrl_high
-        self._gains = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
+        gain_row = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
+        # control_point_feet's arguments that are the same objects every tick (the arrays
+        # refilled in place), before and after the tick's own: one tuple each instead of
+        # some twenty attribute reads a tick
+        self._kernel_head = (
+            self._mass, self._qfrc_bias, self._damping, self._qvel, self._qpos, idx.base_dof,
+            idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
+            self._trunk_jr, self._trunk_jrd, self._contact_points,
+        )  # fmt: skip
+        self._kernel_tail = (self.ground, self.mass, self.gravity, gain_row, idx.actuator_gear,
+                             idx.ctrl_low, idx.ctrl_high)  # fmt: skip
+        # the plant's state views (each attribute access of an MjData array makes a new
+        # one), taken at the first update from the plant it is given
+        self._plant: tuple = (None, None, None)
         self.last_plan = None
         self.swing_rhc = swing_rhc
         if swing_rhc is not None:
@@ -409,18 +434,25 @@ class QuadrupedController:
             lift_off = self._swing_start[k] = (tuple(points[k].tolist()), start)
         return lift_off[0]
 
-    def _swing_targets(self, i: int, t: float, points: NDArray, swinging: tuple) -> None:
-        """Each swinging foot's path in phase i at t (minimum-jerk from its lift-off point to
-        its foothold, apex ``swing_height`` · sin²(π s)): position, velocity and acceleration
-        into its row (9,) of the tick's swing array (``swinging`` as :meth:`_feet`'s). In
-        floats, the phase's blend once for all feet: every tick, where numpy's per-call cost
-        would tell."""
+    def _progress(self, i: int, t: float) -> tuple[float, tuple[float, float, float]]:
+        """Phase i's progress s at t (0 at its start, 1 at its end) and its minimum-jerk
+        blend (b, db/ds, d²b/ds²), which the swing paths and the heading share."""
+        start, dur, _, _ = self._timing[i]
+        s = (t - start) / dur
+        return s, _blend(s)
+
+    def _swing_targets(self, i: int, s: float, blend: tuple, points: NDArray,
+                       swinging: tuple) -> None:  # fmt: skip
+        """Each swinging foot's path in phase i at progress s, ``blend`` its blend
+        (:meth:`_progress`; minimum-jerk from its lift-off point to its foothold, apex
+        ``swing_height`` · sin²(π s)): position, velocity and acceleration into its row (9,)
+        of the tick's swing array (``swinging`` as :meth:`_feet`'s). In floats, the phase's
+        blend once for all feet: every tick, where numpy's per-call cost would tell."""
         if not swinging:
             return
         footholds = self._footholds[i]
         start, dur, _, _ = self._timing[i]
-        s = (t - start) / dur
-        b, db, ddb = _blend(s)
+        b, db, ddb = blend
         sc = min(max(s, 0.0), 1.0)
         w = math.pi / dur
         h = self.gait.swing_height
@@ -481,10 +513,10 @@ class QuadrupedController:
             self.swing_rhc.end_acceleration(slot),
         )  # fmt: skip
 
-    def _heading(self, i: int, t: float) -> float:
-        """The trunk's yaw: the phase's heading, blended to the next phase's over the phase."""
-        start, dur, yaw, next_yaw = self._timing[i]
-        b = _blend((t - start) / dur)[0]
+    def _heading(self, i: int, b: float) -> float:
+        """The trunk's yaw: phase i's heading, blended to the next phase's by the phase's
+        blend b (:meth:`_progress`)."""
+        _, _, yaw, next_yaw = self._timing[i]
         return yaw + b * (next_yaw - yaw)
 
     # ------------------------------------------------------------------ update
@@ -493,36 +525,39 @@ class QuadrupedController:
         """Motor commands at time t from the measured qpos and qvel."""
         model, data, idx, g = self.robot.model, self._data, self.robot.index, self.gains
         qpos, qvel = self._qpos, self._qvel
-        qpos[:] = state.qpos
-        qvel[:] = state.qvel
+        plant, plant_qpos, plant_qvel = self._plant
+        if state is not plant:
+            self._plant = plant, plant_qpos, plant_qvel = state, state.qpos, state.qvel
+        qpos[:] = plant_qpos
+        qvel[:] = plant_qvel
         control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
-        com_vel = self._jcom @ qvel
+        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
         i = self.gait.phase_index(t)
         held = self._support(i)
         mujoco.mj_fullM(model, data, self._mass)
         points = self._points()
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
-        acc_des = plan.com_acc.copy()
+        acc_des = plan.com_acc  # (read only, by the kernel)
         if plan.feedback:
             wc = g.com_omega
-            acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
+            acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
 
         held_ids, free_ids, descend, swing, swinging, targets = self._feet(i, held)
-        fz = self.mass * max(acc_des[2] + self.gravity, 0.05 * self.gravity)
+        fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
         zmp_ref = np.asarray(plan.zmp, dtype=float)
-        self._swing_targets(i, t, points, swinging)
-        heading = self._heading(i, t)
+        s, blend = self._progress(i, t)
+        self._swing_targets(i, s, blend, points, swinging)
+        heading = self._heading(i, blend[0])
         if self.swing_rhc is not None:
             pair = self._pairs[i]
             if pair is None:
                 self.swing_rhc.idle()
             else:
-                start = self._timing[i][0]
-                for name in pair:  # the paths' lift-off points
-                    self._lift_off(self._foot[name], start, points)
+                # (the pair's feet swing, a foothold each: _swing_targets has taken their
+                # lift-off points, which the paths start from)
                 self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
                     for slot, name in enumerate(pair):
@@ -531,11 +566,8 @@ class QuadrupedController:
                         if target is not None:
                             self._legged_swing(slot, k, target, points[k])
         ctrl, saturated, qacc = control_point_feet(
-            self._mass, self._qfrc_bias, self._damping, qvel, qpos, idx.base_dof,
-            idx.actuator_dof, idx.actuator_qpos, self._q_nom, self._jac, self._jac_dot,
-            self._trunk_jr, self._trunk_jrd, points, held_ids, free_ids, descend, swing,
-            zmp_ref, acc_des, fz, self._trunk_xmat, heading, self.ground, self.mass,
-            self.gravity, self._gains, idx.actuator_gear, self._low, self._high,
+            *self._kernel_head, held_ids, free_ids, descend, swing, zmp_ref, acc_des, fz,
+            self._trunk_xmat, heading, *self._kernel_tail,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
