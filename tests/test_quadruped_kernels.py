@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from zmpwalk._quadruped_kernels import contact_points
+from zmpwalk._quadruped_kernels import contact_points, line_zmp
 
 
 def test_contact_points_are_the_spheres_lowest_points():
@@ -20,3 +20,23 @@ def test_contact_points_are_the_spheres_lowest_points():
     assert got is out
     # the same one subtraction per point: the same bits
     np.testing.assert_array_equal(got, want)
+
+
+def test_line_zmp_is_the_point_on_each_line_of_its_inputs():
+    rng = np.random.default_rng(1)
+    params = rng.normal(size=(21, 9))  # 21 nodes' parameters, the lines in 5 of 9 columns
+    cols = np.array([6, 2, 0, 8, 4])
+    inputs = rng.normal(size=(20, 5))  # the stages' inputs, s and e in columns 3 and 4
+    s, e = inputs[:, 3], inputs[:, 4]
+    got = line_zmp(params, cols, s, e)
+    # the numpy version before the kernel, on the first 20 rows
+    ax, ay, dx, dy, m = params[:20, cols].T
+    want = np.stack([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx], axis=-1)
+    # the same operations in the same order: the same bits
+    np.testing.assert_array_equal(got, want)
+    # on a diagonal (m = 0) the ZMP is a + s d, on the line whatever e
+    params[:, 4] = 0.0
+    line = params[:20, cols]
+    np.testing.assert_array_equal(
+        line_zmp(params, cols, s, 7 * e), line[:, :2] + s[:, None] * line[:, 2:4]
+    )

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from zmpwalk._planner_kernels import line_params, pair_paths
-from zmpwalk._quadruped_kernels import contact_points
+from zmpwalk._quadruped_kernels import contact_points, line_zmp
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
@@ -55,6 +55,7 @@ from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
+from zmpwalk.solvers.base import _node_times
 from zmpwalk.tracking import PostureReference, TrackingOutput
 from zmpwalk.walking import _blend, control_kinematics, feet_in_contact, held_feet, lumped_leg
 
@@ -202,25 +203,19 @@ class LinePlanner(RhcPlanner):
         self._last = (key, p)
         return p
 
-    @staticmethod
-    def _zmp(line: NDArray, s, e) -> NDArray[np.float64]:
-        """(K, 2) the ZMP a + s d + m e n of inputs s, e (K,) on lines (K, 5)."""
-        ax, ay, dx, dy, m = line.T
-        return np.stack([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx], axis=-1)
-
     def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The plan over the horizon: CoM (N+1, 3) in the world frame and ZMP (N, 2) [m]."""
+        """The plan over the horizon: CoM (N+1, 3) in the world frame and ZMP (N, 2) [m]
+        (:func:`~zmpwalk._quadruped_kernels.line_zmp` on the stages' lines)."""
         states, inputs = self.solver.predicted(t, self._state)
         com = states[:, :3].copy()
         com[:, 2] += self.ground
-        n = inputs.shape[0]
-        times = t + np.arange(n) * (self.solver.horizon(t) / n)
-        line = self._params(times)[:, self._il]  # (N, 5) a, d, m at the nodes
-        return com, self._zmp(line, inputs[:, 3], inputs[:, 4])
+        # the nodes' parameters, the rows predicted used (_params re-uses them)
+        params = self._params(_node_times(t, self.solver.horizon(t), inputs.shape[0]))
+        return com, line_zmp(params, self._il, inputs[:, 3], inputs[:, 4])
 
     def _input_zmp(self, t: float, s: float, e: float) -> NDArray[np.float64]:
         """(2,) the ZMP a + s d + m e n on the line at t of the first input's (s, e)."""
-        # the line at t (_params' interpolation) and the ZMP (_zmp's) in floats: on one row,
+        # the line at t (_params' interpolation) and the ZMP (line_zmp's) in floats: on one row,
         # numpy's per-call cost was most of this update's own time
         rows = self._rows
         pos = min(max((t - self._t0) / 1e-3, 0.0), len(rows) - 1.0)
