@@ -172,7 +172,9 @@ def test_line_planner_reuses_the_rows_of_times_that_begin_its_last_request():
         return planner._params(ts).copy()
 
     planner._params(times)
-    for ts in (times[:21], times, times[:1], times[1:22], times[:21] + 1e-12, times[::-1]):
+    prefixes = (times[:21], times, times[:1], times[:0])
+    others = (times[1:22], times[:21] + 1e-12, times[::-1])
+    for ts in prefixes + others:
         want = fresh(ts)
         planner._params(times)
         np.testing.assert_array_equal(planner._params(ts), want)

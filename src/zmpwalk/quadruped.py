@@ -177,7 +177,7 @@ class LinePlanner(RhcPlanner):
         self._line_args = (self._base, self._t0, self._table, self._il, self._ixf, self._iz,
                            h.stand, h.walk, h.ramp_end)  # fmt: skip
         # the last request's times (as bytes) and rows (see _params)
-        self._last: tuple[bytes, NDArray[np.float64]] = (b"", self._table[:0])
+        self._last: tuple[bytes, NDArray[np.float64]] = (b"", np.empty((0, len(base))))
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
