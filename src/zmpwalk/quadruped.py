@@ -543,7 +543,7 @@ class QuadrupedController:
         points = self._points()
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
-        acc_des = plan.com_acc  # (read only, by the kernel)
+        acc_des = plan.com_acc  # the plan's own array: the kernel only reads it
         if plan.feedback:
             wc = g.com_omega
             acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
