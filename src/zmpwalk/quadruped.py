@@ -479,7 +479,7 @@ class QuadrupedController:
         them with the swing-leg RHC in the heading plane of ``yaw``."""
         model, data, rhc = self.robot.model, self._data, self.swing_rhc
         bodies, calls = self._pair_kinematics[pair]
-        pos = np.take(self._xpos, bodies, axis=0, out=self._pair_pos)  # (hip/foot, slot, 3)
+        pos = self._xpos.take(bodies, axis=0, out=self._pair_pos)  # (hip/foot, slot, 3)
         for hip_jac, foot_jac, hip_jac_dot, hip_pos, foot_pos, hip, foot in calls:
             mujoco.mj_jac(model, data, hip_jac, None, hip_pos, hip)
             mujoco.mj_jac(model, data, foot_jac, None, foot_pos, foot)
