@@ -557,10 +557,14 @@ def run_scenario(
     warnings0 = int(warnings_start.sum())
     # live views of what the loop reads and logs every tick (MjData's arrays do not move)
     qpos, qvel, ctrl, qacc = data.qpos, data.qvel, data.ctrl, data.qacc
-    xfrc, xpos, xmat = data.xfrc_applied, data.xpos, data.xmat
-    base, trunk = idx.base_body, idx.trunk_body
-    subtree_com, subtree_linvel = data.subtree_com, data.subtree_linvel
-    subtree_angmom = data.subtree_angmom
+    xfrc = data.xfrc_applied
+    # and the rows it reads, as views made once (indexing a MuJoCo array makes a view each
+    # time): robot.com_position and robot.momentum (after mj_subtreeVel), the base's position,
+    # the trunk's rotation (9,) row-major, whose [8] is the z component of its z axis
+    base = idx.base_body
+    com, com_velocity = data.subtree_com[base], data.subtree_linvel[base]
+    momentum, base_position = data.subtree_angmom[base], data.xpos[base]
+    trunk_rotation = data.xmat[idx.trunk_body]
     # the logs written every tick, bound once (a dict lookup each costs as much as the copy)
     log_qpos, log_qvel, log_ctrl = ts["qpos"], ts["qvel"], ts["ctrl"]
     log_zmp, log_force, log_margin = ts["zmp_measured"], ts["contact_force_total"], ts["zmp_margin"]
@@ -595,10 +599,15 @@ def run_scenario(
     ctrl_streak = 0
     ctrl_fault_limit = max(1, round(0.01 / period))
     clock = time.perf_counter
-    stage = [0.0, 0.0, 0.0, 0.0]  # planner, tracking, physics, measurement and logging [s]
+    # the stages' wall times [s]: planner, tracking, physics, measurement and logging
+    planner_total = tracking_total = physics_total = measurement_total = 0.0
+    stop_requested = stop.is_set if stop is not None else None
+    # the enum members the loop compares with, bound once (an enum class's attribute costs
+    # 0.1 µs a lookup)
+    solver_diverged, diverged = SolverStatus.DIVERGED, RunStatus.DIVERGED
     try:
         for k in range(n_ticks):
-            if stop is not None and stop.is_set():
+            if stop_requested is not None and stop_requested():
                 raise KeyboardInterrupt  # handled below, as Ctrl-C
             t = k * period
             if pushes:
@@ -632,21 +641,24 @@ def run_scenario(
             )
             # robot.com_position and robot.momentum, read into the logs
             mujoco.mj_subtreeVel(model, data)
-            log_cog[k] = subtree_com[base]
-            log_com_velocity[k] = subtree_linvel[base]
-            log_momentum[k] = subtree_angmom[base]
+            log_cog[k] = com
+            log_com_velocity[k] = com_velocity
+            log_momentum[k] = momentum
             log_ctrl[k] = ctrl
             reference = out.reference
             log_zmp_ref[k] = reference.zmp
             log_cog_ref[k] = reference.com
             plan = getattr(controller, "last_plan", None)
+            planner_s = 0.0  # the planners' share of controller.update [s]
             if plan is not None:
-                log_solve_time[k] = plan.solve_time
+                log_solve_time[k] = planner_s = plan.solve_time
                 log_opt_error[k] = plan.opt_error
                 log_solver_status[k] = plan.status
             if swing_rhc is not None:
                 log_swing_error[k] = swing_rhc.opt_error
-                log_swing_time[k] = swing_rhc.solve_time
+                log_swing_time[k] = swing_s = swing_rhc.solve_time
+                if swing_s == swing_s:  # not NaN: the swing-leg RHC is planning too
+                    planner_s += swing_s
             if predictor is not None and k % HORIZON_EVERY == 0:
                 hc, hz = predictor(t)
                 if horizon_com is None or horizon_zmp is None:
@@ -660,25 +672,25 @@ def run_scenario(
             if pushes:
                 ts["xfrc_applied"][k] = xfrc
                 f = xfrc[:, :3]
-                arm = data.xipos - subtree_com[base]
+                arm = data.xipos - com
                 ts["external_force"][k] = f.sum(axis=0)
                 ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + xfrc[:, 3:].sum(axis=0)
-            log_base_height[k] = height = meter.plane_height(xpos[base])
-            trunk_z[k] = z = xmat[trunk, 8]
+            log_base_height[k] = height = meter.plane_height(base_position)
+            trunk_z[k] = z = trunk_rotation[8]
             saturated[k] = out.saturated
             if progress is not None and t - last_progress >= 0.1:
                 progress(t, scenario.duration)
                 last_progress = t
             if ctrl_streak >= ctrl_fault_limit:
-                status = RunStatus.DIVERGED
+                status = diverged
                 first = (k - ctrl_streak + 1) * period
                 reason = (
                     f"the controller's torques were non-finite for {ctrl_streak} ticks from "
                     f"t = {first:.3f} s to {t:.3f} s (never sent: the previous ones were held)"
                 )
                 break
-            if plan is not None and plan.status == SolverStatus.DIVERGED:
-                status = RunStatus.DIVERGED
+            if plan is not None and plan.status == solver_diverged:
+                status = diverged
                 reason = (
                     f"the RHC solver diverged at t = {t:.3f} s (residual {plan.opt_error:.3g}) "
                     "and neither its previous solution nor a re-initialisation was usable"
@@ -699,21 +711,17 @@ def run_scenario(
             c2 = clock()
             mujoco.mj_step(model, data, n_sub - 1)  # the tick's other steps, looped in C
             c3 = clock()
-            planner_s = plan.solve_time if plan is not None else 0.0
-            if swing_rhc is not None and swing_rhc.solve_time == swing_rhc.solve_time:  # not NaN
-                planner_s += swing_rhc.solve_time  # the swing-leg RHC is planning too
-            stage[0] += planner_s
-            stage[1] += (c1 - c0) - planner_s
-            stage[2] += (c3 - c2) + (p1 - p0)
-            stage[3] += (c2 - c1) - (p1 - p0)
+            planner_total += planner_s
+            tracking_total += (c1 - c0) - planner_s
+            physics_total += (c3 - c2) + (p1 - p0)
+            measurement_total += (c2 - c1) - (p1 - p0)
             # MuJoCo counts warnings (and resets the state on a bad acceleration): checking the
             # counters once per tick catches every one of the tick's steps
             if not _physics_ok(warning_counts, warnings0, qacc):
-                status = RunStatus.DIVERGED
+                status = diverged
                 names = _warning_names(data, warnings_start) or ["non-finite qacc"]
                 reason = f"physics diverged between t = {t:.3f} s and {t + period:.3f} s: "
                 reason += ", ".join(names)
-            if status is RunStatus.DIVERGED:
                 break
     except KeyboardInterrupt:
         status = RunStatus.INTERRUPTED
@@ -785,10 +793,10 @@ def run_scenario(
     c_rec = clock()
     _record(recorder, ts, robot, scenario, controller)
     summary["stage_times"] = {
-        "planner": stage[0],
-        "tracking": stage[1],
-        "physics": stage[2],
-        "measurement": stage[3],
+        "planner": planner_total,
+        "tracking": tracking_total,
+        "physics": physics_total,
+        "measurement": measurement_total,
         "recording": clock() - c_rec,
     }
     return RunResult(status=status, summary=summary, timeseries=ts, model=model)

@@ -345,10 +345,14 @@ class ZmpMeter:
         self._p0 = np.asarray(plane.point, dtype=float).copy()
         self._normal = np.asarray(plane.normal, dtype=float).copy()
         self._flat = self._normal.tolist() == [0.0, 0.0, 1.0]
+        self._p0_z = float(self._p0[2])
         self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         # condim ≤ 3 everywhere and no explicit pairs: every contact has dim ≤ 3, no torque
         self._torque_free = model.npair == 0 and int(model.geom_condim.max(initial=1)) <= 3
         self._nfeet = idx.nfeet
+        # MuJoCo's contact list, bound once: a live view (its fields read the current ncon
+        # and contacts at each access), and making it costs a few µs a tick in the loop
+        self._contact = data.contact
         self._totals = np.zeros(6)  # total force (3,) and moment about p0 (3,)
         self._fn = np.zeros(idx.nfeet + 1)  # non-flat plane: n·F per foot, then the total's
         self._grow(8)
@@ -365,7 +369,7 @@ class ZmpMeter:
     def plane_height(self, point: NDArray[np.float64]) -> float:
         """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
         if self._flat:
-            h = float(point[2]) - float(self._p0[2])  # (point − p0)_z
+            h = float(point[2]) - self._p0_z  # (point − p0)_z
             if h != 0.0 and math.isfinite(h):  # else the sign of the BLAS dot's zero, or NaN
                 return h
         return float(self._normal @ (point - self._p0))
@@ -395,7 +399,7 @@ class ZmpMeter:
         ncon = data.ncon
         if ncon > self._capacity:
             self._grow(max(ncon, 2 * self._capacity))
-        con = data.contact
+        con = self._contact
         totals, scratch, wrench = self._totals, self._scratch, self._wrench
         if self._flat:
             margin, other, code, n_support, n_hull = _flat_measurement(
