@@ -74,6 +74,13 @@ def _as_polygons(times: ArrayLike, polygons: ArrayLike) -> tuple[np.ndarray, np.
     return t, p
 
 
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """``np.isfinite(a).all(axis=-1)`` of an (..., 3) array: the three columns and-ed (numpy's
+    reduction over so short an axis cost some 2 ms per 6000 polygons, most of the call)."""
+    finite = np.isfinite(a)
+    return finite[..., 0] & finite[..., 1] & finite[..., 2]
+
+
 def _as_arrows(times: ArrayLike, origins: ArrayLike, vectors: ArrayLike):
     t = np.asarray(times, dtype=float)
     o = np.asarray(origins, dtype=float)
@@ -291,10 +298,10 @@ class RerunRecorder(Recorder):
         # one (K, P + 1, 3) array, converted at once: each row's vertices, then its first
         # vertex repeated to the end (closing the loop; the repeats draw nothing); a row
         # without a polygon stays NaN
-        n = np.isfinite(p).all(axis=2).sum(axis=1)  # (K,) valid vertices (NaN-padded at the end)
-        idx = np.arange(p.shape[1] + 1)
-        take = np.where(idx[None, :] < n[:, None], idx[None, :], 0)
-        strips = np.take_along_axis(p, take[:, :, None], axis=1)
+        n = _finite_rows(p).sum(axis=1)  # (K,) valid vertices (NaN-padded at the end)
+        closing = np.arange(p.shape[1] + 1)[None, :] >= n[:, None]  # (K, P + 1)
+        strips = np.concatenate([p, p[:, :1]], axis=1)  # (K, P + 1, 3)
+        np.copyto(strips, p[:, :1], where=closing[:, :, None])
         strips[n == 0] = np.nan
         columns = self._rr.LineStrips3D.columns(strips=strips).partition(np.ones(len(t), int))
         self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
@@ -320,7 +327,7 @@ class RerunRecorder(Recorder):
     def arrows_series(self, entity_path, times, origins, vectors) -> None:
         self._check_open()
         t, o, v = _as_arrows(times, origins, vectors)
-        ok = np.isfinite(o).all(axis=2) & np.isfinite(v).all(axis=2)  # (K, n)
+        ok = _finite_rows(o) & _finite_rows(v)  # (K, n)
         columns = self._rr.Arrows3D.columns(origins=o[ok], vectors=v[ok]).partition(ok.sum(axis=1))
         self._stream.send_columns(entity_path, indexes=[self._time(t)], columns=columns)
 

@@ -145,7 +145,9 @@ def record_run(
         recorder.arrows_series(
             "world/contact_forces", t, ts["foot_position"], FORCE_SCALE * ts["foot_force"]
         )
-    pushed = np.flatnonzero(np.any(ts["xfrc_applied"][:, :, :3] != 0.0, axis=(0, 2)))
+    # the bodies ever pushed: reduced over the ticks first (numpy's reduction over both axes
+    # at once cost some 2 ms)
+    pushed = np.flatnonzero((ts["xfrc_applied"][:, :, :3] != 0.0).any(axis=0).any(axis=1))
     if pushed.size:
         force = ts["xfrc_applied"][:, pushed, :3]
         origins = np.zeros(force.shape)
