@@ -576,7 +576,9 @@ def run_scenario(
     log_solver_status = ts["solver_status"]
     log_swing_error, log_swing_time = ts["swing_opt_error"], ts["swing_solve_time"]
     # pushes: the tick's forces are written to xfrc_applied, which nothing else writes (without
-    # pushes it keeps its zeros and so does its log)
+    # pushes it keeps its zeros and so does its log); a tick no push acts in keeps its rows of
+    # zeros too: xfrc_applied's, and the external force and moment the sums of its zeros give
+    # (+0: a −0 of the cross products plus the torques' +0 is +0)
     pushes = list(zip(scenario.disturbances, dist_bodies, strict=True))
     # the measurement's compiled parts, compiled (or loaded from numba's cache) before the clock
     meter(np.empty(2), np.empty(3), np.empty((nf, 3)), np.empty(nf, dtype=bool),
@@ -610,11 +612,13 @@ def run_scenario(
             if stop_requested is not None and stop_requested():
                 raise KeyboardInterrupt  # handled below, as Ctrl-C
             t = k * period
+            pushing = False
             if pushes:
                 xfrc[:] = 0.0
                 for d, b in pushes:
                     if d.start <= t < d.start + d.duration:
                         xfrc[b, :3] += d.force
+                        pushing = True
             c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             c1 = clock()
@@ -669,7 +673,7 @@ def run_scenario(
                 horizon_zmp[n_horizon] = hz
                 n_horizon += 1
             robot.foot_positions(data, out=log_feet[k])
-            if pushes:
+            if pushing:
                 ts["xfrc_applied"][k] = xfrc
                 f = xfrc[:, :3]
                 arm = data.xipos - com
