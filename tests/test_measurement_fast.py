@@ -210,14 +210,15 @@ def test_split_step_measures_what_mj_forward_gives():
 
 
 def test_loop_checks_catch_every_non_finite_value():
-    from zmpwalk.simulation import _all_finite, _physics_ok
+    from zmpwalk.simulation import _physics_ok
+    from zmpwalk.solvers.base import all_finite
 
     x = np.zeros(7)
-    assert _all_finite(x)
+    assert all_finite(x) and all_finite(np.zeros((2, 3)))
     for bad in (np.nan, np.inf, -np.inf):
         y = x.copy()
         y[3] = bad
-        assert not _all_finite(y)
+        assert not all_finite(y) and not all_finite(y.reshape(1, 7))
         assert not _physics_ok(np.zeros(8, dtype=np.int32), 0, y)
     counts = np.zeros(8, dtype=np.int32)
     assert _physics_ok(counts, 0, x)

@@ -59,6 +59,7 @@ from zmpwalk.results import RunResult, RunStatus, make_summary
 from zmpwalk.robot import BIPED_FEET, FootKind, Robot, load_robot
 from zmpwalk.scenario import Scenario
 from zmpwalk.solvers import CGMRES, SolverStatus
+from zmpwalk.solvers.base import all_finite
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import (
@@ -386,19 +387,12 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
     return ids
 
 
-@numba.njit(cache=True)
-def _all_finite(x: np.ndarray) -> bool:
-    """``np.isfinite(x).all()`` in one compiled call (numpy's costs ~3 µs a tick)."""
-    for v in x.flat:
-        if not math.isfinite(v):
-            return False
-    return True
-
-
+# the checks below call solvers.base.all_finite: numba's cache of them does not follow an edit
+# of it (clear the cache after one)
 @numba.njit(cache=True)
 def _send_if_finite(ctrl: np.ndarray, out: np.ndarray) -> bool:
     """Copy ctrl into out (the motors' ``data.ctrl``) if every value is finite, in one call."""
-    if not _all_finite(ctrl):
+    if not all_finite(ctrl):
         return False
     out[:] = ctrl
     return True
@@ -407,7 +401,7 @@ def _send_if_finite(ctrl: np.ndarray, out: np.ndarray) -> bool:
 @numba.njit(cache=True)
 def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) -> bool:
     """No MuJoCo warning since the start (their count still ``warnings0``) and a finite qacc."""
-    return warning_counts.sum() == warnings0 and _all_finite(qacc)
+    return warning_counts.sum() == warnings0 and all_finite(qacc)
 
 
 WARM_UP_SPAN = 0.8  # [s] of the schedule a copy of the controller runs before the clock
