@@ -193,9 +193,15 @@ def _rz(yaw: float) -> NDArray[np.float64]:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _clamp01(s: float) -> float:
+    """s clipped into [0, 1] (min(max(s, 0), 1), NaN kept, in a third of the builtins' time:
+    a swing's path clips twice a tick)."""
+    return 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+
+
 def _blend(s: float) -> tuple[float, float, float]:
     """Minimum-jerk blend b(s) and its first two derivatives in s."""
-    s = min(max(s, 0.0), 1.0)
+    s = _clamp01(s)
     return (
         s**3 * (10 - 15 * s + 6 * s * s),
         30 * s * s * (1 - s) ** 2,
@@ -226,14 +232,17 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
         span = (1.0 - lift) * dur  # each blend's duration [s]
         b, db, ddb = _blend((s - lift) / (1.0 - lift))
         bz, dbz, ddbz = _blend(s / (1.0 - lift))
-    sc = min(max(s, 0.0), 1.0)
+    sc = _clamp01(s)
     w = math.pi / dur
     up = height * math.sin(math.pi * sc) ** 2  # the apex term and its rates
     up_vel = height * w * math.sin(2 * math.pi * sc)
     up_acc = 2 * height * w * w * math.cos(2 * math.pi * sc)
+    rate, rate_z = db / span, dbz / span  # the blends' rates [1/s], and their second ones
+    span2 = span**2
+    curv, curv_z = ddb / span2, ddbz / span2
     pos = np.array([x0 + b * dx, y0 + b * dy, z0 + bz * dz + up])
-    vel = np.array([db / span * dx, db / span * dy, dbz / span * dz + up_vel])
-    acc = np.array([ddb / span**2 * dx, ddb / span**2 * dy, ddbz / span**2 * dz + up_acc])
+    vel = np.array([rate * dx, rate * dy, rate_z * dz + up_vel])
+    acc = np.array([curv * dx, curv * dy, curv_z * dz + up_acc])
     return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
 
 
@@ -780,10 +789,10 @@ class WalkingController:
 
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
-        acc_des = plan.com_acc.copy()
+        acc_des = plan.com_acc  # the plan's own arrays (a Plan is a value: never changed)
         if plan.feedback:
             wc = g.com_omega
-            acc_des += wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel)
+            acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
 
         held, swing = self._support(t)
         if swing is not None:
@@ -828,7 +837,6 @@ class WalkingController:
             self._foot_pitch,
         )  # fmt: skip
         ref = PostureReference(
-            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
-            zmp=zmp_ref,
-        )  # fmt: skip
+            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com, zmp=zmp_ref
+        )
         return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)
