@@ -832,12 +832,17 @@ def interp_sum(t, tau, weights, xp, fp):
     (:func:`~zmpwalk._planner_kernels.interp_at`), its knot searched forward from the last
     one (:func:`~zmpwalk._planner_kernels.knot_index`: the tables span the whole walk); one
     call instead of one np.interp per column, whose per-call cost would be most of the tick's
-    footstep-adjustment test."""
+    footstep-adjustment test. Each search starts at the last knot plus the last step when
+    that does not pass x (the test's nodes are evenly spaced on a nearly even table): half
+    the probes."""
     out = np.zeros(2)
-    j = 0
+    n = xp.shape[0]
+    j = step = 0
     for k in range(tau.shape[0]):
         x = t + tau[k]
-        j = knot_index(x, xp, j)
+        g = j + step
+        i = knot_index(x, xp, g if 0 <= g < n and xp[g] <= x else j)
+        step, j = i - j, i
         for c in range(2):
             out[c] += weights[k] * interp_at(x, xp, fp[:, c], j)
     return out

@@ -532,6 +532,8 @@ class WalkingController:
         # MjData array makes a new view, which adds up over the tick's reads
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
+        self._state: mujoco.MjData | None = None  # the plant's MjData last read, and its
+        self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)  # qpos, qvel
         self._geom_xpos, self._geom_xmat = data.geom_xpos, data.geom_xmat
         self._xpos = data.xpos
         self._trunk_xpos = data.xpos[idx.trunk_body]
@@ -780,8 +782,9 @@ class WalkingController:
         g = self.gains
         data = self._data
         qpos, qvel = self._qpos, self._qvel
-        qpos[:] = state.qpos
-        qvel[:] = state.qvel
+        if state is not self._state:  # (the loop passes one MjData every tick)
+            self._state, self._state_views = state, (state.qpos, state.qvel)
+        qpos[:], qvel[:] = self._state_views
         control_kinematics(model, data)
         mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
         com = self._com.copy()
