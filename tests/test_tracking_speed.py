@@ -88,6 +88,24 @@ def test_interp_sum_is_np_interp_to_the_bit():
         np.testing.assert_allclose(interp_sum(t, tau, weights, xp, fp), sums, rtol=0, atol=1e-13)
 
 
+def test_interp_sum_follows_repeated_knots_and_uneven_steps():
+    # each knot search starts at the last knot plus the last step: on the ZMP track's table
+    # (repeated knots at the phase boundaries, where the target jumps) and on rows of
+    # uneven spacing, the knots must still be np.interp's, for every node
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        steps = rng.choice([0.0, 1e-3, 2.5e-3, 2e-2], size=800, p=[0.05, 0.6, 0.25, 0.1])
+        xp = np.cumsum(steps)
+        fp = rng.normal(size=(len(xp), 2))
+        tau = np.linspace(0.0, rng.uniform(0.05, 2.0), int(rng.integers(2, 250)))
+        t = rng.uniform(-0.3, xp[-1] + 0.1)
+        for k in range(len(tau)):  # one weight 1, the rest 0: exactly that node
+            one = np.zeros(len(tau))
+            one[k] = 1.0
+            want = [np.interp(t + tau[k], xp, fp[:, c]) for c in range(2)]
+            np.testing.assert_array_equal(interp_sum(t, tau, one, xp, fp), want)
+
+
 @pytest.mark.parametrize("scale", [1.0, 1e4])
 def test_solve_normal_is_numpys(scale):
     rng = np.random.default_rng(2)
