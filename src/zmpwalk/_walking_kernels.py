@@ -833,8 +833,8 @@ def interp_sum(t, tau, weights, xp, fp):
     one (:func:`~zmpwalk._planner_kernels.knot_index`: the tables span the whole walk); one
     call instead of one np.interp per column, whose per-call cost would be most of the tick's
     footstep-adjustment test. Each search starts at the last knot plus the last step when
-    that does not pass x (the test's nodes are evenly spaced on a nearly even table): half
-    the probes."""
+    that does not pass x (the footstep test's nodes are evenly spaced on a nearly even
+    table): half the probes."""
     out = np.zeros(2)
     n = xp.shape[0]
     j = step = 0

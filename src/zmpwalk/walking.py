@@ -237,7 +237,8 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
     up = height * math.sin(math.pi * sc) ** 2  # the apex term and its rates
     up_vel = height * w * math.sin(2 * math.pi * sc)
     up_acc = 2 * height * w * w * math.cos(2 * math.pi * sc)
-    rate, rate_z = db / span, dbz / span  # the blends' rates [1/s], and their second ones
+    # the blends' rates in time [1/s] and [1/s²], each divided once for its axes
+    rate, rate_z = db / span, dbz / span
     span2 = span**2
     curv, curv_z = ddb / span2, ddbz / span2
     pos = np.array([x0 + b * dx, y0 + b * dy, z0 + bz * dz + up])
@@ -532,8 +533,9 @@ class WalkingController:
         # MjData array makes a new view, which adds up over the tick's reads
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
-        self._state: mujoco.MjData | None = None  # the plant's MjData last read, and its
-        self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)  # qpos, qvel
+        # the plant's MjData last read and its qpos, qvel views (update makes them once)
+        self._state: mujoco.MjData | None = None
+        self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)
         self._geom_xpos, self._geom_xmat = data.geom_xpos, data.geom_xmat
         self._xpos = data.xpos
         self._trunk_xpos = data.xpos[idx.trunk_body]
