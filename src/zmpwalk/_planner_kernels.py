@@ -81,11 +81,12 @@ def interp_at(x, xp, fp, j):
         return fp[j]
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
     v = slope * (x - xp[j]) + fp[j]
-    if math.isnan(v):  # numpy's: try from the other end
-        v = slope * (x - xp[j + 1]) + fp[j + 1]
-        if math.isnan(v) and fp[j] == fp[j + 1]:
-            v = fp[j]
-    return v
+    # numpy's fallbacks for a NaN v (from the other end; then a flat stretch's value),
+    # computed always and selected without a branch: the branch on v (rarely taken) cost
+    # ~10 ns an evaluation, 4x the evaluation itself (the footstep test's 201 a tick)
+    w = slope * (x - xp[j + 1]) + fp[j + 1]
+    w = fp[j] if math.isnan(w) and fp[j] == fp[j + 1] else w
+    return w if math.isnan(v) else v
 
 
 @numba.njit(cache=True)
