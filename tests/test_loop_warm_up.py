@@ -29,3 +29,43 @@ def test_a_run_shorter_than_the_contact_debounce_is_reported(name):
     result = simulation.run_scenario(load_scenario(name, overrides=["duration=0.004"]))
     assert result.status is RunStatus.OK
     assert result.summary["criteria"] and not result.summary["passed"]
+
+
+_NO_COMPILE_IN_LOOP = """
+import json, sys
+import numba.core.dispatcher as dispatcher
+import zmpwalk.simulation as simulation
+from zmpwalk.scenario import load_scenario
+
+events, after_warm_up = [], [False]
+compile_ = dispatcher.Dispatcher.compile
+def compile(self, sig):  # numba's compilation or load from its cache of a new signature
+    if after_warm_up[0]:
+        events.append(self.py_func.__module__.rsplit(".", 1)[-1] + "." + self.py_func.__name__)
+    return compile_(self, sig)
+dispatcher.Dispatcher.compile = compile
+warm_up = simulation._warm_up
+def warmed(*args):
+    warm_up(*args)
+    after_warm_up[0] = True
+simulation._warm_up = warmed
+for name in sys.argv[1:]:
+    after_warm_up[0] = False
+    simulation.run_scenario(load_scenario(name))
+    print(name, json.dumps(events))
+    events.clear()
+"""
+
+
+def test_no_kernel_is_compiled_or_loaded_after_the_warm_up():
+    # in a fresh process (this one has every kernel loaded by the tests before): the whole
+    # of both bundled walks, their swings restarted before and at their lift-offs, their
+    # contacts, the recording's predictions. A kernel first met in the loop costs 5-20 ms of
+    # a run's wall time there (a load from numba's cache; seconds on an empty one)
+    import subprocess
+    import sys
+
+    names = ["biped_walk", "quadruped_trot"]
+    out = subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, *names], check=True,
+                         capture_output=True, text=True, timeout=600).stdout  # fmt: skip
+    assert out.splitlines() == [f"{name} []" for name in names]

@@ -388,8 +388,11 @@ class SwingLegRhc:
         self.ready = self.solver.horizon(t) >= self.settings.min_horizon - 1e-12
 
     def warm_up(self) -> None:
-        """Compile the solver's kernels (numba, on their first call) outside the loop: one
-        update of a leg hanging under its hip, then forget it (counters included)."""
+        """Compile the solver's kernels (numba, on their first call; or load them from its
+        cache) outside the loop: a swing started at its first update (horizon 0: the
+        zero-horizon solution) and one started before it (a horizon already grown:
+        initialise's Newton steps, met in the loop when a swing's first tick falls after its
+        lift-off), a leg hanging under its hip; then forget them (counters included)."""
         n = self.n
         o = self.hip_offsets
         hips = np.column_stack((o[:, 0], np.zeros(n), 1.0 + o[:, 1]))  # the CoG at 1 m
@@ -399,6 +402,7 @@ class SwingLegRhc:
         plan = local_plan(0.0, (0.0, 0.0, 1.0), np.zeros(3), np.zeros(3), self.settings.horizon)
         still = np.array([leg_path(end, end, 0.0, 1.0, 0.0) for end in ends])  # held in place
         self.update(0.0, 0.0, still, plan)
+        self.update(0.01, 0.005, still, plan)
         self.solver.reset()
         self._key = None
         self.active = self.ready = False

@@ -260,9 +260,12 @@ class RhcPlanner:
         return times, states, inputs
 
     def warm_up(self, com, com_vel) -> None:
-        """Compile the solver's kernels (numba, on their first call) outside the loop: one
-        update from the given state, then forget it (the next update starts afresh)."""
+        """Compile the solver's kernels (numba, on their first call; or load them from its
+        cache) outside the loop: one update from the given state and one :meth:`predict` (the
+        loop's recording calls it from its first tick on), then forget them (the next update
+        starts afresh)."""
         self.update(0.0, com, com_vel)
+        self.predict(0.0)
         self.solver.reset()
 
     def _params(self, times) -> NDArray[np.float64]:

@@ -204,14 +204,6 @@ class LinePlanner(RhcPlanner):
         self._last = (key, p)
         return p
 
-    def warm_up(self, com, com_vel) -> None:
-        """The RHC's warm-up (:meth:`~zmpwalk.planner.RhcPlanner.warm_up`), then one
-        :meth:`predict`: the loop calls it from its first tick on, and its kernel's first
-        call (a compilation, or a load from numba's cache) would fall inside the loop's
-        clock."""
-        super().warm_up(com, com_vel)
-        self.predict(0.0)
-
     def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The plan over the horizon: CoM (N+1, 3) in the world frame and ZMP (N, 2) [m]
         (:func:`~zmpwalk._quadruped_kernels.line_zmp` on the stages' lines)."""

@@ -574,9 +574,19 @@ def run_scenario(
     # zeros too: xfrc_applied's, and the external force and moment the sums of its zeros give
     # (+0: a −0 of the cross products plus the torques' +0 is +0)
     pushes = list(zip(scenario.disturbances, dist_bodies, strict=True))
-    # the measurement's compiled parts, compiled (or loaded from numba's cache) before the clock
-    meter(np.empty(2), np.empty(3), np.empty((nf, 3)), np.empty(nf, dtype=bool),
-          np.empty((POLYGON_SIZE, 2)))  # fmt: skip
+    # the measurement's compiled parts, compiled (or loaded from numba's cache) before the
+    # clock, also on a copy of the state lowered 1 cm into the ground: MuJoCo's contact fields
+    # are strided views (numba's layout "A") with contacts and contiguous without (ncon = 0
+    # at the start, the feet just on the ground), and a meter warmed without contacts alone
+    # loaded a second version of its kernel at the loop's first tick with them (7 ms)
+    twin = mujoco.MjData(model)
+    mujoco.mj_copyData(twin, model, data)
+    twin.qpos[idx.base_qpos + 2] -= 0.01
+    mujoco.mj_forward(model, twin)
+    rows = (np.empty(2), np.empty(3), np.empty((nf, 3)), np.empty(nf, dtype=bool),
+            np.empty((POLYGON_SIZE, 2)))  # fmt: skip
+    meter(*rows)
+    ZmpMeter(robot, twin, plane)(*rows)
     robot.foot_positions(data)
     _send_if_finite(ctrl, ctrl)
     _physics_ok(warning_counts, warnings0, qacc)
