@@ -21,6 +21,33 @@ from zmpwalk.walking import control_kinematics
 
 KINDS = (JACP, JACR, JACP_DOT, JACR_DOT, JAC_COM)
 
+# what the robots lack: a ball joint, slide and hinge dofs, welded bodies, a second tree (its
+# own root and subtree CoM) and a body fixed to the world
+OTHER_JOINTS = """
+<mujoco>
+  <worldbody>
+    <body name="fixed" pos="0 0 1"><geom size=".1"/></body>
+    <body name="a" pos="0 0 1">
+      <freejoint/><geom size=".1" mass="2"/>
+      <body name="b" pos=".2 0 0">
+        <joint type="ball"/><geom size=".05" mass=".7"/>
+        <body name="welded" pos=".1 .1 0"><geom size=".04" mass=".3"/>
+          <body name="c" pos="0 .2 0">
+            <joint type="slide" axis="1 1 0"/><joint type="hinge" axis="0 1 1"/>
+            <geom size=".03" mass=".4"/>
+          </body>
+        </body>
+      </body>
+      <body name="d" pos="-.2 0 0"><joint type="hinge" axis="1 0 0"/><geom size=".05"/></body>
+    </body>
+    <body name="e" pos="1 0 0">
+      <joint type="ball"/><geom size=".1" mass="1.5"/>
+      <body name="f" pos="0 0 .3"><joint type="slide" axis="0 0 1"/><geom size=".1"/></body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
 
 def tables(model: mujoco.MjModel):
     """:func:`model_tables` of a MuJoCo model."""
@@ -44,12 +71,10 @@ def mujoco_jacobians(model, data, point, body):
     return want
 
 
-def random_states(robot, rng, n):
-    """n MjData at random postures about the stance (the floating base moved and turned, the
+def random_states(model, stand, rng, n):
+    """n MjData at random postures about stand (nq,) (the floating base moved and turned, the
     joints bent) and random velocities, after the controllers' kinematics pass."""
-    model = robot.model
     data = mujoco.MjData(model)
-    stand = robot.stand_qpos()
     for _ in range(n):
         data.qpos[:] = stand + 0.3 * rng.normal(size=model.nq)
         mujoco.mj_normalizeQuat(model, data.qpos)
@@ -58,10 +83,14 @@ def random_states(robot, rng, n):
         yield data
 
 
-@pytest.mark.parametrize("name", ["biped", "quadruped"])
+@pytest.mark.parametrize("name", ["biped", "quadruped", "other joints"])
 def test_every_body_is_mujocos_to_the_bit(name):
-    robot = load_robot(name)
-    model = robot.model
+    if name == "other joints":
+        model = mujoco.MjModel.from_xml_string(OTHER_JOINTS)
+        stand = model.qpos0
+    else:
+        robot = load_robot(name)
+        model, stand = robot.model, robot.stand_qpos()
     nbody, nv = model.nbody, model.nv
     # every body (the world's, dof-less, and the quadruped's welded feet among them), all five
     # quantities each, in one call
@@ -71,11 +100,10 @@ def test_every_body_is_mujocos_to_the_bit(name):
         requests[:, kind] = 15 * np.arange(nbody) + 3 * j
     model_arrays = tables(model)
     rng = np.random.default_rng(0)
-    for data in random_states(robot, rng, 40):
+    for data in random_states(model, stand, rng, 40):
         points = data.xpos + 0.2 * rng.normal(size=(nbody, 3))  # (nbody, 3) off the origins
         out = np.full((15 * nbody, nv), np.nan)
-        got = jacobians(requests, points, out, *model_arrays, *data_arrays(data))
-        assert got is out
+        jacobians(requests, points, out, *model_arrays, *data_arrays(data))
         got = out.reshape(nbody, 5, 3, nv)
         for body in range(nbody):
             want = mujoco_jacobians(model, data, points[body], body)
@@ -88,7 +116,7 @@ def test_only_the_requested_rows_are_written():
     model = robot.model
     idx = robot.index
     nv = model.nv
-    data = next(random_states(robot, np.random.default_rng(1), 1))
+    data = next(random_states(model, robot.stand_qpos(), np.random.default_rng(1), 1))
     trunk, base = idx.trunk_body, idx.base_body
     foot = int(model.geom_bodyid[idx.contact_geoms[0]])
     # a biped tick's mix: a sole's J and J̇, the trunk's rotation rows, the base's CoM

@@ -45,12 +45,18 @@ def model_tables(
     fields of the same names, e.g. ``model.body_rootid``).
 
     Returns:
-        body_table (nbody, 5): root, weld root, dof count, first dof, parent of each body;
+        body_table (nbody, 6): root, weld root, dof count, first dof, parent of each body, and
+        one past the last body of its subtree;
         dof_table (nv, 3): parent dof, body, and 1 where ``mj_jacDot`` recomputes the dof's
         derivative from cvel (a ball joint's dofs, a free joint's last three), else 0;
         body_mass (nbody, 2): each body's mass and its subtree's mass [kg].
     """
-    body_table = np.stack([body_rootid, body_weldid, body_dofnum, body_dofadr, body_parentid],
+    parent = np.asarray(body_parentid)
+    nbody = len(parent)
+    # where mj_jacSubtreeCom's walk from each body stops: the first later body whose parent
+    # comes before it
+    end = [next((k for k in range(b + 1, nbody) if parent[k] < b), nbody) for b in range(nbody)]
+    body_table = np.stack([body_rootid, body_weldid, body_dofnum, body_dofadr, parent, end],
                           axis=1).astype(np.int64)  # fmt: skip
     jnt_type = np.asarray(jnt_type)
     dof_jntid = np.asarray(dof_jntid)
@@ -63,10 +69,13 @@ def model_tables(
     return body_table, dof_table, body_mass
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _zero_rows(out, row):
+    # loops, not a slice assignment: a few times faster on these 3 × nv blocks
     if row >= 0:
-        out[row : row + 3, :] = 0.0
+        for r in range(row, row + 3):
+            for j in range(out.shape[1]):
+                out[r, j] = 0.0
 
 
 @numba.njit(cache=True)
@@ -82,15 +91,13 @@ def jacobians(requests, points, out, body_table, dof_table, body_mass, cdof, cdo
         points: (K, 3) each request's point in the world frame [m] (unused by the rotation
             rows and the subtree CoM).
         out: (R, nv) the outputs; each requested 3-row block is overwritten, the other rows
-            are left alone.
+            are left alone (nothing is returned: boxing out again would cost a fifth of the
+            call's dispatch).
         body_table, dof_table, body_mass: :func:`model_tables`.
         cdof, cdof_dot: (nv, 6) MjData's, after mj_kinematics, mj_comPos (cdof) and
             mj_comVel (cdof_dot).
         cvel: (nbody, 6) MjData's, after mj_comVel.
         subtree_com, xipos: (nbody, 3) MjData's, after mj_kinematics and mj_comPos.
-
-    Returns:
-        out.
     """
     for k in range(requests.shape[0]):
         b = requests[k, BODY]
@@ -98,108 +105,115 @@ def jacobians(requests, points, out, body_table, dof_table, body_mass, cdof, cdo
         rpd, rrd = requests[k, JACP_DOT], requests[k, JACR_DOT]
         rc = requests[k, JAC_COM]
         if rp >= 0 or rr >= 0:
-            _jac(b, points[k], rp, rr, out, body_table, dof_table, cdof, subtree_com, False,
-                 1.0)  # fmt: skip
+            _jac(b, points, k, rp, rr, out, body_table, dof_table, cdof, subtree_com)
         if rpd >= 0 or rrd >= 0:
-            _jac_dot(b, points[k], rpd, rrd, out, body_table, dof_table, cdof, cdof_dot, cvel,
+            _jac_dot(b, points, k, rpd, rrd, out, body_table, dof_table, cdof, cdof_dot, cvel,
                      subtree_com)  # fmt: skip
         if rc >= 0:
             _jac_subtree_com(b, rc, out, body_table, dof_table, body_mass, cdof, subtree_com,
                              xipos)  # fmt: skip
-    return out
 
 
-@numba.njit(cache=True)
-def _jac(b, point, rp, rr, out, body_table, dof_table, cdof, subtree_com, accumulate, mass):
-    """mj_jac of body b at point into rows rp (jacp) and rr (jacr) of out (-1: not wanted),
-    or, accumulate: jacp's entries times mass added to rows rp, no row zeroed
-    (mj_jacSubtreeCom's mju_addToScl)."""
-    root, weld = body_table[b, 0], body_table[b, 1]
-    com = subtree_com[root]
-    o0, o1, o2 = point[0] - com[0], point[1] - com[1], point[2] - com[2]
-    if not accumulate:
-        _zero_rows(out, rp)
-        _zero_rows(out, rr)
-    if body_table[weld, 2] == 0:
-        return
-    i = body_table[weld, 3] + body_table[weld, 2] - 1
-    while i >= 0:
-        c = cdof[i]
-        if rr >= 0:
-            out[rr, i] = c[0]
-            out[rr + 1, i] = c[1]
-            out[rr + 2, i] = c[2]
-        if rp >= 0:
-            p0 = c[3] + (c[1] * o2 - c[2] * o1)
-            p1 = c[4] + (c[2] * o0 - c[0] * o2)
-            p2 = c[5] + (c[0] * o1 - c[1] * o0)
-            if accumulate:
-                out[rp, i] += p0 * mass
-                out[rp + 1, i] += p1 * mass
-                out[rp + 2, i] += p2 * mass
-            else:
-                out[rp, i] = p0
-                out[rp + 1, i] = p1
-                out[rp + 2, i] = p2
-        i = dof_table[i, 0]
-
-
-@numba.njit(cache=True)
-def _jac_dot(b, point, rp, rr, out, body_table, dof_table, cdof, cdof_dot, cvel, subtree_com):
-    """mj_jacDot of body b at point into rows rp (jacp) and rr (jacr) of out (-1: not
+@numba.njit(cache=True, inline="always")
+def _jac(b, points, n, rp, rr, out, body_table, dof_table, cdof, subtree_com):
+    """mj_jac of body b at points[n] into rows rp (jacp) and rr (jacr) of out (-1: not
     wanted)."""
     root, weld = body_table[b, 0], body_table[b, 1]
-    com = subtree_com[root]
-    o0, o1, o2 = point[0] - com[0], point[1] - com[1], point[2] - com[2]
-    # the point's linear velocity (mju_transformSpatial of cvel[b] from c to the point)
-    v = cvel[b]
-    pv0 = v[3] - (o1 * v[2] - o2 * v[1])
-    pv1 = v[4] - (o2 * v[0] - o0 * v[2])
-    pv2 = v[5] - (o0 * v[1] - o1 * v[0])
+    o0 = points[n, 0] - subtree_com[root, 0]
+    o1 = points[n, 1] - subtree_com[root, 1]
+    o2 = points[n, 2] - subtree_com[root, 2]
     _zero_rows(out, rp)
     _zero_rows(out, rr)
     if body_table[weld, 2] == 0:
         return
     i = body_table[weld, 3] + body_table[weld, 2] - 1
     while i >= 0:
-        c = cdof[i]
-        d = cdof_dot[i]
-        d0, d1, d2, d3, d4, d5 = d[0], d[1], d[2], d[3], d[4], d[5]
+        c0, c1, c2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+        if rr >= 0:
+            out[rr, i] = c0
+            out[rr + 1, i] = c1
+            out[rr + 2, i] = c2
+        if rp >= 0:
+            out[rp, i] = cdof[i, 3] + (c1 * o2 - c2 * o1)
+            out[rp + 1, i] = cdof[i, 4] + (c2 * o0 - c0 * o2)
+            out[rp + 2, i] = cdof[i, 5] + (c0 * o1 - c1 * o0)
+        i = dof_table[i, 0]
+
+
+@numba.njit(cache=True, inline="always")
+def _jac_dot(b, points, n, rp, rr, out, body_table, dof_table, cdof, cdof_dot, cvel, subtree_com):
+    """mj_jacDot of body b at points[n] into rows rp (jacp) and rr (jacr) of out (-1: not
+    wanted)."""
+    root, weld = body_table[b, 0], body_table[b, 1]
+    o0 = points[n, 0] - subtree_com[root, 0]
+    o1 = points[n, 1] - subtree_com[root, 1]
+    o2 = points[n, 2] - subtree_com[root, 2]
+    # the point's linear velocity (mju_transformSpatial of cvel[b] from c to the point)
+    w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    pv0 = cvel[b, 3] - (o1 * w2 - o2 * w1)
+    pv1 = cvel[b, 4] - (o2 * w0 - o0 * w2)
+    pv2 = cvel[b, 5] - (o0 * w1 - o1 * w0)
+    _zero_rows(out, rp)
+    _zero_rows(out, rr)
+    if body_table[weld, 2] == 0:
+        return
+    i = body_table[weld, 3] + body_table[weld, 2] - 1
+    while i >= 0:
+        c0, c1, c2, c3, c4, c5 = (cdof[i, 0], cdof[i, 1], cdof[i, 2], cdof[i, 3], cdof[i, 4],
+                                  cdof[i, 5])  # fmt: skip
         if dof_table[i, 2]:
             # a quaternion's dof: cvel of its body ×ₘ cdof (mji_crossMotion), not cdof_dot
-            w = cvel[dof_table[i, 1]]
-            d0 = -w[2] * c[1] + w[1] * c[2]
-            d1 = w[2] * c[0] - w[0] * c[2]
-            d2 = -w[1] * c[0] + w[0] * c[1]
-            d3 = -w[2] * c[4] + w[1] * c[5]
-            d4 = w[2] * c[3] - w[0] * c[5]
-            d5 = -w[1] * c[3] + w[0] * c[4]
-            d3 += -w[5] * c[1] + w[4] * c[2]
-            d4 += w[5] * c[0] - w[3] * c[2]
-            d5 += -w[4] * c[0] + w[3] * c[1]
+            q = dof_table[i, 1]
+            u0, u1, u2, u3, u4, u5 = (cvel[q, 0], cvel[q, 1], cvel[q, 2], cvel[q, 3],
+                                      cvel[q, 4], cvel[q, 5])  # fmt: skip
+            d0 = -u2 * c1 + u1 * c2
+            d1 = u2 * c0 - u0 * c2
+            d2 = -u1 * c0 + u0 * c1
+            d3 = -u2 * c4 + u1 * c5
+            d4 = u2 * c3 - u0 * c5
+            d5 = -u1 * c3 + u0 * c4
+            d3 += -u5 * c1 + u4 * c2
+            d4 += u5 * c0 - u3 * c2
+            d5 += -u4 * c0 + u3 * c1
+        else:
+            d0, d1, d2, d3, d4, d5 = (cdof_dot[i, 0], cdof_dot[i, 1], cdof_dot[i, 2],
+                                      cdof_dot[i, 3], cdof_dot[i, 4], cdof_dot[i, 5])  # fmt: skip
         if rr >= 0:
             out[rr, i] += d0
             out[rr + 1, i] += d1
             out[rr + 2, i] += d2
         if rp >= 0:
             # the varying axis (ω̇ᵢ × offset), then the point's velocity (ωᵢ × pv)
-            out[rp, i] += d3 + (d1 * o2 - d2 * o1) + (c[1] * pv2 - c[2] * pv1)
-            out[rp + 1, i] += d4 + (d2 * o0 - d0 * o2) + (c[2] * pv0 - c[0] * pv2)
-            out[rp + 2, i] += d5 + (d0 * o1 - d1 * o0) + (c[0] * pv1 - c[1] * pv0)
+            out[rp, i] += d3 + (d1 * o2 - d2 * o1) + (c1 * pv2 - c2 * pv1)
+            out[rp + 1, i] += d4 + (d2 * o0 - d0 * o2) + (c2 * pv0 - c0 * pv2)
+            out[rp + 2, i] += d5 + (d0 * o1 - d1 * o0) + (c0 * pv1 - c1 * pv0)
         i = dof_table[i, 0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _jac_subtree_com(b, rc, out, body_table, dof_table, body_mass, cdof, subtree_com, xipos):
-    """mj_jacSubtreeCom of body b into rows rc of out: the mass-weighted jacp of every body's
-    CoM in b's subtree (bodies are numbered depth first), then times 1 / the subtree's mass."""
-    _zero_rows(out, rc)
-    nbody = body_table.shape[0]
-    for k in range(b, nbody):
-        if k > b and body_table[k, 4] < b:
-            break
-        # the dofs off k's chain would add m · 0: nothing, so only the chain is walked
-        _jac(k, xipos[k], rc, -1, out, body_table, dof_table, cdof, subtree_com, True,
-             body_mass[k, 0])  # fmt: skip
+    """mj_jacSubtreeCom of body b into rows rc of out: the mass-weighted jacp of the CoM of every
+    body in b's subtree, summed in body order, then times 1 / the subtree's mass.
+
+    Column by column, so that each sum stays in registers: the bodies dof i moves are its
+    body's subtree, which, as b's, is a range of body ids (MuJoCo numbers bodies depth first);
+    the other bodies' m · 0 terms, which mj_jacSubtreeCom adds, change no sum.
+    """
+    end = body_table[b, 5]
     scale = 1.0 / body_mass[b, 1]
-    out[rc : rc + 3, :] *= scale
+    for i in range(out.shape[1]):
+        c0, c1, c2, c3, c4, c5 = (cdof[i, 0], cdof[i, 1], cdof[i, 2], cdof[i, 3], cdof[i, 4],
+                                  cdof[i, 5])  # fmt: skip
+        moved = dof_table[i, 1]
+        s0 = s1 = s2 = 0.0
+        for k in range(max(b, moved), min(end, body_table[moved, 5])):
+            root, m = body_table[k, 0], body_mass[k, 0]
+            o0 = xipos[k, 0] - subtree_com[root, 0]
+            o1 = xipos[k, 1] - subtree_com[root, 1]
+            o2 = xipos[k, 2] - subtree_com[root, 2]
+            s0 += (c3 + (c1 * o2 - c2 * o1)) * m
+            s1 += (c4 + (c2 * o0 - c0 * o2)) * m
+            s2 += (c5 + (c0 * o1 - c1 * o0)) * m
+        out[rc, i] = s0 * scale
+        out[rc + 1, i] = s1 * scale
+        out[rc + 2, i] = s2 * scale
