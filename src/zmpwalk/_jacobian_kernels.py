@@ -6,8 +6,9 @@ rotation rows, the swing leg's hip and ankle, the CoM's). Each binding call cost
 microsecond, almost all of it Python-to-C overhead around a few dozen multiply-adds, so
 :func:`jacobians` computes them all in one call from the arrays MuJoCo's kinematics pass has
 already filled. It performs MuJoCo 4.0's operations in MuJoCo's order (the dense dof-chain
-walk of ``engine_core_util.c``, no fused multiply-adds), so its results are the bindings'
-bit for bit and a controller can switch with no change in behaviour.
+walk of ``engine_core_util.c``, no fused multiply-adds: MuJoCo's build fuses none here, and
+numba contracts none without fastmath, which must stay off), so its results are the
+bindings' bit for bit and a controller can switch with no change in behaviour.
 
 The quantities, for a point p on body b, with the dofs i on b's chain (b's weld root's last dof
 back through ``dof_parentid``), c = the subtree CoM of b's root body, cdofᵢ = (ωᵢ, vᵢ) the
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 # mjtJoint's values (mujoco.mjtJoint.mjJNT_FREE, mjJNT_BALL)
 _JNT_FREE = 0
@@ -38,8 +39,10 @@ BODY, JACP, JACR, JACP_DOT, JACR_DOT, JAC_COM = range(6)
 
 
 def model_tables(
-    body_rootid, body_weldid, body_dofnum, body_dofadr, body_parentid, body_mass,
-    body_subtreemass, dof_parentid, dof_bodyid, dof_jntid, jnt_type, jnt_dofadr,
+    body_rootid: ArrayLike, body_weldid: ArrayLike, body_dofnum: ArrayLike,
+    body_dofadr: ArrayLike, body_parentid: ArrayLike, body_mass: ArrayLike,
+    body_subtreemass: ArrayLike, dof_parentid: ArrayLike, dof_bodyid: ArrayLike,
+    dof_jntid: ArrayLike, jnt_type: ArrayLike, jnt_dofadr: ArrayLike,
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:  # fmt: skip
     """The model arrays :func:`jacobians` reads, packed once at construction (the model's
     fields of the same names, e.g. ``model.body_rootid``).
@@ -82,6 +85,10 @@ def _zero_rows(out, row):
 def jacobians(requests, points, out, body_table, dof_table, body_mass, cdof, cdof_dot, cvel,
               subtree_com, xipos):  # fmt: skip
     """Fill ``out`` with the requested Jacobians, each as MuJoCo's function computes it.
+
+    The data arrays must be current: after mj_kinematics, mj_comPos and mj_comVel (as
+    :func:`zmpwalk.walking.control_kinematics` leaves them). All arrays C-contiguous, int64
+    requests and float64 points (one compiled version; MjData's fields are).
 
     Args:
         requests: (K, 6) int, one row a request: the body, then the first of the three rows of
