@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._jacobian_kernels import jacobians, model_tables
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
     PARAM_FIELDS,
@@ -511,28 +512,47 @@ class WalkingController:
                       half_y=self._half[1])  # fmt: skip
         self._params = np.array([values[name] for name in PARAM_FIELDS], dtype=float)
         # the tick's matrices, filled in place: M, the feet's J and J̇ (rows 6k..6k+5 of foot
-        # k) through per-foot views MuJoCo writes into, the trunk's rotational J and J̇, all
-        # views of one (nv + 12 nf + 6, nv) array, the kernel's one argument for them
-        self._kin = np.zeros((nv + 12 * nf + 6, nv))
+        # k), the trunk's rotational J and J̇, all views of one (nv + 12 nf + 6, nv) array,
+        # the kernel's one argument for them; below them the CoM's J (3 rows) and the swing
+        # leg's hip and ankle J and the hip's J̇ (9 rows): every Jacobian of the tick is a
+        # row block of _jacobian_rows, which _frames fills in one call
+        n_kin = nv + 12 * nf + 6
+        self._jacobian_rows = np.zeros((n_kin + 12, nv))
+        self._kin = self._jacobian_rows[:n_kin]
         self._mass, self._jac, self._jac_dot, self._trunk_jr, self._trunk_jrd = np.split(
             self._kin, np.cumsum([nv, 6 * nf, 6 * nf, 3])
         )
-        self._jcom = np.zeros((3, nv))
+        self._jcom = self._jacobian_rows[n_kin : n_kin + 3]
         self._jac_views = [
             (self._jac[6 * k : 6 * k + 3], self._jac[6 * k + 3 : 6 * k + 6],
              self._jac_dot[6 * k : 6 * k + 3], self._jac_dot[6 * k + 3 : 6 * k + 6])
             for k in range(nf)
         ]  # fmt: skip
-        # the sole centres (nf, 3) and rotations (nf, 9), and per foot its body, sole centre
-        # and J, J̇ views, as _frames hands them to MuJoCo (made once: views are not free)
-        self._points, self._rot = np.zeros((nf, 3)), np.zeros((nf, 9))
-        self._foot_frames = [(idx.foot_bodies[k], self._points[k], *self._jac_views[k])
-                             for k in range(nf)]  # fmt: skip
+        # the Jacobians' requests (_jacobian_kernels.jacobians: a body, then the first row of
+        # each block it fills, -1 none) and points: each foot's J and J̇ at its sole centre,
+        # the trunk's rotational J and J̇, the CoM's J; in a swing planned by the swing-leg
+        # RHC also its hip's J and J̇ and its ankle's J at their origins (_requests[swing])
+        feet = [(idx.foot_bodies[k], nv + 6 * k, nv + 6 * k + 3, nv + 6 * nf + 6 * k,
+                 nv + 6 * nf + 6 * k + 3, -1) for k in range(nf)]  # fmt: skip
+        trunk_rows = (idx.trunk_body, -1, nv + 12 * nf, -1, nv + 12 * nf + 3, -1)
+        common = [*feet, trunk_rows, (idx.base_body, -1, -1, -1, -1, n_kin)]
+        self._requests = {None: np.array(common, dtype=np.int64)}
+        self._request_points = np.zeros((len(common) + 2, 3))
+        self._jacobian_model = model_tables(
+            model.body_rootid, model.body_weldid, model.body_dofnum, model.body_dofadr,
+            model.body_parentid, model.body_mass, model.body_subtreemass, model.dof_parentid,
+            model.dof_bodyid, model.dof_jntid, model.jnt_type, model.jnt_dofadr,
+        )  # fmt: skip
+        # the sole centres (nf, 3), the requests' first points, and rotations (nf, 9)
+        self._points, self._rot = self._request_points[:nf], np.zeros((nf, 9))
         self._zero3 = np.zeros(3)
         # views into _data (its buffers never move), made once: each attribute access of an
         # MjData array makes a new view, which adds up over the tick's reads
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
+        # what the Jacobians are computed from (after control_kinematics)
+        self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
+                               data.xipos)  # fmt: skip
         # the plant's MjData last read and its qpos, qvel views (update makes them once)
         self._state: mujoco.MjData | None = None
         self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)
@@ -607,13 +627,16 @@ class WalkingController:
                                    model.body(f"{side.value}_foot").id)
                 for side in Side
             }  # fmt: skip
-            self._leg_points = np.zeros((2, 3))  # hip, ankle
+            self._leg_points = self._request_points[-2:]  # hip, ankle (the last requests')
             self._leg_vels = np.zeros((2, 3))
             # (1, 3) each: the hip's and the ankle's point and velocity, as the RHC takes them
             self._leg_views = (self._leg_points[:1], self._leg_points[1:], self._leg_vels[:1],
                                self._leg_vels[1:])  # fmt: skip
-            self._leg_jacs = np.zeros((2, 3, nv))  # hip, ankle
-            self._hip_jac_dot = np.zeros((3, nv))
+            self._leg_jacs = self._jacobian_rows[n_kin + 3 : n_kin + 9].reshape(2, 3, nv)
+            self._hip_jac_dot = self._jacobian_rows[n_kin + 9 :]
+            for foot, (hip, ankle) in self._leg_bodies.items():
+                leg = [(hip, n_kin + 3, -1, n_kin + 9, -1, -1), (ankle, n_kin + 6, -1, -1, -1, -1)]
+                self._requests[foot] = np.array([*common, *leg], dtype=np.int64)
             self._swing_path: tuple = (None, None, None)  # phase, lift-off, leg_path rows
 
     @property
@@ -623,23 +646,30 @@ class WalkingController:
 
     # ------------------------------------------------------------------ kinematics helpers
 
-    def _frames(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _frames(self, swing: int | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
-        into ``_jac`` and ``_jac_dot`` (6 nfeet, nv) and the trunk's into ``_trunk_jr`` and
-        ``_trunk_jrd`` (3, nv).
+        into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the trunk's into ``_trunk_jr`` and
+        ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and, in a swing the swing-leg RHC
+        plans, the swing leg's hip and ankle J and the hip's J̇ into ``_leg_jacs`` and
+        ``_hip_jac_dot``, at ``_leg_points``.
 
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
-        centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once.
+        centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once;
+        the Jacobians are MuJoCo's (``mj_jac``, ``mj_jacDot``, ``mj_jacSubtreeCom``) bit for
+        bit, in one compiled call (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of
+        eleven binding calls.
         """
-        model, data, trunk = self.robot.model, self._data, self.robot.index.trunk_body
         points, rot = self._points, self._rot  # filled in place, as the views below
         sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
                     points, rot)  # fmt: skip
-        for body, point, jp, jr, jpd, jrd in self._foot_frames:
-            mujoco.mj_jac(model, data, jp, jr, point, body)
-            mujoco.mj_jacDot(model, data, jpd, jrd, point, body)
-        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
-        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
+        if swing is not None and self.swing_rhc is not None:
+            hip_body, ankle_body = self._leg_bodies[swing]
+            self._leg_points[0] = self._xpos[hip_body]
+            self._leg_points[1] = self._xpos[ankle_body]
+        else:
+            swing = None
+        jacobians(self._requests[swing], self._request_points, self._jacobian_rows,
+                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
         return points, rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
@@ -728,18 +758,11 @@ class WalkingController:
         )  # fmt: skip
 
     def _plan_swing(self, t: float, swing: int, com, com_vel, acc_des) -> None:
-        """Measure the swing leg (hip and ankle, and the hip's J̇) and re-plan it with the
-        swing-leg RHC."""
-        model, data, xpos, qvel = self.robot.model, self._data, self._xpos, self._qvel
-        points, vels, jacs = self._leg_points, self._leg_vels, self._leg_jacs
-        hip_body, ankle_body = self._leg_bodies[swing]
-        points[0] = xpos[hip_body]
-        points[1] = xpos[ankle_body]
-        mujoco.mj_jac(model, data, jacs[0], None, points[0], hip_body)
-        mujoco.mj_jac(model, data, jacs[1], None, points[1], ankle_body)
+        """Measure the swing leg (its hip's and ankle's velocities, from the Jacobians
+        :meth:`_frames` computed) and re-plan it with the swing-leg RHC."""
+        qvel, vels, jacs = self._qvel, self._leg_vels, self._leg_jacs  # jacs: _frames'
         np.dot(jacs[0], qvel, out=vels[0])
         np.dot(jacs[1], qvel, out=vels[1])
-        mujoco.mj_jacDot(model, data, self._hip_jac_dot, None, points[0], hip_body)
         rot = self._trunk_xmat
         rhc = self.swing_rhc
         hip, ankle, hip_vel, ankle_vel = self._leg_views
@@ -788,7 +811,10 @@ class WalkingController:
             self._state, self._state_views = state, (state.qpos, state.qvel)
         qpos[:], qvel[:] = self._state_views
         control_kinematics(model, data)
-        mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
+        # the support first: the tick's Jacobians (the CoM's among them) come in one call,
+        # which needs the swing leg
+        held, swing = self._support(t)
+        points, rot = self._frames(swing)
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
@@ -799,11 +825,9 @@ class WalkingController:
             wc = g.com_omega
             acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
 
-        held, swing = self._support(t)
         if swing is not None:
             self._adjust_step(t, com, com_vel)
         mujoco.mj_fullM(model, data, self._mass)
-        points, rot = self._frames()
         # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
         # into the support), split between the held feet with each foot's CoP inside its sole
         # (see _walking_kernels._cops); the horizontal force follows the plan's m c̈_xy only
