@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk._jacobian_kernels import jacobians, model_tables
 from zmpwalk._planner_kernels import line_params
 from zmpwalk._quadruped_kernels import contact_points, line_zmp
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
@@ -275,11 +276,13 @@ class QuadrupedController:
         self._name = {k: name for name, k in self._foot.items()}
         nv, nf = model.nv, idx.nfeet
         self._mass = np.zeros((nv, nv))
-        self._jcom = np.zeros((3, nv))
-        self._jac = np.zeros((3 * nf, nv))
-        self._jac_dot = np.zeros((3 * nf, nv))
-        self._trunk_jr = np.zeros((3, nv))
-        self._trunk_jrd = np.zeros((3, nv))
+        # every Jacobian of the tick, row blocks of one array that _points fills in one
+        # compiled call (_jacobian_kernels.jacobians, MuJoCo's bit for bit): the feet's J and
+        # J̇ at their contact points, the trunk's rotational J and J̇, the CoM's J, and the
+        # swinging pair's hips' J and J̇ and feet's J (see below)
+        self._jacobian_rows = np.zeros((6 * nf + 9 + 18, nv))
+        blocks = np.split(self._jacobian_rows, np.cumsum([3 * nf, 3 * nf, 3, 3, 3]))
+        self._jac, self._jac_dot, self._trunk_jr, self._trunk_jrd, self._jcom, pair_rows = blocks
         self._contact_geoms = np.asarray(idx.contact_geoms, dtype=np.int64)
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
@@ -293,12 +296,24 @@ class QuadrupedController:
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
-        self._contact_points = np.zeros((nf, 3))
-        self._jac_views = [
-            (self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3],
-             self._contact_points[k], idx.foot_bodies[k])
-            for k in range(nf)
-        ]  # fmt: skip
+        # the Jacobians' requests (a body, then the first row of each block it fills, -1 none;
+        # _requests[pair] with the pair's) and their points, the feet's contact points first
+        feet = [(idx.foot_bodies[k], 3 * k, -1, 3 * nf + 3 * k, -1, -1) for k in range(nf)]
+        common = [*feet, (idx.trunk_body, -1, 6 * nf, -1, 6 * nf + 3, -1),
+                  (idx.base_body, -1, -1, -1, -1, 6 * nf + 6)]  # fmt: skip
+        self._requests: dict = {None: np.array(common, dtype=np.int64)}
+        self._request_points = np.zeros((nf + 6, 3))
+        self._contact_points = self._request_points[:nf]
+        self._jacobian_model = model_tables(
+            model.body_rootid, model.body_weldid, model.body_dofnum, model.body_dofadr,
+            model.body_parentid, model.body_mass, model.body_subtreemass, model.dof_parentid,
+            model.dof_bodyid, model.dof_jntid, model.jnt_type, model.jnt_dofadr,
+        )  # fmt: skip
+        self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
+                               data.xipos)  # fmt: skip
+        # per foot its J and J̇ rows
+        self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
+                           for k in range(nf)]  # fmt: skip
         # per phase: the planned stance feet, each swing foot's foothold (the next phase's
         # position of it), the swinging diagonal pair and (start, duration, heading, the next
         # phase's heading) [s, s, rad, rad], looked up every tick
@@ -345,9 +360,10 @@ class QuadrupedController:
             # slot, 3) and position Jacobians (hip/foot, slot, 3, nv), the hips' J̇ (slot, 3,
             # nv); (hip/foot, slot) first so that each of the four (2, 3) blocks that
             # measure reads is contiguous
-            self._pair_pos = np.zeros((2, 2, 3))
-            self._pair_jacs = np.zeros((2, 2, 3, nv))
-            self._hip_jac_dots = np.zeros((2, 3, nv))
+            # (the last requests' points and rows of the Jacobians)
+            self._pair_pos = self._request_points[nf + 2 :].reshape(2, 2, 3)
+            self._pair_jacs = pair_rows[:12].reshape(2, 2, 3, nv)
+            self._hip_jac_dots = pair_rows[12:].reshape(2, 3, nv)
             self._xpos = data.xpos
             legs = {
                 name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
@@ -355,17 +371,17 @@ class QuadrupedController:
                 for name in QUADRUPED_FEET
             }  # fmt: skip
             # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
-            # and per slot its MuJoCo calls' outputs, points and bodies
-            self._pair_kinematics = {
-                pair: (
-                    np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]]),
-                    [(self._pair_jacs[0, slot], self._pair_jacs[1, slot],
-                      self._hip_jac_dots[slot], self._pair_pos[0, slot], self._pair_pos[1, slot],
-                      legs[n][0], legs[n][1])
-                     for slot, n in enumerate(pair)],
-                )
-                for pair in set(self._pairs) - {None}
-            }  # fmt: skip
+            # and its requests: each hip's J and J̇, then each foot's J, at their origins
+            first = 6 * nf + 9  # _pair_jacs' first row, then _hip_jac_dots'
+            self._pair_bodies = {}
+            for pair in set(self._pairs) - {None}:
+                hips = [(legs[n][0], first + 3 * k, -1, first + 12 + 3 * k, -1, -1)
+                        for k, n in enumerate(pair)]  # fmt: skip
+                pair_feet = [(legs[n][1], first + 6 + 3 * k, -1, -1, -1, -1)
+                             for k, n in enumerate(pair)]  # fmt: skip
+                self._requests[pair] = np.array([*common, *hips, *pair_feet], dtype=np.int64)
+                self._pair_bodies[pair] = np.array([[legs[n][0] for n in pair],
+                                                    [legs[n][1] for n in pair]])  # fmt: skip
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -374,20 +390,23 @@ class QuadrupedController:
 
     # ------------------------------------------------------------------ helpers
 
-    def _points(self) -> NDArray[np.float64]:
+    def _points(self, pair: tuple[str, str] | None) -> NDArray[np.float64]:
         """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
-        at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv) and the trunk's rotational
-        ones into ``_trunk_jr`` / ``_trunk_jrd``. The points' array is the controller's own,
-        refilled every tick."""
-        model, data, idx = self.robot.model, self._data, self.robot.index
+        at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv), the trunk's rotational
+        ones into ``_trunk_jr`` / ``_trunk_jrd``, the CoM's J into ``_jcom`` and, for a
+        swinging pair the swing-leg RHC plans, its hips' and feet's positions into
+        ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇ into ``_hip_jac_dots``:
+        MuJoCo's Jacobians bit for bit, in one compiled call
+        (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of up to 17 binding calls.
+        The points' array is the controller's own, refilled every tick."""
         points = contact_points(self._geom_xpos, self._contact_geoms, self._radius,
                                 self._contact_points)  # fmt: skip
-        for jp, jpd, point, body in self._jac_views:
-            mujoco.mj_jac(model, data, jp, None, point, body)
-            mujoco.mj_jacDot(model, data, jpd, None, point, body)
-        trunk = idx.trunk_body
-        mujoco.mj_jac(model, data, None, self._trunk_jr, self._trunk_xpos, trunk)
-        mujoco.mj_jacDot(model, data, None, self._trunk_jrd, self._trunk_xpos, trunk)
+        if pair is not None and self.swing_rhc is not None:
+            self._xpos.take(self._pair_bodies[pair], axis=0, out=self._pair_pos)
+        else:
+            pair = None
+        jacobians(self._requests[pair], self._request_points, self._jacobian_rows,
+                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
         return points
 
     def _in_contact(self) -> NDArray[np.bool_]:
@@ -469,13 +488,8 @@ class QuadrupedController:
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com, yaw: float) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
         them with the swing-leg RHC in the heading plane of ``yaw``."""
-        model, data, rhc = self.robot.model, self._data, self.swing_rhc
-        bodies, calls = self._pair_kinematics[pair]
-        pos = self._xpos.take(bodies, axis=0, out=self._pair_pos)  # (hip/foot, slot, 3)
-        for hip_jac, foot_jac, hip_jac_dot, hip_pos, foot_pos, hip, foot in calls:
-            mujoco.mj_jac(model, data, hip_jac, None, hip_pos, hip)
-            mujoco.mj_jac(model, data, foot_jac, None, foot_pos, foot)
-            mujoco.mj_jacDot(model, data, hip_jac_dot, None, hip_pos, hip)
+        rhc = self.swing_rhc
+        pos = self._pair_pos  # (hip/foot, slot, 3), with their Jacobians, from _points
         vel = self._pair_jacs @ self._qvel  # (hip/foot, slot, 3): each block's J q̇ as its own
         rhc.measure(yaw, com, pos[0], pos[1], vel[0], vel[1], self.ground)
         start, dur, _, _ = self._timing[i]
@@ -500,7 +514,7 @@ class QuadrupedController:
         to its hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and
         ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
         acceleration, replaced in place."""
-        jac, jac_dot, _, _ = self._jac_views[k]
+        jac, jac_dot = self._jac_views[k]
         target[:] = relative_swing_task(
             self.swing_rhc.heading, jac, jac_dot, self._pair_jacs[0, slot],
             self._hip_jac_dots[slot], self._qvel, point, target,
@@ -517,7 +531,7 @@ class QuadrupedController:
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
         """Motor commands at time t from the measured qpos and qvel."""
-        model, data, idx, g = self.robot.model, self._data, self.robot.index, self.gains
+        model, data, g = self.robot.model, self._data, self.gains
         qpos, qvel = self._qpos, self._qvel
         plant, plant_qpos, plant_qvel = self._plant
         if state is not plant:
@@ -525,13 +539,12 @@ class QuadrupedController:
         qpos[:] = plant_qpos
         qvel[:] = plant_qvel
         control_kinematics(model, data)
-        mujoco.mj_jacSubtreeCom(model, data, self._jcom, idx.base_body)
-        com = self._com.copy()
-        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
         i = self.gait.phase_index(t)
         held = self._support(i)
         mujoco.mj_fullM(model, data, self._mass)
-        points = self._points()
+        points = self._points(self._pairs[i])  # the tick's Jacobians too, the CoM's among them
+        com = self._com.copy()
+        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
         acc_des = plan.com_acc  # the plan's own array: the kernel only reads it
