@@ -387,6 +387,29 @@ def test_end_acceleration_is_the_second_derivative_of_the_legs_end(n_legs):
                                    rtol=0, atol=1e-6)  # fmt: skip
 
 
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_swing_task_is_the_relative_task_to_the_end_acceleration(n_legs):
+    # the controllers' one call: the same rows and targets as the two steps, bit for bit
+    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
+            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
+    rhc = SwingLegRhc(legs, [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)], dt=0.002)
+    rng = np.random.default_rng(8)
+    rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
+    rhc.u[:] = rng.normal(0.0, 3.0, rhc.u.shape)
+    rhc.heading = (math.cos(-0.4), math.sin(-0.4))
+    nv = 9
+    for k in range(n_legs):
+        jac, jac_dot, hip_jac, hip_jac_dot = rng.normal(size=(4, 3, nv))
+        qvel, point = rng.normal(size=nv), rng.normal(size=3)
+        path = rng.normal(size=(3, 3))
+        want_jac, want_jac_dot = jac.copy(), jac_dot.copy()
+        want = relative_swing_task(rhc.heading, want_jac, want_jac_dot, hip_jac, hip_jac_dot, qvel,
+                                   point, path, rhc.end_acceleration(k))  # fmt: skip
+        got = rhc.swing_task(k, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path)
+        for a, b in zip((*got, jac, jac_dot), (*want, want_jac, want_jac_dot), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_local_plan_and_relative_task_match_numpy():
     rng = np.random.default_rng(6)
     com, vel, acc = rng.normal(size=(3, 3))

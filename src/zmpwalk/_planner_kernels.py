@@ -440,3 +440,14 @@ def relative_swing_task(c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, p
         out_v[i] = velocity[i] + nrm[i] * dv
         out_a[i] = rel_acc[i] + nrm[i] * da
     return out_p, out_v, out_a
+
+
+@numba.njit(cache=True)
+def swing_task(x, i, j, a1, a2, l1, l2, c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point,
+               pos, vel, acc):  # fmt: skip
+    """:func:`relative_swing_task` with the plan's :func:`end_acceleration` of the leg (x's
+    columns i, j, joint accelerations a1, a2, links l1, l2, heading (c, s)) as its relative
+    acceleration: :meth:`zmpwalk.leg_planner.SwingLegRhc.swing_task` in one call."""
+    rel_acc = end_acceleration(x, i, j, a1, a2, l1, l2, c, s)
+    return relative_swing_task(c, s, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, pos, vel,
+                               acc, rel_acc)  # fmt: skip

@@ -253,6 +253,7 @@ class SwingLegRhc:
         self._ut2 = np.stack([self._ut, self._ut + 1], axis=1)  # (n, 2) u_θ1, u_θ2
         # the same columns as ints, for the per-tick reads (numpy's indices cost more)
         self._th_list, self._w_list = self._th.tolist(), self._w.tolist()
+        self._ut_list = self._ut.tolist()
         base = np.asarray(self.ocp.default_params, dtype=float).copy()
         q = np.zeros(self.ocp.nx)
         q[0:2] = st.cog
@@ -431,6 +432,23 @@ class SwingLegRhc:
             return self.u[self._ut2]
         f = self.ocp.dynamics(self.x, self.u)  # f does not depend on the parameters
         return np.stack([f[self._w], f[self._w + 1]], axis=1)
+
+    def swing_task(self, k: int, jac, jac_dot, hip_jac, hip_jac_dot, qvel, point, path):
+        """Leg k's end's task relative to its hip (:func:`relative_swing_task`, ``jac`` and
+        ``jac_dot`` changed in place) with the last plan's :meth:`end_acceleration` as its
+        target, in one compiled call for the linear leg (its Θ̈ are the plan's inputs): the
+        two calls' Python cost twice a trot's swing tick as much as their arithmetic."""
+        if self.settings.nonlinear:
+            return relative_swing_task(self.heading, jac, jac_dot, hip_jac, hip_jac_dot, qvel,
+                                       point, path, self.end_acceleration(k))  # fmt: skip
+        m = self._ut_list[k]
+        u = self.u
+        l1, l2 = self.legs[k].lengths
+        c, s = self.heading
+        pos, vel, acc = path
+        return _kernels.swing_task(self.x, self._th_list[k], self._w_list[k], float(u[m]),
+                                   float(u[m + 1]), l1, l2, float(c), float(s), jac, jac_dot,
+                                   hip_jac, hip_jac_dot, qvel, point, pos, vel, acc)  # fmt: skip
 
     def end_acceleration(self, k: int) -> NDArray[np.float64]:
         """(3,) leg k's end point's world acceleration relative to its hip [m/s²] in the last

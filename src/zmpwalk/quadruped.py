@@ -50,7 +50,6 @@ from zmpwalk.leg_planner import (
     SwingLegRhc,
     SwingLegSettings,
     leg_path,
-    relative_swing_task,
 )
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
@@ -511,15 +510,13 @@ class QuadrupedController:
 
     def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
         """Foot k's swing task with its sagittal part from the swing-leg RHC's slot, relative
-        to its hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and
+        to its hip (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac`` and
         ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
         acceleration, replaced in place."""
         jac, jac_dot = self._jac_views[k]
-        target[:] = relative_swing_task(
-            self.swing_rhc.heading, jac, jac_dot, self._pair_jacs[0, slot],
-            self._hip_jac_dots[slot], self._qvel, point, target,
-            self.swing_rhc.end_acceleration(slot),
-        )  # fmt: skip
+        target[:] = self.swing_rhc.swing_task(slot, jac, jac_dot, self._pair_jacs[0, slot],
+                                              self._hip_jac_dots[slot], self._qvel, point,
+                                              target)  # fmt: skip
 
     def _heading(self, i: int, b: float) -> float:
         """The trunk's yaw: phase i's heading, blended to the next phase's by the phase's

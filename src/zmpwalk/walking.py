@@ -64,7 +64,6 @@ from zmpwalk.leg_planner import (
     SwingLegRhc,
     ankle_path_spec,
     local_plan,
-    relative_swing_task,
 )
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
@@ -780,13 +779,11 @@ class WalkingController:
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
-        the hip (:func:`~zmpwalk.leg_planner.relative_swing_task`; ``_jac`` and ``_jac_dot``
+        the hip (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac`` and ``_jac_dot``
         are changed in place)."""
         jac, _, jac_dot, _ = self._jac_views[swing]  # its position rows
-        return relative_swing_task(
-            self.swing_rhc.heading, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
-            self._qvel, point, (pos, vel, acc), self.swing_rhc.end_acceleration(0),
-        )  # fmt: skip
+        return self.swing_rhc.swing_task(0, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
+                                         self._qvel, point, (pos, vel, acc))  # fmt: skip
 
     def _zmp_offset(self, t: float) -> NDArray[np.float64]:
         """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, both
