@@ -122,18 +122,24 @@ def jacobians(requests, points, out, body_table, dof_table, body_mass, cdof, cdo
 
 
 @numba.njit(cache=True, inline="always")
-def _jac(b, points, n, rp, rr, out, body_table, dof_table, cdof, subtree_com):
-    """mj_jac of body b at points[n] into rows rp (jacp) and rr (jacr) of out (-1: not
-    wanted)."""
+def _chain(b, points, n, body_table, subtree_com):
+    """The last dof of body b's chain (its weld root's; -1: none, the walk's end) and the
+    offset of points[n] from the subtree CoM of b's root, as mj_jac and mj_jacDot take them."""
     root, weld = body_table[b, 0], body_table[b, 1]
     o0 = points[n, 0] - subtree_com[root, 0]
     o1 = points[n, 1] - subtree_com[root, 1]
     o2 = points[n, 2] - subtree_com[root, 2]
+    last = body_table[weld, 3] + body_table[weld, 2] - 1 if body_table[weld, 2] > 0 else -1
+    return last, o0, o1, o2
+
+
+@numba.njit(cache=True, inline="always")
+def _jac(b, points, n, rp, rr, out, body_table, dof_table, cdof, subtree_com):
+    """mj_jac of body b at points[n] into rows rp (jacp) and rr (jacr) of out (-1: not
+    wanted)."""
+    i, o0, o1, o2 = _chain(b, points, n, body_table, subtree_com)
     _zero_rows(out, rp)
     _zero_rows(out, rr)
-    if body_table[weld, 2] == 0:
-        return
-    i = body_table[weld, 3] + body_table[weld, 2] - 1
     while i >= 0:
         c0, c1, c2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
         if rr >= 0:
@@ -151,10 +157,7 @@ def _jac(b, points, n, rp, rr, out, body_table, dof_table, cdof, subtree_com):
 def _jac_dot(b, points, n, rp, rr, out, body_table, dof_table, cdof, cdof_dot, cvel, subtree_com):
     """mj_jacDot of body b at points[n] into rows rp (jacp) and rr (jacr) of out (-1: not
     wanted)."""
-    root, weld = body_table[b, 0], body_table[b, 1]
-    o0 = points[n, 0] - subtree_com[root, 0]
-    o1 = points[n, 1] - subtree_com[root, 1]
-    o2 = points[n, 2] - subtree_com[root, 2]
+    i, o0, o1, o2 = _chain(b, points, n, body_table, subtree_com)
     # the point's linear velocity (mju_transformSpatial of cvel[b] from c to the point)
     w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
     pv0 = cvel[b, 3] - (o1 * w2 - o2 * w1)
@@ -162,9 +165,6 @@ def _jac_dot(b, points, n, rp, rr, out, body_table, dof_table, cdof, cdof_dot, c
     pv2 = cvel[b, 5] - (o0 * w1 - o1 * w0)
     _zero_rows(out, rp)
     _zero_rows(out, rr)
-    if body_table[weld, 2] == 0:
-        return
-    i = body_table[weld, 3] + body_table[weld, 2] - 1
     while i >= 0:
         c0, c1, c2, c3, c4, c5 = (cdof[i, 0], cdof[i, 1], cdof[i, 2], cdof[i, 3], cdof[i, 4],
                                   cdof[i, 5])  # fmt: skip
