@@ -49,14 +49,6 @@ OTHER_JOINTS = """
 """
 
 
-def tables(model: mujoco.MjModel):
-    """:func:`model_tables` of a MuJoCo model."""
-    m = model
-    return model_tables(m.body_rootid, m.body_weldid, m.body_dofnum, m.body_dofadr,
-                        m.body_parentid, m.body_mass, m.body_subtreemass, m.dof_parentid,
-                        m.dof_bodyid, m.dof_jntid, m.jnt_type, m.jnt_dofadr)  # fmt: skip
-
-
 def data_arrays(data: mujoco.MjData):
     """The MjData arrays :func:`jacobians` reads, in its order."""
     return data.cdof, data.cdof_dot, data.cvel, data.subtree_com, data.xipos
@@ -98,7 +90,7 @@ def test_every_body_is_mujocos_to_the_bit(name):
     requests[:, 0] = np.arange(nbody)
     for j, kind in enumerate(KINDS):
         requests[:, kind] = 15 * np.arange(nbody) + 3 * j
-    model_arrays = tables(model)
+    model_arrays = model_tables(model)
     rng = np.random.default_rng(0)
     for data in random_states(model, stand, rng, 40):
         points = data.xpos + 0.2 * rng.normal(size=(nbody, 3))  # (nbody, 3) off the origins
@@ -125,7 +117,7 @@ def test_only_the_requested_rows_are_written():
                          [base, -1, -1, -1, -1, 18]])  # fmt: skip
     points = np.array([data.xpos[foot] + 0.05, data.xpos[trunk], np.full(3, np.nan)])
     out = np.full((24, nv), np.nan)
-    jacobians(requests, points, out, *tables(model), *data_arrays(data))
+    jacobians(requests, points, out, *model_tables(model), *data_arrays(data))
     sole = mujoco_jacobians(model, data, points[0], foot)
     np.testing.assert_array_equal(out[:12].reshape(4, 3, nv), sole[:4])
     tr = mujoco_jacobians(model, data, points[1], trunk)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 # mjtJoint's values (mujoco.mjtJoint.mjJNT_FREE, mjJNT_BALL)
 _JNT_FREE = 0
@@ -38,14 +38,12 @@ _JNT_BALL = 1
 BODY, JACP, JACR, JACP_DOT, JACR_DOT, JAC_COM = range(6)
 
 
-def model_tables(
-    body_rootid: ArrayLike, body_weldid: ArrayLike, body_dofnum: ArrayLike,
-    body_dofadr: ArrayLike, body_parentid: ArrayLike, body_mass: ArrayLike,
-    body_subtreemass: ArrayLike, dof_parentid: ArrayLike, dof_bodyid: ArrayLike,
-    dof_jntid: ArrayLike, jnt_type: ArrayLike, jnt_dofadr: ArrayLike,
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:  # fmt: skip
-    """The model arrays :func:`jacobians` reads, packed once at construction (the model's
-    fields of the same names, e.g. ``model.body_rootid``).
+def model_tables(model) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """The model arrays :func:`jacobians` reads, packed once at construction from ``model``'s
+    fields of MuJoCo's names (an ``MjModel``, or anything with its ``body_rootid``,
+    ``body_weldid``, ``body_dofnum``, ``body_dofadr``, ``body_parentid``, ``body_mass``,
+    ``body_subtreemass``, ``dof_parentid``, ``dof_bodyid``, ``dof_jntid``, ``jnt_type`` and
+    ``jnt_dofadr``; read as arrays, no MuJoCo call).
 
     Returns:
         body_table (nbody, 6): root, weld root, dof count, first dof, parent of each body, and
@@ -54,21 +52,21 @@ def model_tables(
         derivative from cvel (a ball joint's dofs, a free joint's last three), else 0;
         body_mass (nbody, 2): each body's mass and its subtree's mass [kg].
     """
-    parent = np.asarray(body_parentid)
+    m = model
+    parent = np.asarray(m.body_parentid)
     nbody = len(parent)
     # where mj_jacSubtreeCom's walk from each body stops: the first later body whose parent
     # comes before it
     end = [next((k for k in range(b + 1, nbody) if parent[k] < b), nbody) for b in range(nbody)]
-    body_table = np.stack([body_rootid, body_weldid, body_dofnum, body_dofadr, parent, end],
-                          axis=1).astype(np.int64)  # fmt: skip
-    jnt_type = np.asarray(jnt_type)
-    dof_jntid = np.asarray(dof_jntid)
-    kind = jnt_type[dof_jntid]
-    first = np.asarray(jnt_dofadr)[dof_jntid]
+    body_table = np.stack([m.body_rootid, m.body_weldid, m.body_dofnum, m.body_dofadr, parent,
+                           end], axis=1).astype(np.int64)  # fmt: skip
+    dof_jntid = np.asarray(m.dof_jntid)
+    kind = np.asarray(m.jnt_type)[dof_jntid]
+    first = np.asarray(m.jnt_dofadr)[dof_jntid]
     dof = np.arange(len(dof_jntid))
     is_quat = (kind == _JNT_BALL) | ((kind == _JNT_FREE) & (dof >= first + 3))
-    dof_table = np.stack([dof_parentid, dof_bodyid, is_quat], axis=1).astype(np.int64)
-    body_mass = np.stack([body_mass, body_subtreemass], axis=1).astype(np.float64)
+    dof_table = np.stack([m.dof_parentid, m.dof_bodyid, is_quat], axis=1).astype(np.int64)
+    body_mass = np.stack([m.body_mass, m.body_subtreemass], axis=1).astype(np.float64)
     return body_table, dof_table, body_mass
 
 

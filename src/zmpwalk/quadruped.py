@@ -286,12 +286,10 @@ class QuadrupedController:
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
         # views made once (each attribute access of an MjData array makes a new one): the
-        # state, the geoms' positions, the trunk's pose and CoM; the feet's contact points
-        # (filled each tick) and, per foot, its J and J̇ rows, its point and its body
+        # state, the geoms' positions, the trunk's rotation and the CoM
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
         self._geom_xpos = data.geom_xpos
-        self._trunk_xpos = data.xpos[idx.trunk_body]
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
@@ -303,11 +301,7 @@ class QuadrupedController:
         self._requests: dict = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((nf + 6, 3))
         self._contact_points = self._request_points[:nf]
-        self._jacobian_model = model_tables(
-            model.body_rootid, model.body_weldid, model.body_dofnum, model.body_dofadr,
-            model.body_parentid, model.body_mass, model.body_subtreemass, model.dof_parentid,
-            model.dof_bodyid, model.dof_jntid, model.jnt_type, model.jnt_dofadr,
-        )  # fmt: skip
+        self._jacobian_model = model_tables(model)
         self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
                                data.xipos)  # fmt: skip
         # per foot its J and J̇ rows

@@ -537,11 +537,7 @@ class WalkingController:
         common = [*feet, trunk_rows, (idx.base_body, -1, -1, -1, -1, n_kin)]
         self._requests = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((len(common) + 2, 3))
-        self._jacobian_model = model_tables(
-            model.body_rootid, model.body_weldid, model.body_dofnum, model.body_dofadr,
-            model.body_parentid, model.body_mass, model.body_subtreemass, model.dof_parentid,
-            model.dof_bodyid, model.dof_jntid, model.jnt_type, model.jnt_dofadr,
-        )  # fmt: skip
+        self._jacobian_model = model_tables(model)
         # the sole centres (nf, 3), the requests' first points, and rotations (nf, 9)
         self._points, self._rot = self._request_points[:nf], np.zeros((nf, 9))
         self._zero3 = np.zeros(3)
@@ -557,7 +553,6 @@ class WalkingController:
         self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)
         self._geom_xpos, self._geom_xmat = data.geom_xpos, data.geom_xmat
         self._xpos = data.xpos
-        self._trunk_xpos = data.xpos[idx.trunk_body]
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
