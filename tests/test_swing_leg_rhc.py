@@ -62,6 +62,14 @@ def test_ankle_path_is_the_trackers_swing_path_above_the_ankle():
         np.testing.assert_allclose(ankle, expected, atol=1e-12)  # the same formulas
 
 
+def test_the_rhc_refuses_paths_that_are_not_one_leg_path_row_per_leg():
+    rhc = SwingLegRhc([LegGeometry()], [(-0.015, 0.0)], dt=0.002)  # the test's below: cached
+    plan = (np.linspace(0.0, 0.1, 6), np.zeros((6, 6)), np.zeros((5, 5)))
+    for bad in (np.zeros((2, 14)), np.zeros((1, 13)), np.zeros((1, 14), dtype=np.float32)):
+        with pytest.raises(ValueError, match=r"paths must be \(1, 14\) floats"):
+            rhc.update(0.0, 0.0, bad, plan)
+
+
 def test_the_rhc_on_its_own_model_follows_the_swing_and_clears_the_floor():
     """The swing-leg RHC closed on its own model (Euler, the control period) along one swing:
     the ankle stays near the path, above the floor, and the residual small."""
