@@ -157,29 +157,6 @@ def test_zmp_track_reproduces_the_trot_targets():
     np.testing.assert_allclose(track(times), gait.zmp_target(times), atol=1e-9)
 
 
-def test_line_planner_reuses_the_rows_of_times_that_begin_its_last_request():
-    """The line RHC's stage parameters for times that begin its last request, bit for bit
-    (the nodes at t, asked for again after the update's at t and t + h), are the rows of a
-    fresh computation; times that do not are computed afresh."""
-    scenario = load_scenario("quadruped_trot", overrides=["planner.swing_leg=false"])
-    robot = load_robot(scenario.robot)
-    planner = quadruped_controller(scenario, robot, robot.stand_qpos()).planner
-    times = np.sort(np.random.default_rng(0).uniform(0.0, 3.0, 42))
-    other = np.array([5.0])
-
-    def fresh(ts):
-        planner._params(other)  # the last request: not ts
-        return planner._params(ts).copy()
-
-    planner._params(times)
-    prefixes = (times[:21], times, times[:1], times[:0])
-    others = (times[1:22], times[:21] + 1e-12, times[::-1])
-    for ts in prefixes + others:
-        want = fresh(ts)
-        planner._params(times)
-        np.testing.assert_array_equal(planner._params(ts), want)
-
-
 # ----------------------------------------------------------------------------- closed loop
 
 

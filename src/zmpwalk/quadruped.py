@@ -177,8 +177,6 @@ class LinePlanner(RhcPlanner):
         h = self.height
         self._line_args = (self._base, self._t0, self._table, self._il, self._ixf, self._iz,
                            h.stand, h.walk, h.ramp_end)  # fmt: skip
-        # the last request's times (as bytes) and rows (see _params)
-        self._last: tuple[bytes, NDArray[np.float64]] = (b"", np.empty((0, len(base))))
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
@@ -189,20 +187,8 @@ class LinePlanner(RhcPlanner):
         """(K, np) stage parameters at times (K,): the line in its columns (point a, the
         target; unit direction d; freedom m: the tables interpolated linearly, d
         renormalised), its point as the CoG target, the height profile (one compiled call:
-        :func:`zmpwalk._planner_kernels.line_params`).
-
-        Times that begin the last request's, bit for bit, get its rows (a view, to be read
-        only; each row is a function of its own time alone): C/GMRES's update asks for the
-        nodes at t and t + h, and the plan over the horizon at t (:meth:`plan_states`,
-        :meth:`predict`) then for the nodes at t again, each a compiled call of its own."""
-        times = np.asarray(times, dtype=float)
-        key = times.tobytes()
-        last_key, last = self._last
-        if last_key.startswith(key):
-            return last[: len(times)]
-        p = line_params(times, *self._line_args)
-        self._last = (key, p)
-        return p
+        :func:`zmpwalk._planner_kernels.line_params`)."""
+        return line_params(np.asarray(times, dtype=float), *self._line_args)
 
     def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The plan over the horizon: CoM (N+1, 3) in the world frame and ZMP (N, 2) [m]
@@ -210,7 +196,7 @@ class LinePlanner(RhcPlanner):
         states, inputs = self.solver.predicted(t, self._state)
         com = states[:, :3].copy()
         com[:, 2] += self.ground
-        # the nodes' parameters, the rows predicted used (_params re-uses them)
+        # the stages' lines, at the solver's own node times
         params = self._params(_node_times(t, self.solver.horizon(t), inputs.shape[0]))
         return com, line_zmp(params, self._il, inputs[:, 3], inputs[:, 4])
 
