@@ -361,17 +361,24 @@ def test_measure_matches_numpy(n_legs):
         np.testing.assert_allclose(rhc.shift, shift, rtol=0, atol=TOL)
 
 
-@pytest.mark.parametrize("n_legs", [1, 2])
-def test_end_acceleration_is_the_second_derivative_of_the_legs_end(n_legs):
+def _planned_legs(n_legs, seed, yaw):
+    """A swing-leg RHC of n legs with a random state and plan (its first input), heading yaw,
+    and the generator that made them."""
     legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
             for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
     rhc = SwingLegRhc(legs, [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)], dt=0.002)
-    rng = np.random.default_rng(6)
+    rng = np.random.default_rng(seed)
     rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
     rhc.u[:] = rng.normal(0.0, 3.0, rhc.u.shape)
-    yaw = 0.7
     rhc.heading = (math.cos(yaw), math.sin(yaw))
-    for k, leg in enumerate(legs):
+    return rhc, rng
+
+
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_end_acceleration_is_the_second_derivative_of_the_legs_end(n_legs):
+    yaw = 0.7
+    rhc, _ = _planned_legs(n_legs, 6, yaw)
+    for k, leg in enumerate(rhc.legs):
         l1, l2 = leg.lengths
         i, j = rhc._th[k], rhc._w[k]
         theta, rate, acc = rhc.x[i : i + 2], rhc.x[j : j + 2], rhc.joint_accelerations()[k]
@@ -390,13 +397,7 @@ def test_end_acceleration_is_the_second_derivative_of_the_legs_end(n_legs):
 @pytest.mark.parametrize("n_legs", [1, 2])
 def test_swing_task_is_the_relative_task_to_the_end_acceleration(n_legs):
     # the controllers' one call: the same rows and targets as the two steps, bit for bit
-    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
-            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
-    rhc = SwingLegRhc(legs, [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)], dt=0.002)
-    rng = np.random.default_rng(8)
-    rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
-    rhc.u[:] = rng.normal(0.0, 3.0, rhc.u.shape)
-    rhc.heading = (math.cos(-0.4), math.sin(-0.4))
+    rhc, rng = _planned_legs(n_legs, 8, -0.4)
     nv = 9
     for k in range(n_legs):
         jac, jac_dot, hip_jac, hip_jac_dot = rng.normal(size=(4, 3, nv))
