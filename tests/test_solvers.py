@@ -13,10 +13,13 @@ import sympy as sp
 
 import reference_solutions as ref
 from zmpwalk.errors import SolverError
+from zmpwalk.gait import plan_biped_walk
 from zmpwalk.models.seed_examples import vdp
 from zmpwalk.ocp import OcpDefinition, compile_ocp
+from zmpwalk.planner import RhcPlanner, ZmpTrack
 from zmpwalk.reproductions import VDP_SETTINGS, closed_loop, rk4_hold, vdp_solvers
 from zmpwalk.solvers import CGMRES, HorizonSchedule, SolverStatus
+from zmpwalk.solvers.base import CompiledParams, _node_times
 from zmpwalk.solvers.rhgm import RHGM, fletcher_reeves
 from zmpwalk.solvers.sweep import BackwardSweep
 
@@ -236,3 +239,36 @@ def test_predicted_states_use_the_stage_parameters_only_through_f(in_f):
         rate = 1.0 + (t + i * dtau) if in_f else 0.0  # the provider's a at stage i
         want.append(want[-1] + dtau * (inputs[i, 0] - rate * want[-1]))
     np.testing.assert_allclose(states[:, 0], want, rtol=0, atol=1e-14)  # rounding only
+
+
+def test_a_compiled_parameter_provider_updates_as_the_same_provider_called_from_python():
+    # C/GMRES calls a CompiledParams kernel inside its compiled update (node times,
+    # parameters, step in one call); the same kernel as a plain callable goes through the
+    # parameter track: the updates must be the same to the bit, the ZMP table changing
+    # between updates (as a footstep adjustment changes it) included
+    gait = plan_biped_walk(n_steps=4, step_length=0.25, step_width=0.2, single_support=0.6,
+                           double_support=0.1)  # fmt: skip
+    track = ZmpTrack(gait)
+    planners = [RhcPlanner(track, height=0.8, dt=0.002, horizon=1.0, n_div=40)
+                for _ in range(2)]  # fmt: skip
+    compiled = planners[0].solver
+    assert isinstance(compiled._params.provider, CompiledParams)
+    plain = planners[1].solver = CGMRES(
+        planners[1].ocp, HorizonSchedule(1.0, "fixed"), n_div=40, dt=0.002, zeta=compiled.zeta,
+        gmres_iterations=compiled.kmax, params=lambda times: planners[1]._params(times),
+    )  # fmt: skip
+    rng = np.random.default_rng(3)
+    com, vel = np.array([0.0, 0.0, 0.8]), np.zeros(3)
+    for k in range(60):
+        if k == 30:
+            track.xy[:, 0] += 0.01  # the table's arrays replaced, as by a retarget
+            track._x, track._y = (np.ascontiguousarray(c) for c in track.xy.T)
+        t = 0.4 + 0.002 * k
+        com = com + 0.002 * vel
+        vel = vel + rng.normal(0.0, 0.01, 3)
+        u = [p.update(t, com, vel) for p in planners]
+        assert np.array_equal(u[0].com_acc, u[1].com_acc) and np.array_equal(u[0].zmp, u[1].zmp)
+        assert u[0].opt_error == u[1].opt_error
+        assert np.array_equal(compiled.U, plain.U) and np.array_equal(compiled.Udot, plain.Udot)
+    # the parameters the update used are the track's at t's nodes
+    np.testing.assert_array_equal(compiled._P[:41], planners[0]._params(_node_times(t, 1.0, 40)))

@@ -47,7 +47,7 @@ from zmpwalk.models.point_mass import GRAVITY
 from zmpwalk.models.swing_leg import SwingLeg, params_layout, swing_leg_model
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.solvers import CGMRES, HorizonSchedule
-from zmpwalk.solvers.base import all_finite
+from zmpwalk.solvers.base import CompiledParams, all_finite
 
 __all__ = [
     "LegGeometry",
@@ -288,7 +288,8 @@ class SwingLegRhc:
         self.floor = legs[0].sole[1] - st.margin
         self.solver = CGMRES(
             self.ocp, HorizonSchedule(st.horizon, st.growth), n_div=st.n_div, dt=dt,
-            zeta=st.zeta, gmres_iterations=st.gmres_iterations, params=self._params,
+            zeta=st.zeta, gmres_iterations=st.gmres_iterations,
+            params=CompiledParams(swing_params, self._param_args),
             init_continuation_steps=4,
             init_gmres_iterations=min(30, 2 * st.gmres_iterations),
         )  # fmt: skip
@@ -341,16 +342,18 @@ class SwingLegRhc:
         rates (central differences over ±DELTA) in x_f(Θ̇) and accelerations in u_f(u_θ): no
         lag behind the path. One compiled call (:func:`zmpwalk._planner_kernels.swing_params`),
         the paths evaluated inside it."""
-        times = np.asarray(times, dtype=float)
+        return swing_params(np.asarray(times, dtype=float), *self._param_args())
+
+    def _param_args(self) -> tuple:
+        """:func:`~zmpwalk._planner_kernels.swing_params`' arguments after the times, as of
+        the last :meth:`measure` and :meth:`update` (C/GMRES calls the kernel inside its
+        compiled update with them: :class:`~zmpwalk.solvers.base.CompiledParams`)."""
         c, s = self.heading
         plan_t, states, inputs = self._plan
-        lift = self.plane + self.floor
-        return swing_params(
-            times, self._base, plan_t, states, inputs, c, s, self.shift, self.plane, lift,
-            self._paths, self.hip_offsets, self._lengths, self._knees, self._xf, self._uf,
-            self._th, self._w, self._d, self._ut, DELTA, self._t,
-            self.x, self._hip_dev, self._hip_vel_dev,
-        )  # fmt: skip
+        return (self._base, plan_t, states, inputs, c, s, self.shift, self.plane,
+                self.plane + self.floor, self._paths, self.hip_offsets, self._lengths,
+                self._knees, self._xf, self._uf, self._th, self._w, self._d, self._ut, DELTA,
+                self._t, self.x, self._hip_dev, self._hip_vel_dev)  # fmt: skip
 
     # ------------------------------------------------------------------ update
 

@@ -31,7 +31,7 @@ from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule
-from zmpwalk.solvers.base import _node_times
+from zmpwalk.solvers.base import CompiledParams, _node_times
 
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
@@ -234,7 +234,7 @@ class RhcPlanner:
             dt=dt,
             zeta=zeta,
             gmres_iterations=gmres_iterations,
-            params=self._params,
+            params=self._params if track.ground is not None else self._compiled_params(),
         )
         self._state = np.zeros(6)
         self._plane = self.ground  # the tick's ZMP plane height [m]
@@ -268,15 +268,24 @@ class RhcPlanner:
         self.predict(0.0)
         self.solver.reset()
 
+    def _compiled_params(self) -> CompiledParams:
+        """The parameters on flat ground: :func:`~zmpwalk._planner_kernels.cog_params` of
+        :meth:`_cog_args`, which C/GMRES calls inside its compiled update."""
+        return CompiledParams(cog_params, self._cog_args)
+
+    def _cog_args(self) -> tuple:
+        """:func:`~zmpwalk._planner_kernels.cog_params`' arguments after the times: the ZMP
+        track's table as it is now (a footstep adjustment replaces it), the height profile."""
+        track, height = self.track, self.height
+        return (self._base, track.t, track._x, track._y, self._cols, height.stand, height.walk,
+                height.ramp_end)  # fmt: skip
+
     def _params(self, times) -> NDArray[np.float64]:
         """(K, np) stage parameters at times (K,): the ZMP target in u_f(u_zmp) and x_f(x, y),
-        the height profile in x_f(z) (one compiled call: :mod:`zmpwalk._planner_kernels`)."""
-        track, height = self.track, self.height
-        p = cog_params(
-            np.asarray(times, dtype=float), self._base, track.t, track._x, track._y,
-            self._cols, height.stand, height.walk, height.ramp_end,
-        )  # fmt: skip
-        if track.ground is not None:
+        the height profile in x_f(z) (one compiled call: :mod:`zmpwalk._planner_kernels`),
+        on uneven ground plus its height under the ZMP target less the tick's plane."""
+        p = cog_params(np.asarray(times, dtype=float), *self._cog_args())
+        if self.track.ground is not None:
             p[:, self._iz] += self.track.ground_at(times) - self._plane
         return p
 

@@ -26,6 +26,7 @@ import numpy as np
 from zmpwalk.errors import SolverError
 
 __all__ = [
+    "CompiledParams",
     "HorizonSchedule",
     "ParamsFn",
     "RecedingHorizonSolver",
@@ -164,6 +165,31 @@ def _node_time_pair(t0: float, horizon0: float, t1: float, horizon1: float, n_di
 # A stage-parameter provider: absolute times (K,) -> parameters (K, np), each row a function
 # of its own time alone (so the nodes of two horizons can be asked for in one call).
 ParamsFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class CompiledParams:
+    """A stage-parameter provider that is one numba kernel: ``kernel(times, *args())``, times
+    (K,) -> (K, np), each row a function of its own time alone (as any :data:`ParamsFn`).
+
+    A solver that knows the form (:class:`~zmpwalk.solvers.cgmres.CGMRES`) calls the kernel
+    from inside its own compiled update, the node times computed there too: a provider's
+    Python (a method, its attribute reads, the checks on what it returns) and a second
+    dispatch of some twenty arguments cost about as much as the kernel's arithmetic, every
+    update. Any other caller just calls it.
+
+    Attributes:
+        kernel: The ``@numba.njit(cache=True)`` function, defined at a module's top level (the
+            solver imports it by module and name into its generated module).
+        args: The kernel's arguments after ``times``, as of the update (a tuple: arrays are
+            passed by reference, so ones changed in place need no new tuple).
+    """
+
+    kernel: Callable
+    args: Callable[[], tuple]
+
+    def __call__(self, times: np.ndarray) -> np.ndarray:
+        return self.kernel(np.asarray(times, dtype=float), *self.args())
 
 
 class ParameterTrack:

@@ -41,7 +41,11 @@ method does, divergence included.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import math
+import sys
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -50,6 +54,7 @@ from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
 from zmpwalk.solvers._kernel_cache import cached_kernels, import_generated, kernel_source
 from zmpwalk.solvers.base import (
+    CompiledParams,
     HorizonSchedule,
     ParameterTrack,
     ParamsFn,
@@ -460,17 +465,54 @@ nb = nu + nc
 """
 
 
-def _load_kernels(ocp: CompiledOcp, substeps: int):
-    """(residual, step, zero_horizon, newton) of one problem and sub-step count, from the
-    generated module of ``_build_kernels``'s body (see ``solvers/_kernel_cache.py``)."""
+# A compiled parameter provider's update (appended to the generated module when the solver
+# has one, see CompiledParams): the node times, the parameters and the step in one call.
+_PROVIDED_STEP = """
+
+# the provider, and the hash of its module's source: numba's cache of a caller does not see
+# its callee's changes, a new hash makes a new module (provider module sha256 {digest})
+from {module} import {name} as provider
+from zmpwalk.solvers.base import _node_time_pair
+
+
+@numba.njit(cache=True)
+def provided_step(
+    U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, N, X, L, dx, work, u_out, pc,
+    use_pc, P, pargs,
+):  # fmt: skip
+    \"\"\"``step`` with the stage parameters at t's and t + h's nodes from the provider,
+    ``provider(times, *pargs)``, into P (2 (N + 1), np). Returns (error, iterations, T(t)).\"\"\"
+    T0 = horizon_at(hcode, tmax, hrate, ht0, t)
+    T1 = horizon_at(hcode, tmax, hrate, ht0, t + h)
+    P[:, :] = provider(_node_time_pair(t, T0, t + h, T1, N), *pargs)
+    err, iters = step(
+        U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P[: N + 1], P[N + 1 :], N,
+        X, L, dx, work, u_out, pc, use_pc,
+    )  # fmt: skip
+    return err, iters, T0
+"""
+
+
+def _load_kernels(ocp: CompiledOcp, substeps: int, provider: Callable | None = None):
+    """(residual, step, zero_horizon, newton, provided_step) of one problem and sub-step
+    count, from the generated module of ``_build_kernels``'s body (see
+    ``solvers/_kernel_cache.py``); ``provided_step`` with a compiled parameter ``provider``
+    (a :class:`~zmpwalk.solvers.base.CompiledParams` kernel), else None."""
     module = ocp.kernels.f.py_func.__module__  # the problem's generated module (compile_ocp)
     preconditionable = ocp.nc == 0 and hasattr(ocp.kernels, "hxx")
     source = _KERNEL_HEADER.format(
         name=ocp.name, substeps=substeps, module=module, nx=ocp.nx, nu=ocp.nu, nc=ocp.nc,
         preconditionable=preconditionable,
     ) + "\n\n" + kernel_source(_build_kernels, "return residual")  # fmt: skip
+    if provider is not None:
+        py = provider.py_func
+        digest = hashlib.sha256(inspect.getsource(sys.modules[py.__module__]).encode())
+        source += _PROVIDED_STEP.format(
+            module=py.__module__, name=py.__name__, digest=digest.hexdigest()[:20]
+        )
     generated = import_generated("cgmres", ocp.name, source)
-    return generated.residual, generated.step, generated.zero_horizon, generated.newton
+    return (generated.residual, generated.step, generated.zero_horizon, generated.newton,
+            getattr(generated, "provided_step", None))  # fmt: skip
 
 
 class CGMRES(RecedingHorizonSolver):
@@ -484,7 +526,8 @@ class CGMRES(RecedingHorizonSolver):
         zeta: Stabilisation ζ [1/s] of dF/dt = −ζF (default 1/dt; stable for ζ·dt ≤ ~1).
         gmres_iterations: Krylov dimension k_max per update (default 5).
         h: Forward-difference step (default 1e-8; too small loses digits, too large biases).
-        params: Provider of stage parameters at absolute times (None: the model's defaults).
+        params: Provider of stage parameters at absolute times (None: the model's defaults);
+            a :class:`~zmpwalk.solvers.base.CompiledParams` is called inside the update.
         tol: Residual below which the status is OK (default 1e-2).
         substeps: Euler sub-steps per stage with the stage's input held (default 1: Ohtsuka's
             grid). With Δτ = dt and sub-steps, the optimised problem is the sampled-data one the
@@ -518,7 +561,7 @@ class CGMRES(RecedingHorizonSolver):
         zeta: float | None = None,
         gmres_iterations: int = 5,
         h: float = 1e-8,
-        params: ParamsFn | None = None,
+        params: ParamsFn | CompiledParams | None = None,
         tol: float = 1e-2,
         substeps: int = 1,
         init_newton_iterations: int = 50,
@@ -542,9 +585,14 @@ class CGMRES(RecedingHorizonSolver):
         if substeps < 1:
             raise SolverError(f"substeps must be ≥ 1, got {substeps}")
         self.substeps = int(substeps)
-        self._residual, self._step, self._zero_horizon, self._newton = cached_kernels(
-            ocp, ("cgmres", self.substeps), lambda: _load_kernels(ocp, self.substeps)
-        )
+        # a compiled provider's kernel is called from inside the update (CompiledParams)
+        kernel = params.kernel if isinstance(params, CompiledParams) else None
+        name = None if kernel is None else (kernel.py_func.__module__, kernel.py_func.__name__)
+        (self._residual, self._step, self._zero_horizon, self._newton,
+         self._provided_step) = cached_kernels(
+            ocp, ("cgmres", self.substeps, name),
+            lambda: _load_kernels(ocp, self.substeps, kernel),
+        )  # fmt: skip
         if preconditioner not in ("none", "gauss-newton"):
             raise SolverError(
                 f"preconditioner {preconditioner!r}: expected 'none' or 'gauss-newton'"
@@ -566,6 +614,10 @@ class CGMRES(RecedingHorizonSolver):
         nb = ocp.nu + ocp.nc
         n = self.n_div * nb
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
+        # the parameters at t's and t + h's nodes, when the update computes them (rows 0..N
+        # and N+1..2N+1)
+        self._P = np.zeros((2 * (self.n_div + 1), ocp.np))
+        self._param_args = params.args if kernel is not None else None
         self._predict_params = ocp.dynamics_use_params  # whether predicted needs them
         self.U = np.zeros(n)  # (N*(nu+nc),) inputs and multipliers per stage
         self.Udot = np.zeros(n)
@@ -650,18 +702,27 @@ class CGMRES(RecedingHorizonSolver):
         if not self._initialised:
             self.initialise(t, x)
         hz = self.horizon
-        T0 = hz(t)
-        P0, P1 = self._params.at_pair(t, T0, t + self.h, hz(t + self.h), self.n_div)
         if self.fallback:
             self._before[:] = self.U
+        N = self.n_div
         try:
-            err, iters = self._step(
-                self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
-                hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, self.n_div,
-                self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
-            )  # fmt: skip
+            if self._param_args is not None:  # the parameters computed inside the update
+                P0 = self._P[: N + 1]
+                err, iters, T0 = self._provided_step(
+                    self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
+                    hz.code, hz.t_max, hz.rate, hz.t0, N, self._X, self._L, self._dx,
+                    self._work, self._u, self._pc, self._use_pc, self._P, self._param_args(),
+                )  # fmt: skip
+            else:
+                T0 = hz(t)
+                P0, P1 = self._params.at_pair(t, T0, t + self.h, hz(t + self.h), N)
+                err, iters = self._step(
+                    self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
+                    hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, N,
+                    self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
+                )  # fmt: skip
         except np.linalg.LinAlgError:  # a non-finite or singular preconditioner factorisation
-            err, iters = math.inf, 0
+            err, iters, T0 = math.inf, 0, hz(t)
         if not self.fallback:
             self._report(t, T0, err, iters, self.tol)
         elif self._usable(err, self._u):
