@@ -56,7 +56,7 @@ from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import RhcPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.solvers import CGMRES
-from zmpwalk.solvers.base import _node_times
+from zmpwalk.solvers.base import CompiledParams, _node_times
 from zmpwalk.tracking import PostureReference, TrackingOutput
 from zmpwalk.walking import _blend, control_kinematics, feet_in_contact, held_feet, lumped_leg
 
@@ -180,7 +180,8 @@ class LinePlanner(RhcPlanner):
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
-            gmres_iterations=old.kmax, params=self._params,
+            gmres_iterations=old.kmax,
+            params=CompiledParams(line_params, lambda: self._line_args),  # called in its update
         )  # fmt: skip
 
     def _params(self, times) -> NDArray[np.float64]:
