@@ -52,6 +52,7 @@ import numpy as np
 
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
+from zmpwalk.solvers import base
 from zmpwalk.solvers._kernel_cache import cached_kernels, import_generated, kernel_source
 from zmpwalk.solvers.base import (
     CompiledParams,
@@ -469,8 +470,8 @@ nb = nu + nc
 # has one, see CompiledParams): the node times, the parameters and the step in one call.
 _PROVIDED_STEP = """
 
-# the provider, and the hash of its module's source: numba's cache of a caller does not see
-# its callee's changes, a new hash makes a new module (provider module sha256 {digest})
+# the provider; numba's cache of a caller does not see its callees' changes, so the source of
+# their modules (the provider's, solvers.base's) is hashed in here: sha256 {digest}
 from {module} import {name} as provider
 from zmpwalk.solvers.base import _node_time_pair
 
@@ -506,7 +507,9 @@ def _load_kernels(ocp: CompiledOcp, substeps: int, provider: Callable | None = N
     ) + "\n\n" + kernel_source(_build_kernels, "return residual")  # fmt: skip
     if provider is not None:
         py = provider.py_func
-        digest = hashlib.sha256(inspect.getsource(sys.modules[py.__module__]).encode())
+        digest = hashlib.sha256()
+        for callee in (sys.modules[py.__module__], base):
+            digest.update(inspect.getsource(callee).encode())
         source += _PROVIDED_STEP.format(
             module=py.__module__, name=py.__name__, digest=digest.hexdigest()[:20]
         )
