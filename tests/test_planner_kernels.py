@@ -489,3 +489,27 @@ def test_leg_paths_match_numpy():
     got = leg_paths(spec, times)
     np.testing.assert_allclose(got, ref_leg_paths(spec, times), rtol=0, atol=TOL)
     np.testing.assert_array_equal(got[:, 2], np.broadcast_to(p0s[2], (13, 3)))
+
+
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_measure_from_jacobians_is_measure_of_their_velocities_bit_for_bit(n_legs):
+    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
+            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
+    offsets = [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)]
+    a, b = (SwingLegRhc(legs, offsets, dt=0.002) for _ in range(2))
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        yaw = rng.uniform(-math.pi, math.pi)
+        com = rng.normal(size=3) + np.array([0.0, 0.0, 0.85])
+        hips = com + rng.normal(0, 0.1, (n_legs, 3))
+        ends = hips + rng.uniform((-0.2, -0.2, -0.55), (0.2, 0.2, -0.3), (n_legs, 3))
+        # sparse rows, as a leg's Jacobian is (its own joints and the base only)
+        jacs = rng.normal(size=(2 * n_legs, 3, 18)) * (rng.random((2 * n_legs, 3, 18)) < 0.5)
+        qvel = rng.normal(size=18)
+        vels = np.array([np.dot(j, qvel) for j in jacs])
+        a.measure(yaw, com, hips, ends, vels[:n_legs], vels[n_legs:], 0.02)
+        b.measure_jacobians(yaw, com, np.concatenate((hips, ends)), jacs, qvel, 0.02)
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.shift, b.shift)
+        assert np.array_equal(a._hip_dev, b._hip_dev)
+        assert np.array_equal(a._hip_vel_dev, b._hip_vel_dev)
+        assert a.heading == b.heading and a.plane == b.plane

@@ -370,6 +370,24 @@ def swing_state(
 
 
 @numba.njit(cache=True)
+def swing_state_jacobians(
+    x, shift, hip_dev, hip_vel_dev, vels, c, s, com, points, jacs, qvel, plane, floor,
+    hip_offsets, lengths, knees, th, w, d,
+):  # fmt: skip
+    """:func:`swing_state` of the legs' hips and end points ``points`` (2n, 3) (the hips
+    first), their velocities J q̇ from the position Jacobians ``jacs`` (2n, 3, nv) and
+    ``qvel`` (nv,) into ``vels`` (2n, 3) first: np.dot here calls the BLAS numpy's np.dot
+    calls, so they are its numbers (:meth:`zmpwalk.leg_planner.SwingLegRhc.measure_jacobians`;
+    the two products and the measurement's argument handling in Python cost twice the
+    measurement's arithmetic)."""
+    n = hip_offsets.shape[0]
+    for r in range(2 * n):
+        vels[r] = np.dot(jacs[r], qvel)
+    swing_state(x, shift, hip_dev, hip_vel_dev, c, s, com, points[:n], points[n:], vels[:n],
+                vels[n:], plane, floor, hip_offsets, lengths, knees, th, w, d)  # fmt: skip
+
+
+@numba.njit(cache=True)
 def end_acceleration(x, i, j, a1, a2, l1, l2, c, s):
     """(3,) :meth:`zmpwalk.leg_planner.SwingLegRhc.end_acceleration` of the leg whose θ1, θ̇1
     are x's columns i, j, at joint accelerations (a1, a2), links l1, l2, heading (c, s)."""

@@ -306,6 +306,7 @@ class SwingLegRhc:
         self._key: object = None
         self._paths = np.zeros((n, PATH_COLUMNS))
         self._plan: tuple | None = None  # the CoG RHC's plan of the tick
+        self._vels = np.zeros((2 * n, 3))  # measure_jacobians' hip and end velocities
 
     # ------------------------------------------------------------------ state
 
@@ -330,6 +331,20 @@ class SwingLegRhc:
             np.asarray(com, dtype=float), hips, ends, hip_vels, end_vels, self.plane,
             self.floor, self.hip_offsets, self._lengths, self._knees, self._th, self._w,
             self._d,
+        )  # fmt: skip
+
+    def measure_jacobians(self, yaw: float, com, points, jacs, qvel, plane: float) -> None:
+        """:meth:`measure` from the legs' hips and end points ``points`` (2n, 3) (the hips
+        first) and their position Jacobians ``jacs`` (2n, 3, nv) at the joint velocities
+        ``qvel`` (nv,): the velocities J q̇ (numpy's np.dot, to the bit) and the state in one
+        compiled call; float64 C-contiguous arrays only (the controller's own buffers)."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        self.heading = (c, s)
+        self.plane = float(plane)
+        _kernels.swing_state_jacobians(
+            self.x, self.shift, self._hip_dev, self._hip_vel_dev, self._vels, c, s, com, points,
+            jacs, qvel, self.plane, self.floor, self.hip_offsets, self._lengths, self._knees,
+            self._th, self._w, self._d,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ references

@@ -338,11 +338,12 @@ class QuadrupedController:
         if swing_rhc is not None:
             # the pair's hips (the hip flexion axes) and feet (bodies): positions (hip/foot,
             # slot, 3) and position Jacobians (hip/foot, slot, 3, nv), the hips' J̇ (slot, 3,
-            # nv); (hip/foot, slot) first so that each of the four (2, 3) blocks that
-            # measure reads is contiguous
-            # (the last requests' points and rows of the Jacobians)
+            # nv); (hip/foot, slot) first so that the hips, then the feet, are the rows
+            # measure_jacobians reads (the last requests' points and rows of the Jacobians)
             self._pair_pos = self._request_points[nf + 2 :].reshape(2, 2, 3)
             self._pair_jacs = pair_rows[:12].reshape(2, 2, 3, nv)
+            self._pair_points = self._pair_pos.reshape(4, 3)  # the same, as measure_jacobians'
+            self._pair_point_jacs = self._pair_jacs.reshape(4, 3, nv)
             self._hip_jac_dots = pair_rows[12:].reshape(2, 3, nv)
             self._xpos = data.xpos
             legs = {
@@ -469,9 +470,9 @@ class QuadrupedController:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
         them with the swing-leg RHC in the heading plane of ``yaw``."""
         rhc = self.swing_rhc
-        pos = self._pair_pos  # (hip/foot, slot, 3), with their Jacobians, from _points
-        vel = self._pair_jacs @ self._qvel  # (hip/foot, slot, 3): each block's J q̇ as its own
-        rhc.measure(yaw, com, pos[0], pos[1], vel[0], vel[1], self.ground)
+        # the hips, then the feet (slot order), with their Jacobians from _points
+        rhc.measure_jacobians(yaw, com, self._pair_points, self._pair_point_jacs, self._qvel,
+                              self.ground)  # fmt: skip
         start, dur, _, _ = self._timing[i]
         if self._pair_paths[0] != start:  # the pair's lift-off points and footholds
             # the feet's centres along their paths (_swing_targets' positions, after the
