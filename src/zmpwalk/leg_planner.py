@@ -379,7 +379,11 @@ class SwingLegRhc:
         swing (its lift-off time): a new one starts the solution afresh with the horizon
         growing from 0 there (the seed's T(t), Table 3), where the zero-horizon solution is
         exact. ``ready`` says whether the plan may drive the legs."""
-        if paths.shape != (self.n, PATH_COLUMNS) or paths.dtype != np.float64:
+        # checked when new (a swing's paths are one array, passed every tick: an array's shape
+        # and dtype cannot change in place)
+        if paths is not self._paths and (
+            paths.shape != (self.n, PATH_COLUMNS) or paths.dtype != np.float64
+        ):
             raise ValueError(f"paths must be ({self.n}, {PATH_COLUMNS}) floats (leg_path rows)")
         self._plan = plan
         self._paths = paths
@@ -403,8 +407,9 @@ class SwingLegRhc:
             return
         self.u = u
         # a plan drives the legs once its horizon has grown to min_horizon: just after
-        # lift-off (T ≈ 0) it is myopic and its residual still settling
-        self.ready = self.solver.horizon(t) >= self.settings.min_horizon - 1e-12
+        # lift-off (T ≈ 0) it is myopic and its residual still settling (the update's
+        # horizon_length is T(t))
+        self.ready = self.solver.horizon_length >= self.settings.min_horizon - 1e-12
 
     def warm_up(self) -> None:
         """Compile the solver's kernels (numba, on their first call; or load them from its
