@@ -141,6 +141,22 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
                 out[i * nb + nu + j] = g[nu + nx + j]
 
     @numba.njit(cache=False)
+    def rollout(U, x0, T, P, N, X):
+        """The states of ``residual``'s forward pass alone into X (N*M+1, nx): the
+        predictions' (the recording's horizon every few ticks, the trot's swing-leg plan
+        every swing tick) without the co-states and the conditions."""
+        h = T / (N * M)
+        dx = np.empty(nx)
+        X[0, :] = x0
+        for i in range(N):
+            ui = U[i * nb : i * nb + nu]
+            for m in range(M):
+                s = i * M + m
+                f(X[s], ui, P[i], dx)
+                for j in range(nx):
+                    X[s + 1, j] = X[s, j] + h * dx[j]
+
+    @numba.njit(cache=False)
     def dot(a, b):
         # four interleaved partial sums, added in a fixed order: one running sum waits on
         # every add's latency, and GMRES's Gram–Schmidt (k(k+1)/2 dots of N·nb) is much of an
@@ -434,7 +450,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             z -= np.linalg.solve(jac, res)
         return err, max_iter
 
-    return residual, step, zero_horizon, newton
+    return residual, step, zero_horizon, newton, rollout
 
 
 _KERNEL_HEADER = """\
@@ -495,8 +511,8 @@ def provided_step(
 
 
 def _load_kernels(ocp: CompiledOcp, substeps: int, provider: Callable | None = None):
-    """(residual, step, zero_horizon, newton, provided_step) of one problem and sub-step
-    count, from the generated module of ``_build_kernels``'s body (see
+    """(residual, step, zero_horizon, newton, rollout, provided_step) of one problem and
+    sub-step count, from the generated module of ``_build_kernels``'s body (see
     ``solvers/_kernel_cache.py``); ``provided_step`` with a compiled parameter ``provider``
     (a :class:`~zmpwalk.solvers.base.CompiledParams` kernel), else None."""
     module = ocp.kernels.f.py_func.__module__  # the problem's generated module (compile_ocp)
@@ -515,7 +531,7 @@ def _load_kernels(ocp: CompiledOcp, substeps: int, provider: Callable | None = N
         )
     generated = import_generated("cgmres", ocp.name, source)
     return (generated.residual, generated.step, generated.zero_horizon, generated.newton,
-            getattr(generated, "provided_step", None))  # fmt: skip
+            generated.rollout, getattr(generated, "provided_step", None))  # fmt: skip
 
 
 class CGMRES(RecedingHorizonSolver):
@@ -591,7 +607,7 @@ class CGMRES(RecedingHorizonSolver):
         # a compiled provider's kernel is called from inside the update (CompiledParams)
         kernel = params.kernel if isinstance(params, CompiledParams) else None
         name = None if kernel is None else (kernel.py_func.__module__, kernel.py_func.__name__)
-        (self._residual, self._step, self._zero_horizon, self._newton,
+        (self._residual, self._step, self._zero_horizon, self._newton, self._rollout,
          self._provided_step) = cached_kernels(
             ocp, ("cgmres", self.substeps, name),
             lambda: _load_kernels(ocp, self.substeps, kernel),
@@ -794,8 +810,7 @@ class CGMRES(RecedingHorizonSolver):
         # the states need the stage parameters only through f (the residual's rest is not kept)
         track, N = self._params, self.n_div
         P = track.at(t, T, N) if self._predict_params else track.constant[: N + 1]
-        out = np.zeros(self.U.size)
-        self._residual(self.U, x, T, P, self.n_div, self._X, self._L, self._dx, out)
+        self._rollout(self.U, x, T, P, N, self._X)
         nb = self.ocp.nu + self.ocp.nc
         states = self._X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
         return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
