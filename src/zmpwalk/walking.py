@@ -443,7 +443,7 @@ def held_feet(planned: tuple[int, ...], held: tuple[int, ...], in_contact) -> tu
     on). ``in_contact()`` → (nfeet,) bool is called only while a planned foot is not held
     yet, a few ticks of each landing: once all are, the rule gives them whatever the
     contacts, and the collision detection was a tenth of a controller's own cost a tick."""
-    if all(k in held for k in planned):
+    if held is planned or all(k in held for k in planned):  # (the first: most ticks)
         return planned
     contact = in_contact()
     return tuple(k for k in planned if k in held or contact[k]) or planned
@@ -588,6 +588,7 @@ class WalkingController:
         self._zero1, self._one1 = np.zeros(1), np.ones(1)  # one point, weight 1
         self._held: tuple[int, ...] = tuple(range(nf))
         self._phase_index = 0
+        self._phase_window = (math.inf, math.inf)  # where _phase_index holds (none yet)
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
@@ -676,10 +677,17 @@ class WalkingController:
     def _support(self, t: float) -> tuple[NDArray[np.int64], int | None]:
         """Held feet (nh,) and the swinging foot (None in double support) at t: the phase's
         planned stance feet that were held already or touch the ground now."""
-        # the gait's phase_at, with the phase starts listed once
-        i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
-        phase = self.gait.phases[i]
-        self._phase, self._phase_index = phase, i
+        # the gait's phase_at, with the phase starts listed once, searched only when t leaves
+        # the last phase's [start, next start) (footstep changes keep the starts)
+        lo, hi = self._phase_window
+        if lo <= t < hi:
+            i = self._phase_index
+        else:
+            starts, last = self._phase_starts, self._last_phase
+            i = min(max(bisect.bisect_right(starts, t) - 1, 0), last)
+            self._phase_window = (starts[i] if i > 0 else -math.inf,
+                                  starts[i + 1] if i < last else math.inf)  # fmt: skip
+        self._phase, self._phase_index = self.gait.phases[i], i
         planned, swing = self._phase_plans[i]
         self._held = held = held_feet(planned, self._held, self._in_contact)
         return self._held_ids[held], swing
