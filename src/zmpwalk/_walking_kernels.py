@@ -36,8 +36,10 @@ import math
 import numba
 import numpy as np
 
-# the planners' table lookup, np.interp's to the bit (numba's cache of a caller here does not
-# follow edits there: clear __pycache__ after changing them)
+# MuJoCo's Jacobians (for frames) and the planners' table lookup, np.interp's, each to the bit
+# (numba's cache of a caller here does not follow edits there: clear __pycache__ after
+# changing them)
+from zmpwalk._jacobian_kernels import jacobians
 from zmpwalk._planner_kernels import interp_at, knot_index
 
 RIDGE = 1e-9  # the normal equations' Tikhonov term (AᵀA + RIDGE I), about AᵀA's rounding
@@ -81,6 +83,51 @@ def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, points, rot):
         rot[k] = geom_xmat[g]
         for i in range(3):
             points[k, i] = geom_xpos[g, i] - rot[k, 3 * i + 2] * depth[k]
+
+
+@numba.njit(cache=True)
+def dense_mass(qm, sparsity, out):
+    """The mass matrix M (nv, nv) into ``out`` from MuJoCo's sparse one, as ``mj_fullM``: qm
+    (nM,) the lower triangle's nonzeros, row by row (MjData's ``M``), at the columns of
+    ``sparsity`` = (M_rowadr (nv), M_rownnz (nv), M_colind (nM)) (MjModel's, concatenated);
+    each entry copied to both triangles, the others zero."""
+    nv = out.shape[0]
+    for i in range(nv):
+        for j in range(nv):
+            out[i, j] = 0.0
+    for i in range(nv):
+        adr = sparsity[i]
+        for k in range(adr, adr + sparsity[nv + i]):
+            c = sparsity[2 * nv + k]
+            out[i, c] = qm[k]
+            out[c, i] = qm[k]
+
+
+@numba.njit(cache=True)
+def frames(
+    geom_xpos, geom_xmat, contact_geoms, depth, rot, xpos, leg, requests, request_points, rows,
+    body_table, dof_table, body_mass, cdof, cdof_dot, cvel, subtree_com, xipos, qm, sparsity,
+):  # fmt: skip
+    """The biped controller's tick kinematics, in place, one compiled call instead of three
+    (each call's dispatch, and mj_fullM's binding call, cost more than their arithmetic):
+
+    - :func:`sole_frames` into the first nfeet rows of request_points (K, 3) and into rot;
+    - where the swing leg is planned (``leg`` (2,): its hip's and ankle's bodies, else −1),
+      those bodies' origins (xpos (nbody, 3)) into request_points' last two rows;
+    - :func:`~zmpwalk._jacobian_kernels.jacobians` of ``requests`` at ``request_points`` into
+      ``rows`` (the model tables and MjData arrays after them are that function's);
+    - M into the first nv rows of ``rows`` (:func:`dense_mass` of qm, sparsity).
+    """
+    nf = contact_geoms.shape[0]
+    sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, request_points[:nf], rot)
+    if leg[0] >= 0:
+        k = request_points.shape[0]
+        for i in range(3):
+            request_points[k - 2, i] = xpos[leg[0], i]
+            request_points[k - 1, i] = xpos[leg[1], i]
+    jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
+              cvel, subtree_com, xipos)  # fmt: skip
+    dense_mass(qm, sparsity, rows[: cdof.shape[0]])
 
 
 @numba.njit(cache=True)

@@ -48,14 +48,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._jacobian_kernels import jacobians, model_tables
+from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
     PARAM_FIELDS,
     contact_feet,
     control,
+    frames,
     interp_sum,
-    sole_frames,
     step_residual,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
@@ -538,6 +538,9 @@ class WalkingController:
         self._requests = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((len(common) + 2, 3))
         self._jacobian_model = model_tables(model)
+        # M's sparse layout (mj_fullM's: rows' first entries and counts, columns), for _frames
+        self._m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
+                                           model.M_colind]).astype(np.int64)  # fmt: skip
         # the sole centres (nf, 3), the requests' first points, and rotations (nf, 9)
         self._points, self._rot = self._request_points[:nf], np.zeros((nf, 9))
         self._zero3 = np.zeros(3)
@@ -548,6 +551,7 @@ class WalkingController:
         # what the Jacobians are computed from (after control_kinematics)
         self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
                                data.xipos)  # fmt: skip
+        self._sparse_mass = data.M  # (nM,) M's nonzeros
         # the plant's MjData last read and its qpos, qvel views (update makes them once)
         self._state: mujoco.MjData | None = None
         self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)
@@ -633,6 +637,15 @@ class WalkingController:
                 leg = [(hip, n_kin + 3, -1, n_kin + 9, -1, -1), (ankle, n_kin + 6, -1, -1, -1, -1)]
                 self._requests[foot] = np.array([*common, *leg], dtype=np.int64)
             self._swing_path: tuple = (None, None, None)  # phase, lift-off, leg_path rows
+        # what _frames hands the kernel for each swinging foot (None: none): the requests and
+        # the swing leg's hip and ankle bodies (-1: its points not wanted)
+        none = (self._requests[None], np.full(2, -1, dtype=np.int64))
+        self._frame_requests = {None: none}
+        for foot in range(nf):
+            self._frame_requests[foot] = none
+            if swing_rhc is not None:
+                legs = np.array(self._leg_bodies[foot], dtype=np.int64)
+                self._frame_requests[foot] = (self._requests[foot], legs)
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -642,30 +655,24 @@ class WalkingController:
     # ------------------------------------------------------------------ kinematics helpers
 
     def _frames(self, swing: int | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
-        into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the trunk's into ``_trunk_jr`` and
-        ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and, in a swing the swing-leg RHC
-        plans, the swing leg's hip and ankle J and the hip's J̇ into ``_leg_jacs`` and
-        ``_hip_jac_dot``, at ``_leg_points``.
+        """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with M into ``_mass``
+        (nv, nv), every foot's J and J̇ into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the
+        trunk's into ``_trunk_jr`` and ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and,
+        in a swing the swing-leg RHC plans, the swing leg's hip and ankle J and the hip's J̇
+        into ``_leg_jacs`` and ``_hip_jac_dot``, at ``_leg_points``.
 
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
         centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once;
-        the Jacobians are MuJoCo's (``mj_jac``, ``mj_jacDot``, ``mj_jacSubtreeCom``) bit for
-        bit, in one compiled call (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of
-        eleven binding calls.
+        M is ``mj_fullM``'s and the Jacobians are MuJoCo's (``mj_jac``, ``mj_jacDot``,
+        ``mj_jacSubtreeCom``) bit for bit, all in one compiled call
+        (:func:`~zmpwalk._walking_kernels.frames`) instead of a dozen binding calls.
         """
-        points, rot = self._points, self._rot  # filled in place, as the views below
-        sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
-                    points, rot)  # fmt: skip
-        if swing is not None and self.swing_rhc is not None:
-            hip_body, ankle_body = self._leg_bodies[swing]
-            self._leg_points[0] = self._xpos[hip_body]
-            self._leg_points[1] = self._xpos[ankle_body]
-        else:
-            swing = None
-        jacobians(self._requests[swing], self._request_points, self._jacobian_rows,
-                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
-        return points, rot
+        requests, leg = self._frame_requests[swing]
+        frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
+               self._rot, self._xpos, leg, requests, self._request_points, self._jacobian_rows,
+               *self._jacobian_model, *self._jacobian_data, self._sparse_mass,
+               self._m_sparsity)  # fmt: skip
+        return self._points, self._rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`feet_in_contact`)."""
@@ -827,7 +834,6 @@ class WalkingController:
 
         if swing is not None:
             self._adjust_step(t, com, com_vel)
-        mujoco.mj_fullM(model, data, self._mass)
         # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
         # into the support), split between the held feet with each foot's CoP inside its sole
         # (see _walking_kernels._cops); the horizontal force follows the plan's m c̈_xy only
