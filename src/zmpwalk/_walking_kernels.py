@@ -465,26 +465,52 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
 
 
 @numba.njit(cache=True)
+def _last_nonzero(a, i):
+    """The column of row i's last nonzero (−1: none)."""
+    last = a.shape[1] - 1
+    while last >= 0 and a[i, last] == 0.0:
+        last -= 1
+    return last
+
+
+@numba.njit(cache=True)
 def _gram(a, b, g, r, start, stop):
     """g += A[start:stop]ᵀ A[start:stop] (upper triangle) and r += A[start:stop]ᵀ b[start:stop],
-    row by row, for each of a row's nonzeros p over the columns p..(its last nonzero).
+    each entry's products added in row order.
 
     Most rows have a few nonzeros, at the start (the q̈ columns) or in a short range: a row's
     zeros beyond its last nonzero add nothing and are skipped, the ones between are added as
     exact zeros (each entry's sum, in row order, is the same to the bit as over the nonzeros
-    alone), so that the inner loop runs over contiguous columns and vectorises."""
-    n = a.shape[1]
-    for i in range(start, stop):
-        last = n - 1
-        while last >= 0 and a[i, last] == 0.0:
-            last -= 1
-        bi = b[i]
+    alone), so that the inner loop runs over contiguous columns and vectorises. The rows come
+    six at a time where they can (the base's equations of motion, each foot's 6D task): each
+    entry then takes its six products in one pass, in row order, instead of six loads and
+    stores of it; a column zero in all six is skipped."""
+    i = start  # the next row
+    while i + 6 <= stop:
+        last = -1
+        for k in range(i, i + 6):
+            last = max(last, _last_nonzero(a, k))
+        a0, a1, a2, a3, a4, a5 = a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5]
+        b0, b1, b2, b3, b4, b5 = b[i], b[i + 1], b[i + 2], b[i + 3], b[i + 4], b[i + 5]
         for p in range(last + 1):
-            v = a[i, p]
+            v0, v1, v2, v3, v4, v5 = a0[p], a1[p], a2[p], a3[p], a4[p], a5[p]
+            if v0 == 0.0 and v1 == 0.0 and v2 == 0.0 and v3 == 0.0 and v4 == 0.0 and v5 == 0.0:
+                continue
+            r[p] = r[p] + v0 * b0 + v1 * b1 + v2 * b2 + v3 * b3 + v4 * b4 + v5 * b5
+            gp = g[p]
+            for q in range(p, last + 1):
+                gp[q] = (gp[q] + v0 * a0[q] + v1 * a1[q] + v2 * a2[q] + v3 * a3[q]
+                         + v4 * a4[q] + v5 * a5[q])  # fmt: skip
+        i += 6
+    for k in range(i, stop):
+        last = _last_nonzero(a, k)
+        bk = b[k]
+        for p in range(last + 1):
+            v = a[k, p]
             if v != 0.0:
-                r[p] += v * bi
+                r[p] += v * bk
                 for q in range(p, last + 1):
-                    g[p, q] += v * a[i, q]
+                    g[p, q] += v * a[k, q]
 
 
 @numba.njit(cache=True)
