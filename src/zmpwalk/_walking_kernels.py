@@ -651,8 +651,8 @@ def solve_normal(a, b, ridge):
 @numba.njit(cache=True)
 def control(
     kin, bias, qvel, qpos, damping, base_dof, joint_index, joint_params, params, points,
-    foot_rot, trunk_rot, held, swing, zmp, acc_des, fz, swing_pos, swing_vel, swing_acc,
-    swing_yaw, swing_pitch, heading, ground, pitch,
+    foot_rot, trunk_rot, held, swing, zmp, acc_des, swing_pos, swing_vel, swing_acc,
+    swing_yaw, swing_pitch, heading, ground, pitch, zmp_command,
 ):  # fmt: skip
     """One tick of the biped's tracking: :func:`assemble`, the normal equations
     (AᵀA + 1e-9 I) y = Aᵀb, :func:`pin_cops` and, if it pinned any, the solve again, then
@@ -664,12 +664,15 @@ def control(
     J and J̇; joint_index (2, nu) the actuated joints' dof and qpos addresses; joint_params
     (4, nu) their posture q_nom, gears and ctrl range low, high (as :func:`torques`'); params
     the PARAM_FIELDS (the gains in GAIN_FIELDS order, mass, gravity, the CoP box's half sizes).
+    The vertical ground force is fz = m max(c̈_des,z + g, 0.05 g) (never pulling, nor
+    unloading the feet entirely); the ZMP the CoPs command (2,) goes into ``zmp_command`` (in
+    place: a returned array costs its boxing, and nothing in the loop reads it).
 
     The rows other than the CoP rows are summed into AᵀA once, and the q̈ rows of its
     Cholesky factor computed once: the pinned CoPs change only the CoP rows.
 
     Returns:
-        ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
+        ctrl (nu,), saturated (nu,) and q̈ (nv,).
     """
     nv, nf = qvel.shape[0], points.shape[0]
     mass_matrix = kin[:nv]
@@ -681,7 +684,9 @@ def control(
     q_nom, gear, low, high = joint_params[0], joint_params[1], joint_params[2], joint_params[3]
     ng = N_GAINS
     gains, mass, gravity, half = params[:ng], params[ng], params[ng + 1], params[ng + 2 : ng + 4]
-    a, b, jc, cop_row, zmp_command = assemble(
+    up, least = acc_des[2] + gravity, 0.05 * gravity
+    fz = mass * (least if least > up else up)  # (Python's max(up, least), NaN kept)
+    a, b, jc, cop_row, command = assemble(
         mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
         jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
         zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
@@ -705,7 +710,8 @@ def control(
     if pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, gains[0] / mass):
         y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
-    return ctrl, saturated, qacc, zmp_command
+    zmp_command[0], zmp_command[1] = command[0], command[1]
+    return ctrl, saturated, qacc
 
 
 # order of the gains vector handed to assemble_point_feet (QuadrupedGains' fields)

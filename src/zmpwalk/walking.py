@@ -583,6 +583,8 @@ class WalkingController:
                    SupportPhase.LEFT: ((left,), right),
                    SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
         self._phase_plans = [plan_of[p.kind] for p in gait.phases]
+        # the trunk's heading in each phase: the feet's mean (footstep changes keep the yaws)
+        self._headings = [0.5 * (p.left.yaw + p.right.yaw) for p in gait.phases]
         self._held_ids = {
             held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
         }
@@ -597,7 +599,7 @@ class WalkingController:
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
         self.last_plan = None
-        self.last_zmp_command = np.zeros(2)
+        self.last_zmp_command = np.zeros(2)  # (2,) [m] the CoPs' ZMP, each tick in place
         # ground height and sole pitch under each foot's planned footstep, filled per tick
         self._foot_ground = np.full(nf, self.ground)
         self._foot_pitch = np.zeros(nf)
@@ -834,13 +836,12 @@ class WalkingController:
 
         if swing is not None:
             self._adjust_step(t, com, com_vel)
-        # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
-        # into the support), split between the held feet with each foot's CoP inside its sole
-        # (see _walking_kernels._cops); the horizontal force follows the plan's m c̈_xy only
-        # as far as the trunk's orientation allows (soft), which is how the multibody effects
-        # the point mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC
-        # re-plans from next tick, not by the ZMP
-        fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
+        # the ground wrench: vertical force m (c̈_z + g) (in the kernel) and the ZMP at the
+        # plan's (clipped into the support), split between the held feet with each foot's CoP
+        # inside its sole (see _walking_kernels._cops); the horizontal force follows the plan's
+        # m c̈_xy only as far as the trunk's orientation allows (soft), which is how the
+        # multibody effects the point mass ignores (swing-leg momentum) are absorbed: by the
+        # CoM, which the RHC re-plans from next tick, not by the ZMP
         zmp_ref = plan.zmp + self._zmp_offset(t)
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
@@ -862,14 +863,13 @@ class WalkingController:
             yaw = 0.0
             if self.swing_rhc is not None:
                 self.swing_rhc.idle()
-        phase = self._phase
-        heading = 0.5 * (phase.left.yaw + phase.right.yaw)  # the trunk's: the feet's mean
-        ctrl, saturated, qacc, self.last_zmp_command = control(
+        ctrl, saturated, qacc = control(
             self._kin, self._qfrc_bias, qvel, qpos, self._damping, idx.base_dof,
             self._joint_index, self._joint_params, self._params, points, rot,
-            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, fz, pos, vel,
-            acc, yaw, self._pitch if swing is not None else 0.0, heading, self._foot_ground,
-            self._foot_pitch,
+            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, pos, vel,
+            acc, yaw, self._pitch if swing is not None else 0.0,
+            self._headings[self._phase_index], self._foot_ground, self._foot_pitch,
+            self.last_zmp_command,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com, zmp=zmp_ref
