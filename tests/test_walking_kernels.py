@@ -1,6 +1,7 @@
 """The walking controller's compiled tick kinematics and its normal equations' sums
 (:mod:`zmpwalk._walking_kernels`) against what they replace, bit for bit: ``mj_fullM``, the
-separate sole-frame and Jacobian calls, and AᵀA summed row by row over each row's nonzeros."""
+separate sole-frame and Jacobian calls and np.interp of the ZMP offset, and AᵀA summed row
+by row over each row's nonzeros."""
 
 from __future__ import annotations
 
@@ -58,7 +59,12 @@ def test_frames_are_the_separate_calls(legs):
     rows += [(hip, top, -1, top + 3, -1, -1), (ankle, top + 6, -1, -1, -1, -1)]
     requests = np.array(rows, dtype=np.int64)
     leg = np.array([hip, ankle] if legs else [-1, -1], dtype=np.int64)
-    for data in random_states(model, robot.stand_qpos(), np.random.default_rng(1), 10):
+    rng = np.random.default_rng(1)
+    # an offset table as the planner track's: 1 ms rows, a repeated knot at a phase boundary
+    offset_t = np.sort(np.concatenate([np.arange(0.0, 2.0005, 1e-3), [0.5, 0.5]]))
+    offset = rng.normal(size=(len(offset_t), 2)) * 0.01
+    for trial, data in enumerate(random_states(model, robot.stand_qpos(), rng, 10)):
+        t = [0.5, -0.1, 2.5][trial] if trial < 3 else float(rng.uniform(0.0, 2.0))
         points, rot = np.full((nf + 2, 3), np.nan), np.full((nf, 9), np.nan)
         if not legs:  # points the kernel must leave alone
             points[nf:] = data.xpos[[hip, ankle]] + 0.01
@@ -71,8 +77,12 @@ def test_frames_are_the_separate_calls(legs):
             want_points[nf:] = data.xpos[[hip, ankle]]
         jacobians(requests, want_points, want, *args)
         mujoco.mj_fullM(model, data, want[:nv])
+        zmp_offset = np.full(2, np.nan)
         frames(data.geom_xpos, data.geom_xmat, geoms, depth, rot, data.xpos, leg, requests,
-               points, out, *args, data.M, sparsity(model))  # fmt: skip
+               points, out, *args, data.M, sparsity(model), t, offset_t, offset,
+               zmp_offset)  # fmt: skip
+        want_offset = [np.interp(t, offset_t, offset[:, c]) for c in range(2)]
+        np.testing.assert_array_equal(zmp_offset, want_offset)
         np.testing.assert_array_equal(points, want_points)
         np.testing.assert_array_equal(rot, want_rot)
         np.testing.assert_array_equal(out, want)  # rows nothing requested stay NaN in both

@@ -107,16 +107,20 @@ def dense_mass(qm, sparsity, out):
 def frames(
     geom_xpos, geom_xmat, contact_geoms, depth, rot, xpos, leg, requests, request_points, rows,
     body_table, dof_table, body_mass, cdof, cdof_dot, cvel, subtree_com, xipos, qm, sparsity,
+    t, offset_t, offset, zmp_offset,
 ):  # fmt: skip
-    """The biped controller's tick kinematics, in place, one compiled call instead of three
-    (each call's dispatch, and mj_fullM's binding call, cost more than their arithmetic):
+    """The biped controller's tick kinematics, in place, one compiled call instead of four
+    (each call's dispatch and returned array, and mj_fullM's binding call, cost more than
+    their arithmetic):
 
     - :func:`sole_frames` into the first nfeet rows of request_points (K, 3) and into rot;
     - where the swing leg is planned (``leg`` (2,): its hip's and ankle's bodies, else −1),
       those bodies' origins (xpos (nbody, 3)) into request_points' last two rows;
     - :func:`~zmpwalk._jacobian_kernels.jacobians` of ``requests`` at ``request_points`` into
       ``rows`` (the model tables and MjData arrays after them are that function's);
-    - M into the first nv rows of ``rows`` (:func:`dense_mass` of qm, sparsity).
+    - M into the first nv rows of ``rows`` (:func:`dense_mass` of qm, sparsity);
+    - the multibody ZMP offset at t into zmp_offset (2,): np.interp of the planner track's
+      table, times offset_t (K,), offsets offset (K, 2) (:func:`interp_sum` of one point).
     """
     nf = contact_geoms.shape[0]
     sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, request_points[:nf], rot)
@@ -128,6 +132,8 @@ def frames(
     jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
               cvel, subtree_com, xipos)  # fmt: skip
     dense_mass(qm, sparsity, rows[: cdof.shape[0]])
+    at = interp_sum(t, np.zeros(1), np.ones(1), offset_t, offset)
+    zmp_offset[0], zmp_offset[1] = at[0], at[1]
 
 
 @numba.njit(cache=True)

@@ -55,7 +55,6 @@ from zmpwalk._walking_kernels import (
     contact_feet,
     control,
     frames,
-    interp_sum,
     step_residual,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
@@ -591,7 +590,7 @@ class WalkingController:
         track = planner.track
         self._offset_t = np.ascontiguousarray(track.t, dtype=float)
         self._offset = np.ascontiguousarray(track.offset, dtype=float)  # (K, 2)
-        self._zero1, self._one1 = np.zeros(1), np.ones(1)  # one point, weight 1
+        self._zmp_offset = np.zeros(2)  # (2,) at the tick's t, filled by _frames
         self._held: tuple[int, ...] = tuple(range(nf))
         self._phase_index = 0
         self._phase_window = (math.inf, math.inf)  # where _phase_index holds (none yet)
@@ -656,12 +655,15 @@ class WalkingController:
 
     # ------------------------------------------------------------------ kinematics helpers
 
-    def _frames(self, swing: int | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _frames(
+        self, t: float, swing: int | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with M into ``_mass``
         (nv, nv), every foot's J and J̇ into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the
         trunk's into ``_trunk_jr`` and ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and,
         in a swing the swing-leg RHC plans, the swing leg's hip and ankle J and the hip's J̇
-        into ``_leg_jacs`` and ``_hip_jac_dot``, at ``_leg_points``.
+        into ``_leg_jacs`` and ``_hip_jac_dot``, at ``_leg_points``; and the planner track's
+        multibody ZMP offset at t (its ``offset_at``) into ``_zmp_offset`` (2,).
 
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
         centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once;
@@ -673,7 +675,7 @@ class WalkingController:
         frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
                self._rot, self._xpos, leg, requests, self._request_points, self._jacobian_rows,
                *self._jacobian_model, *self._jacobian_data, self._sparse_mass,
-               self._m_sparsity)  # fmt: skip
+               self._m_sparsity, t, self._offset_t, self._offset, self._zmp_offset)  # fmt: skip
         return self._points, self._rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
@@ -797,11 +799,6 @@ class WalkingController:
         return self.swing_rhc.swing_task(0, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
                                          self._qvel, point, (pos, vel, acc))  # fmt: skip
 
-    def _zmp_offset(self, t: float) -> NDArray[np.float64]:
-        """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, both
-        columns in one compiled call)."""
-        return interp_sum(t, self._zero1, self._one1, self._offset_t, self._offset)
-
     # ------------------------------------------------------------------ update
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
@@ -823,7 +820,7 @@ class WalkingController:
         # the support first: the tick's Jacobians (the CoM's among them) come in one call,
         # which needs the swing leg
         held, swing = self._support(t)
-        points, rot = self._frames(swing)
+        points, rot = self._frames(t, swing)
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
@@ -842,7 +839,7 @@ class WalkingController:
         # m c̈_xy only as far as the trunk's orientation allows (soft), which is how the
         # multibody effects the point mass ignores (swing-leg momentum) are absorbed: by the
         # CoM, which the RHC re-plans from next tick, not by the ZMP
-        zmp_ref = plan.zmp + self._zmp_offset(t)
+        zmp_ref = plan.zmp + self._zmp_offset
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
             phase = self._phase
