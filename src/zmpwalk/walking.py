@@ -703,15 +703,16 @@ class WalkingController:
         self._held = held = held_feet(planned, self._held, self._in_contact)
         return self._held_ids[held], swing
 
-    def _swing_target(self, foot: int, t: float, position, rotation):
+    def _swing_target(self, foot: int, t: float):
         """Position, velocity, acceleration (3,) and yaw of the swing foot's path at t, from
-        the foot's sole centre ``position`` (3,) and rotation (9,) (row-major) where it lifts
-        off."""
+        the foot's sole centre (3,) and rotation (9,) (row-major, :meth:`_frames`') where it
+        lifts off."""
         phase = self._phase
         start = self._swing_start.get(foot)
-        if start is None or start[2] != phase.start:
+        if start is None or start[2] != phase.start:  # lift-off: its sole's frame read once
+            rotation = self._rot[foot]
             yaw0 = math.atan2(rotation[3], rotation[0])
-            start = self._swing_start[foot] = (np.array(position), yaw0, phase.start)
+            start = self._swing_start[foot] = (self._points[foot].copy(), yaw0, phase.start)
         p0, yaw0, _ = start
         lift = 0.0
         if self.terrain is not None and self.terrain.crosses_step(p0[0], phase.swing_to):
@@ -850,7 +851,7 @@ class WalkingController:
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
         if swing is not None:
-            pos, vel, acc, yaw = self._swing_target(swing, t, points[swing], rot[swing])
+            pos, vel, acc, yaw = self._swing_target(swing, t)
             if self.swing_rhc is not None:
                 self._plan_swing(t, swing, com, com_vel, acc_des)
             if self.swing_rhc is not None and self.swing_rhc.ready:
