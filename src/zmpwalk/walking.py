@@ -408,9 +408,11 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
-def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData, bias=None) -> None:
     """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M,
-    velocities and the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
+    velocities and the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration);
+    ``bias``: that view of data's, made once by a caller every tick (each attribute access
+    makes a new one, and the binding converts it: ~0.15 µs a call).
 
     The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
     actuation and passive forces (the controllers use their own q_passive), and without the
@@ -420,7 +422,7 @@ def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_comPos(model, data)
     mujoco.mj_makeM(model, data)
     mujoco.mj_comVel(model, data)
-    mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+    mujoco.mj_rne(model, data, 0, data.qfrc_bias if bias is None else bias)
 
 
 def feet_in_contact(model: mujoco.MjModel, data: mujoco.MjData, is_ground, foot_of_geom,
@@ -817,7 +819,7 @@ class WalkingController:
         if state is not self._state:  # (the loop passes one MjData every tick)
             self._state, self._state_views = state, (state.qpos, state.qvel)
         qpos[:], qvel[:] = self._state_views
-        control_kinematics(model, data)
+        control_kinematics(model, data, self._qfrc_bias)
         # the support first: the tick's Jacobians (the CoM's among them) come in one call,
         # which needs the swing leg
         held, swing = self._support(t)
