@@ -2,7 +2,8 @@
 :class:`zmpwalk.quadruped.QuadrupedController` (:func:`control_point_feet`).
 
 The controller gathers the tick's kinematics from MuJoCo (mass matrix, bias, foot and trunk
-Jacobians, poses) and its references (planner, gait); :func:`assemble` builds the weighted
+Jacobians, poses: the sole frames, M from its sparse form and the Jacobians in one call,
+:func:`frames`) and its references (planner, gait); :func:`assemble` builds the weighted
 least-squares problem in y = (q̈, λ) that the module docstring of :mod:`zmpwalk.walking`
 describes, :func:`pin_cops` pins the CoPs that left their soles, :func:`torques` turns y into
 motor commands, :func:`control` runs them all. Compiled because the problem is small (39 × 24

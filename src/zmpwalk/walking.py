@@ -643,12 +643,11 @@ class WalkingController:
         # what _frames hands the kernel for each swinging foot (None: none): the requests and
         # the swing leg's hip and ankle bodies (-1: its points not wanted)
         none = (self._requests[None], np.full(2, -1, dtype=np.int64))
-        self._frame_requests = {None: none}
-        for foot in range(nf):
-            self._frame_requests[foot] = none
-            if swing_rhc is not None:
-                legs = np.array(self._leg_bodies[foot], dtype=np.int64)
-                self._frame_requests[foot] = (self._requests[foot], legs)
+        self._frame_requests = dict.fromkeys((None, *range(nf)), none)
+        if swing_rhc is not None:
+            for foot, bodies in self._leg_bodies.items():
+                self._frame_requests[foot] = (self._requests[foot],
+                                              np.array(bodies, dtype=np.int64))  # fmt: skip
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
