@@ -920,17 +920,23 @@ def interp_sum(t, tau, weights, xp, fp):
     call instead of one np.interp per column, whose per-call cost would be most of the tick's
     footstep-adjustment test. Each search starts at the last knot plus the last step when
     that does not pass x (the footstep test's nodes are evenly spaced on a nearly even
-    table): half the probes."""
-    out = np.zeros(2)
+    table): half the probes. The columns' views are made once and the sums kept in locals
+    (the same additions in the same order): half the time of a view and an array element
+    updated per term."""
+    fx, fy = fp[:, 0], fp[:, 1]
     n = xp.shape[0]
     j = step = 0
+    sx = sy = 0.0
     for k in range(tau.shape[0]):
         x = t + tau[k]
         g = j + step
         i = knot_index(x, xp, g if 0 <= g < n and xp[g] <= x else j)
         step, j = i - j, i
-        for c in range(2):
-            out[c] += weights[k] * interp_at(x, xp, fp[:, c], j)
+        w = weights[k]
+        sx += w * interp_at(x, xp, fx, j)
+        sy += w * interp_at(x, xp, fy, j)
+    out = np.empty(2)
+    out[0], out[1] = sx, sy
     return out
 
 
