@@ -2,7 +2,8 @@
 :class:`zmpwalk.quadruped.QuadrupedController` (:func:`control_point_feet`).
 
 The controller gathers the tick's kinematics from MuJoCo (mass matrix, bias, foot and trunk
-Jacobians, poses) and its references (planner, gait); :func:`assemble` builds the weighted
+Jacobians, poses: the sole frames, M from its sparse form and the Jacobians in one call,
+:func:`frames`) and its references (planner, gait); :func:`assemble` builds the weighted
 least-squares problem in y = (q̈, λ) that the module docstring of :mod:`zmpwalk.walking`
 describes, :func:`pin_cops` pins the CoPs that left their soles, :func:`torques` turns y into
 motor commands, :func:`control` runs them all. Compiled because the problem is small (39 × 24
@@ -36,8 +37,10 @@ import math
 import numba
 import numpy as np
 
-# the planners' table lookup, np.interp's to the bit (numba's cache of a caller here does not
-# follow edits there: clear __pycache__ after changing them)
+# MuJoCo's Jacobians (for frames) and the planners' table lookup, np.interp's, each to the bit
+# (numba's cache of a caller here does not follow edits there: clear __pycache__ after
+# changing them)
+from zmpwalk._jacobian_kernels import jacobians
 from zmpwalk._planner_kernels import interp_at, knot_index
 
 RIDGE = 1e-9  # the normal equations' Tikhonov term (AᵀA + RIDGE I), about AᵀA's rounding
@@ -81,6 +84,57 @@ def sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, points, rot):
         rot[k] = geom_xmat[g]
         for i in range(3):
             points[k, i] = geom_xpos[g, i] - rot[k, 3 * i + 2] * depth[k]
+
+
+@numba.njit(cache=True)
+def dense_mass(qm, sparsity, out):
+    """The mass matrix M (nv, nv) into ``out`` from MuJoCo's sparse one, as ``mj_fullM``: qm
+    (nM,) the lower triangle's nonzeros, row by row (MjData's ``M``), at the columns of
+    ``sparsity`` = (M_rowadr (nv), M_rownnz (nv), M_colind (nM)) (MjModel's, concatenated);
+    each entry copied to both triangles, the others zero."""
+    nv = out.shape[0]
+    for i in range(nv):
+        for j in range(nv):
+            out[i, j] = 0.0
+    for i in range(nv):
+        adr = sparsity[i]
+        for k in range(adr, adr + sparsity[nv + i]):
+            c = sparsity[2 * nv + k]
+            out[i, c] = qm[k]
+            out[c, i] = qm[k]
+
+
+@numba.njit(cache=True)
+def frames(
+    geom_xpos, geom_xmat, contact_geoms, depth, rot, xpos, leg, requests, request_points, rows,
+    body_table, dof_table, body_mass, cdof, cdof_dot, cvel, subtree_com, xipos, qm, sparsity,
+    t, offset_t, offset, zmp_offset,
+):  # fmt: skip
+    """The biped controller's tick kinematics, in place, one compiled call instead of four
+    (each call's dispatch and returned array, and mj_fullM's binding call, cost more than
+    their arithmetic):
+
+    - :func:`sole_frames` into the first nfeet rows of request_points (K, 3) and into rot;
+    - where the swing leg is planned (``leg`` (2,): its hip's and ankle's bodies, else −1),
+      those bodies' origins (xpos (nbody, 3)) into request_points' last two rows;
+    - :func:`~zmpwalk._jacobian_kernels.jacobians` of ``requests`` at ``request_points`` into
+      ``rows`` (the model tables and MjData arrays after them are that function's);
+    - M into the first nv rows of ``rows`` (:func:`dense_mass` of qm, sparsity);
+    - the multibody ZMP offset at t into zmp_offset (2,): np.interp of the planner track's
+      table, times offset_t (K,), offsets offset (K, 2) (:func:`interp_sum` of one point).
+    """
+    nf = contact_geoms.shape[0]
+    sole_frames(geom_xpos, geom_xmat, contact_geoms, depth, request_points[:nf], rot)
+    if leg[0] >= 0:
+        k = request_points.shape[0]
+        for i in range(3):
+            request_points[k - 2, i] = xpos[leg[0], i]
+            request_points[k - 1, i] = xpos[leg[1], i]
+    jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
+              cvel, subtree_com, xipos)  # fmt: skip
+    dense_mass(qm, sparsity, rows[: cdof.shape[0]])
+    at = interp_sum(t, np.zeros(1), np.ones(1), offset_t, offset)
+    zmp_offset[0], zmp_offset[1] = at[0], at[1]
 
 
 @numba.njit(cache=True)
@@ -418,26 +472,52 @@ def torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high):
 
 
 @numba.njit(cache=True)
+def _last_nonzero(a, i):
+    """The column of row i's last nonzero (−1: none)."""
+    last = a.shape[1] - 1
+    while last >= 0 and a[i, last] == 0.0:
+        last -= 1
+    return last
+
+
+@numba.njit(cache=True)
 def _gram(a, b, g, r, start, stop):
     """g += A[start:stop]ᵀ A[start:stop] (upper triangle) and r += A[start:stop]ᵀ b[start:stop],
-    row by row, for each of a row's nonzeros p over the columns p..(its last nonzero).
+    each entry's products added in row order.
 
     Most rows have a few nonzeros, at the start (the q̈ columns) or in a short range: a row's
     zeros beyond its last nonzero add nothing and are skipped, the ones between are added as
     exact zeros (each entry's sum, in row order, is the same to the bit as over the nonzeros
-    alone), so that the inner loop runs over contiguous columns and vectorises."""
-    n = a.shape[1]
-    for i in range(start, stop):
-        last = n - 1
-        while last >= 0 and a[i, last] == 0.0:
-            last -= 1
-        bi = b[i]
+    alone), so that the inner loop runs over contiguous columns and vectorises. The rows come
+    six at a time where they can (the base's equations of motion, each foot's 6D task): each
+    entry then takes its six products in one pass, in row order, instead of six loads and
+    stores of it; a column zero in all six is skipped."""
+    i = start  # the next row
+    while i + 6 <= stop:
+        last = -1
+        for k in range(i, i + 6):
+            last = max(last, _last_nonzero(a, k))
+        a0, a1, a2, a3, a4, a5 = a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5]
+        b0, b1, b2, b3, b4, b5 = b[i], b[i + 1], b[i + 2], b[i + 3], b[i + 4], b[i + 5]
         for p in range(last + 1):
-            v = a[i, p]
+            v0, v1, v2, v3, v4, v5 = a0[p], a1[p], a2[p], a3[p], a4[p], a5[p]
+            if v0 == 0.0 and v1 == 0.0 and v2 == 0.0 and v3 == 0.0 and v4 == 0.0 and v5 == 0.0:
+                continue
+            r[p] = r[p] + v0 * b0 + v1 * b1 + v2 * b2 + v3 * b3 + v4 * b4 + v5 * b5
+            gp = g[p]
+            for q in range(p, last + 1):
+                gp[q] = (gp[q] + v0 * a0[q] + v1 * a1[q] + v2 * a2[q] + v3 * a3[q]
+                         + v4 * a4[q] + v5 * a5[q])  # fmt: skip
+        i += 6
+    for k in range(i, stop):
+        last = _last_nonzero(a, k)
+        bk = b[k]
+        for p in range(last + 1):
+            v = a[k, p]
             if v != 0.0:
-                r[p] += v * bi
+                r[p] += v * bk
                 for q in range(p, last + 1):
-                    g[p, q] += v * a[i, q]
+                    g[p, q] += v * a[k, q]
 
 
 @numba.njit(cache=True)
@@ -578,8 +658,8 @@ def solve_normal(a, b, ridge):
 @numba.njit(cache=True)
 def control(
     kin, bias, qvel, qpos, damping, base_dof, joint_index, joint_params, params, points,
-    foot_rot, trunk_rot, held, swing, zmp, acc_des, fz, swing_pos, swing_vel, swing_acc,
-    swing_yaw, swing_pitch, heading, ground, pitch,
+    foot_rot, trunk_rot, held, swing, zmp, acc_des, swing_pos, swing_vel, swing_acc,
+    swing_yaw, swing_pitch, heading, ground, pitch, zmp_command,
 ):  # fmt: skip
     """One tick of the biped's tracking: :func:`assemble`, the normal equations
     (AᵀA + 1e-9 I) y = Aᵀb, :func:`pin_cops` and, if it pinned any, the solve again, then
@@ -591,12 +671,15 @@ def control(
     J and J̇; joint_index (2, nu) the actuated joints' dof and qpos addresses; joint_params
     (4, nu) their posture q_nom, gears and ctrl range low, high (as :func:`torques`'); params
     the PARAM_FIELDS (the gains in GAIN_FIELDS order, mass, gravity, the CoP box's half sizes).
+    The vertical ground force is fz = m max(c̈_des,z + g, 0.05 g) (never pulling, nor
+    unloading the feet entirely); the ZMP the CoPs command (2,) goes into ``zmp_command`` (in
+    place: a returned array costs its boxing, and nothing in the loop reads it).
 
     The rows other than the CoP rows are summed into AᵀA once, and the q̈ rows of its
     Cholesky factor computed once: the pinned CoPs change only the CoP rows.
 
     Returns:
-        ctrl (nu,), saturated (nu,), q̈ (nv,) and the ZMP the CoPs command (2,).
+        ctrl (nu,), saturated (nu,) and q̈ (nv,).
     """
     nv, nf = qvel.shape[0], points.shape[0]
     mass_matrix = kin[:nv]
@@ -608,7 +691,9 @@ def control(
     q_nom, gear, low, high = joint_params[0], joint_params[1], joint_params[2], joint_params[3]
     ng = N_GAINS
     gains, mass, gravity, half = params[:ng], params[ng], params[ng + 1], params[ng + 2 : ng + 4]
-    a, b, jc, cop_row, zmp_command = assemble(
+    up, least = acc_des[2] + gravity, 0.05 * gravity
+    fz = mass * (least if least > up else up)  # (Python's max(up, least), NaN kept)
+    a, b, jc, cop_row, command = assemble(
         mass_matrix, bias, qvel, qpos, damping, base_dof, dof, joint_qpos, q_nom,
         jac, jac_dot, trunk_jr, trunk_jrd, points, foot_rot, trunk_rot, held, swing, half,
         zmp, acc_des, fz, swing_pos, swing_vel, swing_acc, swing_yaw, swing_pitch, heading,
@@ -632,7 +717,8 @@ def control(
     if pin_cops(a, b, y, nv, held, points, foot_rot, half, cop_row, gains[0] / mass):
         y = _solve_cops(u0, z0, shared, g0, r0, a, b, c0, c1, nv, RIDGE)
     ctrl, saturated, qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
-    return ctrl, saturated, qacc, zmp_command
+    zmp_command[0], zmp_command[1] = command[0], command[1]
+    return ctrl, saturated, qacc
 
 
 # order of the gains vector handed to assemble_point_feet (QuadrupedGains' fields)
@@ -834,17 +920,23 @@ def interp_sum(t, tau, weights, xp, fp):
     call instead of one np.interp per column, whose per-call cost would be most of the tick's
     footstep-adjustment test. Each search starts at the last knot plus the last step when
     that does not pass x (the footstep test's nodes are evenly spaced on a nearly even
-    table): half the probes."""
-    out = np.zeros(2)
+    table): half the probes. The columns' views are made once and the sums kept in locals
+    (the same additions in the same order): half the time of a view and an array element
+    updated per term."""
+    fx, fy = fp[:, 0], fp[:, 1]
     n = xp.shape[0]
     j = step = 0
+    sx = sy = 0.0
     for k in range(tau.shape[0]):
         x = t + tau[k]
         g = j + step
         i = knot_index(x, xp, g if 0 <= g < n and xp[g] <= x else j)
         step, j = i - j, i
-        for c in range(2):
-            out[c] += weights[k] * interp_at(x, xp, fp[:, c], j)
+        w = weights[k]
+        sx += w * interp_at(x, xp, fx, j)
+        sy += w * interp_at(x, xp, fy, j)
+    out = np.empty(2)
+    out[0], out[1] = sx, sy
     return out
 
 

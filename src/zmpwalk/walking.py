@@ -48,14 +48,13 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._jacobian_kernels import jacobians, model_tables
+from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._walking_kernels import (
     GAIN_FIELDS,
     PARAM_FIELDS,
     contact_feet,
     control,
-    interp_sum,
-    sole_frames,
+    frames,
     step_residual,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
@@ -409,9 +408,11 @@ def multibody_zmp_offset(
     return times, np.stack([-rate[:, 1] / fz, rate[:, 0] / fz], axis=-1)
 
 
-def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData, bias=None) -> None:
     """What a walking controller's problem reads from MuJoCo, and no more: poses, CoMs, M,
-    velocities and the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration).
+    velocities and the bias h = C q̇ + g into ``qfrc_bias`` (RNE without acceleration);
+    ``bias``: that view of data's, made once by a caller every tick (each attribute access
+    makes a new one, and the binding converts it: ~0.15 µs a call).
 
     The same quantities as mj_fwdPosition + mj_fwdVelocity, without their constraint assembly,
     actuation and passive forces (the controllers use their own q_passive), and without the
@@ -421,7 +422,7 @@ def control_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_comPos(model, data)
     mujoco.mj_makeM(model, data)
     mujoco.mj_comVel(model, data)
-    mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+    mujoco.mj_rne(model, data, 0, data.qfrc_bias if bias is None else bias)
 
 
 def feet_in_contact(model: mujoco.MjModel, data: mujoco.MjData, is_ground, foot_of_geom,
@@ -443,7 +444,7 @@ def held_feet(planned: tuple[int, ...], held: tuple[int, ...], in_contact) -> tu
     on). ``in_contact()`` → (nfeet,) bool is called only while a planned foot is not held
     yet, a few ticks of each landing: once all are, the rule gives them whatever the
     contacts, and the collision detection was a tenth of a controller's own cost a tick."""
-    if all(k in held for k in planned):
+    if held is planned or all(k in held for k in planned):  # (the first: most ticks)
         return planned
     contact = in_contact()
     return tuple(k for k in planned if k in held or contact[k]) or planned
@@ -538,6 +539,9 @@ class WalkingController:
         self._requests = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((len(common) + 2, 3))
         self._jacobian_model = model_tables(model)
+        # M's sparse layout (mj_fullM's: rows' first entries and counts, columns), for _frames
+        self._m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
+                                           model.M_colind]).astype(np.int64)  # fmt: skip
         # the sole centres (nf, 3), the requests' first points, and rotations (nf, 9)
         self._points, self._rot = self._request_points[:nf], np.zeros((nf, 9))
         self._zero3 = np.zeros(3)
@@ -548,6 +552,7 @@ class WalkingController:
         # what the Jacobians are computed from (after control_kinematics)
         self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
                                data.xipos)  # fmt: skip
+        self._sparse_mass = data.M  # (nM,) M's nonzeros
         # the plant's MjData last read and its qpos, qvel views (update makes them once)
         self._state: mujoco.MjData | None = None
         self._state_views: tuple[NDArray, NDArray] = (self._qpos, self._qvel)
@@ -579,20 +584,23 @@ class WalkingController:
                    SupportPhase.LEFT: ((left,), right),
                    SupportPhase.RIGHT: ((right,), left)}  # fmt: skip
         self._phase_plans = [plan_of[p.kind] for p in gait.phases]
+        # the trunk's heading in each phase: the feet's mean (footstep changes keep the yaws)
+        self._headings = [0.5 * (p.left.yaw + p.right.yaw) for p in gait.phases]
         self._held_ids = {
             held: np.array(held, dtype=np.int64) for held in ((left,), (right,), (left, right))
         }
         track = planner.track
         self._offset_t = np.ascontiguousarray(track.t, dtype=float)
         self._offset = np.ascontiguousarray(track.offset, dtype=float)  # (K, 2)
-        self._zero1, self._one1 = np.zeros(1), np.ones(1)  # one point, weight 1
+        self._zmp_offset = np.zeros(2)  # (2,) at the tick's t, filled by _frames
         self._held: tuple[int, ...] = tuple(range(nf))
         self._phase_index = 0
+        self._phase_window = (math.inf, math.inf)  # where _phase_index holds (none yet)
         self._swing_start: dict[int, tuple[NDArray, float, float]] = {}  # foot → (p0, yaw0, t0)
         self._phase = gait.phases[0]
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
         self.last_plan = None
-        self.last_zmp_command = np.zeros(2)
+        self.last_zmp_command = np.zeros(2)  # (2,) [m] the CoPs' ZMP, each tick in place
         # ground height and sole pitch under each foot's planned footstep, filled per tick
         self._foot_ground = np.full(nf, self.ground)
         self._foot_pitch = np.zeros(nf)
@@ -632,6 +640,14 @@ class WalkingController:
                 leg = [(hip, n_kin + 3, -1, n_kin + 9, -1, -1), (ankle, n_kin + 6, -1, -1, -1, -1)]
                 self._requests[foot] = np.array([*common, *leg], dtype=np.int64)
             self._swing_path: tuple = (None, None, None)  # phase, lift-off, leg_path rows
+        # what _frames hands the kernel for each swinging foot (None: none): the requests and
+        # the swing leg's hip and ankle bodies (-1: its points not wanted)
+        none = (self._requests[None], np.full(2, -1, dtype=np.int64))
+        self._frame_requests = dict.fromkeys((None, *range(nf)), none)
+        if swing_rhc is not None:
+            for foot, bodies in self._leg_bodies.items():
+                self._frame_requests[foot] = (self._requests[foot],
+                                              np.array(bodies, dtype=np.int64))  # fmt: skip
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -640,31 +656,28 @@ class WalkingController:
 
     # ------------------------------------------------------------------ kinematics helpers
 
-    def _frames(self, swing: int | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with every foot's J and J̇
-        into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the trunk's into ``_trunk_jr`` and
-        ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and, in a swing the swing-leg RHC
-        plans, the swing leg's hip and ankle J and the hip's J̇ into ``_leg_jacs`` and
-        ``_hip_jac_dot``, at ``_leg_points``.
+    def _frames(
+        self, t: float, swing: int | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Sole centres (nfeet, 3) and sole rotations (nfeet, 9), with M into ``_mass``
+        (nv, nv), every foot's J and J̇ into ``_jac`` and ``_jac_dot`` (6 nfeet, nv), the
+        trunk's into ``_trunk_jr`` and ``_trunk_jrd`` (3, nv), the CoM's into ``_jcom`` and,
+        in a swing the swing-leg RHC plans, the swing leg's hip and ankle J and the hip's J̇
+        into ``_leg_jacs`` and ``_hip_jac_dot``, at ``_leg_points``; and the planner track's
+        multibody ZMP offset at t (its ``offset_at``) into ``_zmp_offset`` (2,).
 
         Every foot is held, swinging or descending, so each tick needs all of them. The sole
         centre is :meth:`Robot.foot_pose`'s (bottom face of the box sole), for all feet at once;
-        the Jacobians are MuJoCo's (``mj_jac``, ``mj_jacDot``, ``mj_jacSubtreeCom``) bit for
-        bit, in one compiled call (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of
-        eleven binding calls.
+        M is ``mj_fullM``'s and the Jacobians are MuJoCo's (``mj_jac``, ``mj_jacDot``,
+        ``mj_jacSubtreeCom``) bit for bit, all in one compiled call
+        (:func:`~zmpwalk._walking_kernels.frames`) instead of a dozen binding calls.
         """
-        points, rot = self._points, self._rot  # filled in place, as the views below
-        sole_frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
-                    points, rot)  # fmt: skip
-        if swing is not None and self.swing_rhc is not None:
-            hip_body, ankle_body = self._leg_bodies[swing]
-            self._leg_points[0] = self._xpos[hip_body]
-            self._leg_points[1] = self._xpos[ankle_body]
-        else:
-            swing = None
-        jacobians(self._requests[swing], self._request_points, self._jacobian_rows,
-                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
-        return points, rot
+        requests, leg = self._frame_requests[swing]
+        frames(self._geom_xpos, self._geom_xmat, self._contact_geoms, self._sole_depth,
+               self._rot, self._xpos, leg, requests, self._request_points, self._jacobian_rows,
+               *self._jacobian_model, *self._jacobian_data, self._sparse_mass,
+               self._m_sparsity, t, self._offset_t, self._offset, self._zmp_offset)  # fmt: skip
+        return self._points, self._rot
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`feet_in_contact`)."""
@@ -676,23 +689,31 @@ class WalkingController:
     def _support(self, t: float) -> tuple[NDArray[np.int64], int | None]:
         """Held feet (nh,) and the swinging foot (None in double support) at t: the phase's
         planned stance feet that were held already or touch the ground now."""
-        # the gait's phase_at, with the phase starts listed once
-        i = min(max(bisect.bisect_right(self._phase_starts, t) - 1, 0), self._last_phase)
-        phase = self.gait.phases[i]
-        self._phase, self._phase_index = phase, i
+        # the gait's phase_at, with the phase starts listed once, searched only when t leaves
+        # the last phase's [start, next start) (footstep changes keep the starts)
+        lo, hi = self._phase_window
+        if lo <= t < hi:
+            i = self._phase_index
+        else:
+            starts, last = self._phase_starts, self._last_phase
+            i = min(max(bisect.bisect_right(starts, t) - 1, 0), last)
+            self._phase_window = (starts[i] if i > 0 else -math.inf,
+                                  starts[i + 1] if i < last else math.inf)  # fmt: skip
+        self._phase, self._phase_index = self.gait.phases[i], i
         planned, swing = self._phase_plans[i]
         self._held = held = held_feet(planned, self._held, self._in_contact)
         return self._held_ids[held], swing
 
-    def _swing_target(self, foot: int, t: float, position, rotation):
+    def _swing_target(self, foot: int, t: float):
         """Position, velocity, acceleration (3,) and yaw of the swing foot's path at t, from
-        the foot's sole centre ``position`` (3,) and rotation (9,) (row-major) where it lifts
-        off."""
+        the foot's sole centre (3,) and rotation (9,) (row-major, :meth:`_frames`') where it
+        lifts off."""
         phase = self._phase
         start = self._swing_start.get(foot)
-        if start is None or start[2] != phase.start:
+        if start is None or start[2] != phase.start:  # lift-off: its sole's frame read once
+            rotation = self._rot[foot]
             yaw0 = math.atan2(rotation[3], rotation[0])
-            start = self._swing_start[foot] = (np.array(position), yaw0, phase.start)
+            start = self._swing_start[foot] = (self._points[foot].copy(), yaw0, phase.start)
         p0, yaw0, _ = start
         lift = 0.0
         if self.terrain is not None and self.terrain.crosses_step(p0[0], phase.swing_to):
@@ -780,11 +801,6 @@ class WalkingController:
         return self.swing_rhc.swing_task(0, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
                                          self._qvel, point, (pos, vel, acc))  # fmt: skip
 
-    def _zmp_offset(self, t: float) -> NDArray[np.float64]:
-        """(2,) the planner's track's multibody ZMP offset at t (its ``offset_at``, both
-        columns in one compiled call)."""
-        return interp_sum(t, self._zero1, self._one1, self._offset_t, self._offset)
-
     # ------------------------------------------------------------------ update
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
@@ -802,11 +818,11 @@ class WalkingController:
         if state is not self._state:  # (the loop passes one MjData every tick)
             self._state, self._state_views = state, (state.qpos, state.qvel)
         qpos[:], qvel[:] = self._state_views
-        control_kinematics(model, data)
+        control_kinematics(model, data, self._qfrc_bias)
         # the support first: the tick's Jacobians (the CoM's among them) come in one call,
         # which needs the swing leg
         held, swing = self._support(t)
-        points, rot = self._frames(swing)
+        points, rot = self._frames(t, swing)
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
@@ -819,15 +835,13 @@ class WalkingController:
 
         if swing is not None:
             self._adjust_step(t, com, com_vel)
-        mujoco.mj_fullM(model, data, self._mass)
-        # the ground wrench: vertical force m (c̈_z + g) and the ZMP at the plan's (clipped
-        # into the support), split between the held feet with each foot's CoP inside its sole
-        # (see _walking_kernels._cops); the horizontal force follows the plan's m c̈_xy only
-        # as far as the trunk's orientation allows (soft), which is how the multibody effects
-        # the point mass ignores (swing-leg momentum) are absorbed: by the CoM, which the RHC
-        # re-plans from next tick, not by the ZMP
-        fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
-        zmp_ref = plan.zmp + self._zmp_offset(t)
+        # the ground wrench: vertical force m (c̈_z + g) (in the kernel) and the ZMP at the
+        # plan's (clipped into the support), split between the held feet with each foot's CoP
+        # inside its sole (see _walking_kernels._cops); the horizontal force follows the plan's
+        # m c̈_xy only as far as the trunk's orientation allows (soft), which is how the
+        # multibody effects the point mass ignores (swing-leg momentum) are absorbed: by the
+        # CoM, which the RHC re-plans from next tick, not by the ZMP
+        zmp_ref = plan.zmp + self._zmp_offset
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
             phase = self._phase
@@ -838,7 +852,7 @@ class WalkingController:
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
         if swing is not None:
-            pos, vel, acc, yaw = self._swing_target(swing, t, points[swing], rot[swing])
+            pos, vel, acc, yaw = self._swing_target(swing, t)
             if self.swing_rhc is not None:
                 self._plan_swing(t, swing, com, com_vel, acc_des)
             if self.swing_rhc is not None and self.swing_rhc.ready:
@@ -848,14 +862,13 @@ class WalkingController:
             yaw = 0.0
             if self.swing_rhc is not None:
                 self.swing_rhc.idle()
-        phase = self._phase
-        heading = 0.5 * (phase.left.yaw + phase.right.yaw)  # the trunk's: the feet's mean
-        ctrl, saturated, qacc, self.last_zmp_command = control(
+        ctrl, saturated, qacc = control(
             self._kin, self._qfrc_bias, qvel, qpos, self._damping, idx.base_dof,
             self._joint_index, self._joint_params, self._params, points, rot,
-            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, fz, pos, vel,
-            acc, yaw, self._pitch if swing is not None else 0.0, heading, self._foot_ground,
-            self._foot_pitch,
+            self._trunk_xmat, held, -1 if swing is None else swing, zmp, acc_des, pos, vel,
+            acc, yaw, self._pitch if swing is not None else 0.0,
+            self._headings[self._phase_index], self._foot_ground, self._foot_pitch,
+            self.last_zmp_command,
         )  # fmt: skip
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com, zmp=zmp_ref
