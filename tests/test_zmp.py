@@ -210,19 +210,20 @@ def test_loop_meter_matches_measure_bit_for_bit(monkeypatch, name, overrides):
         return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
 
     ticks = []
-    original = zmp_module.ZmpMeter.__call__
+    original = zmp_module.ZmpMeter.log
 
-    def checked(self, zmp, force, foot_force, in_contact, polygon):
-        margin, other = original(self, zmp, force, foot_force, in_contact, polygon)
+    def checked(self, k, zmp, force, foot_force, in_contact, polygon, margin):
+        other = original(self, k, zmp, force, foot_force, in_contact, polygon, margin)
         m = zmp_module.measure(self._robot, self._data, self._plane, self._threshold)
         ticks.append(
-            same(zmp, m.zmp[:2]) and same(force, m.force)
-            and same(foot_force, [f.force for f in m.feet]) and same(in_contact, m.in_contact)
-            and same(polygon, m.support.padded(len(polygon))) and same(margin, m.margin)
-            and other == m.other_contact
+            same(zmp[k], m.zmp[:2]) and same(force[k], m.force)
+            and same(foot_force[k], [f.force for f in m.feet])
+            and same(in_contact[k], m.in_contact)
+            and same(polygon[k], m.support.padded(polygon.shape[1]))
+            and same(margin[k], m.margin) and other == m.other_contact
         )  # fmt: skip
-        return margin, other
+        return other
 
-    monkeypatch.setattr(zmp_module.ZmpMeter, "__call__", checked)
+    monkeypatch.setattr(zmp_module.ZmpMeter, "log", checked)
     run_scenario(load_scenario(name, overrides=overrides))
     assert len(ticks) > 100 and all(ticks), f"{ticks.count(False)} of {len(ticks)} ticks differ"

@@ -26,7 +26,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numba
@@ -40,12 +40,14 @@ __all__ = [
     "BIPED_FEET",
     "QUADRUPED_FEET",
     "FootKind",
+    "FootPoints",
     "FootPose",
     "Robot",
     "RobotIndex",
     "build_model",
     "load_robot",
     "load_spec",
+    "write_foot_positions",
 ]
 
 BIPED_FEET = ("left_foot", "right_foot")
@@ -694,11 +696,10 @@ class Robot:
         self.index = _index(model, source)
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, STAND_KEY)
         self._stand_key = int(key)
-        # foot_positions' inputs: each foot's contact geom and its depth below the geom's centre
-        # (the sole's half height, or the sphere's radius)
-        self._contact_geoms = np.array(self.index.contact_geoms, dtype=np.int64)
-        self._sole = self.index.foot_kind is FootKind.SOLE
-        self._foot_depth = model.geom_size[self._contact_geoms, 2 if self._sole else 0].copy()
+        # foot_positions' inputs
+        geoms = np.array(self.index.contact_geoms, dtype=np.int64)
+        sole = self.index.foot_kind is FootKind.SOLE
+        self.foot_points = FootPoints(geoms, model.geom_size[geoms, 2 if sole else 0].copy(), sole)
 
     @property
     def family(self) -> str:
@@ -758,8 +759,7 @@ class Robot:
         """
         if out is None:
             out = np.empty((self.index.nfeet, 3))
-        _foot_points(data.geom_xpos, data.geom_xmat, self._contact_geoms, self._foot_depth,
-                     self._sole, out)  # fmt: skip
+        write_foot_positions(data.geom_xpos, data.geom_xmat, *self.foot_points, out)
         return out
 
     def sole_corners(self, data: mujoco.MjData, foot: int | str) -> NDArray[np.float64]:
@@ -810,10 +810,21 @@ class Robot:
         return int(foot)
 
 
+class FootPoints(NamedTuple):
+    """Where each foot's contact point (:meth:`Robot.foot_pose`'s position) is on its contact
+    geom: the arguments of :func:`write_foot_positions` after the geoms' poses."""
+
+    geoms: NDArray[np.int64]  # (nfeet,) each foot's contact geom
+    depth: NDArray[np.float64]  # (nfeet,) [m] below the centre: the sole's half height, or radius
+    sole: bool  # box soles: the depth along the geom's z axis (spheres: along the world's)
+
+
 @numba.njit(cache=True)
-def _foot_points(geom_xpos, geom_xmat, geoms, depth, sole, out):
+def write_foot_positions(geom_xpos, geom_xmat, geoms, depth, sole, out):
     """Robot.foot_pose's positions of every foot into out (nfeet, 3), the same operations:
-    each geom's centre minus its z axis (sole) or minus e_z (sphere) times depth (nfeet,)."""
+    each geom's centre minus its z axis (sole) or minus e_z (sphere) times depth (nfeet,);
+    compiled, as :meth:`Robot.foot_positions` and the control loop's logging call it every
+    tick (the loop with its :attr:`Robot.foot_points`)."""
     for k in range(geoms.shape[0]):
         g = geoms[k]
         h = depth[k]

@@ -56,7 +56,7 @@ from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
-from zmpwalk.robot import BIPED_FEET, FootKind, Robot, load_robot
+from zmpwalk.robot import BIPED_FEET, FootKind, Robot, load_robot, write_foot_positions
 from zmpwalk.scenario import Scenario
 from zmpwalk.solvers import CGMRES, SolverStatus
 from zmpwalk.solvers.base import all_finite
@@ -387,11 +387,15 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
     return ids
 
 
-# the checks below call solvers.base.all_finite: numba's cache of them does not follow an edit
-# of it (clear the cache after one)
+# the checks below call solvers.base.all_finite and _log_tick robot.write_foot_positions:
+# numba's cache of a kernel does not follow an edit of another module's (clear the cache after
+# one)
 @numba.njit(cache=True)
-def _send_if_finite(ctrl: np.ndarray, out: np.ndarray) -> bool:
-    """Copy ctrl into out (the motors' ``data.ctrl``) if every value is finite, in one call."""
+def _send_and_log_state(ctrl, out, k, qpos, qvel, log_qpos, log_qvel) -> bool:
+    """Row k of the state logs (K, nq) and (K, nv) from qpos and qvel, and ctrl copied into
+    out (the motors' ``data.ctrl``) if every value is finite, in one call."""
+    log_qpos[k] = qpos
+    log_qvel[k] = qvel
     if not all_finite(ctrl):
         return False
     out[:] = ctrl
@@ -402,6 +406,41 @@ def _send_if_finite(ctrl: np.ndarray, out: np.ndarray) -> bool:
 def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) -> bool:
     """No MuJoCo warning since the start (their count still ``warnings0``) and a finite qacc."""
     return warning_counts.sum() == warnings0 and all_finite(qacc)
+
+
+@numba.njit(cache=True)
+def _log_tick(k, ctrl, com, com_velocity, momentum, zmp_ref, com_ref, saturated, geom_xpos,
+              geom_xmat, foot_geoms, foot_depth, sole, base_position, level_height,
+              trunk_rotation, log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref,
+              log_cog_ref, log_saturated, log_feet, log_base_height, log_trunk_z):  # fmt: skip
+    """Row k of the loop's per-tick logs but the measurement's and the state's, in one call
+    (a numpy row assignment costs some 0.3 µs in the loop, a kernel's argument 0.05 µs):
+    ctrl (nu,), the CoM (3,), its velocity (3,), the angular momentum (3,), the references'
+    ZMP (2,) and CoM (3,), the saturation flags (nu,) as given; the feet (nfeet, 3) as
+    ``Robot.foot_positions`` (:func:`~zmpwalk.robot.write_foot_positions` of the geoms' poses
+    geom_xpos (ngeom, 3), geom_xmat (ngeom, 9) and the robot's ``foot_points``); the base's
+    height above a level ground (``ZmpMeter.level_height``) as ``ZmpMeter.plane_height``
+    computes it there; the z component of the trunk's z axis (``trunk_rotation`` (9,)).
+
+    Returns:
+        The base's height [m] (NaN where ``ZmpMeter.plane_height`` decides: not written), and
+        the trunk's z component.
+    """
+    log_ctrl[k] = ctrl
+    log_cog[k] = com
+    log_com_velocity[k] = com_velocity
+    log_momentum[k] = momentum
+    log_zmp_ref[k] = zmp_ref
+    log_cog_ref[k] = com_ref
+    log_saturated[k] = saturated
+    write_foot_positions(geom_xpos, geom_xmat, foot_geoms, foot_depth, sole, log_feet[k])
+    z = trunk_rotation[8]
+    log_trunk_z[k] = z
+    height = base_position[2] - level_height  # NaN on a tilted plane
+    if height != 0.0 and math.isfinite(height):
+        log_base_height[k] = height
+        return height, z
+    return math.nan, z
 
 
 WARM_UP_SPAN = 0.8  # [s] of the schedule a copy of the controller runs before the clock
@@ -588,7 +627,18 @@ def run_scenario(
     meter(*rows)
     ZmpMeter(robot, twin, plane)(*rows)
     robot.foot_positions(data)
-    _send_if_finite(ctrl, ctrl)
+    # the rest of the tick's logging, bound once: the feet's geoms (robot.foot_positions'
+    # inputs) and the ground's height if level (else NaN: meter.plane_height decides)
+    geom_xpos, geom_xmat = data.geom_xpos, data.geom_xmat
+    foot_geoms, foot_depth, sole = robot.foot_points
+    level_height = meter.level_height
+    tick_logs = (log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref, log_cog_ref,
+                 saturated, log_feet, log_base_height, trunk_z)  # fmt: skip
+    # (into row 0, which the first tick rewrites)
+    _send_and_log_state(ctrl, ctrl, 0, qpos, qvel, log_qpos, log_qvel)
+    _log_tick(0, ctrl, com, com_velocity, momentum, np.zeros(2), np.zeros(3),
+              np.zeros(nu, dtype=bool), geom_xpos, geom_xmat, foot_geoms, foot_depth, sole,
+              base_position, level_height, trunk_rotation, *tick_logs)  # fmt: skip
     _physics_ok(warning_counts, warnings0, qacc)
     _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
     wall0 = time.perf_counter()
@@ -626,15 +676,13 @@ def run_scenario(
             c0 = clock()
             out = controller.update(data, t)  # reads qpos, qvel of the state at t_k
             c1 = clock()
-            if _send_if_finite(out.ctrl, ctrl):
+            # row k's state, as the controller read it (before mj_step1 checks it, and mj_step2
+            # integrates it)
+            if _send_and_log_state(out.ctrl, ctrl, k, qpos, qvel, log_qpos, log_qvel):
                 ctrl_streak = 0
             else:  # data.ctrl keeps the previous tick's torques (zero before the first)
                 ctrl_rejected += 1
                 ctrl_streak += 1
-            # row k's state, as the controller read it (before mj_step1 checks it, and mj_step2
-            # integrates it)
-            log_qpos[k] = qpos
-            log_qvel[k] = qvel
             # the tick's first physics step, split: mj_step1 computes the kinematics and
             # contacts of the state, mj_step2 the constraint forces of this state and ctrl (the
             # ones an mj_forward gives, computed once instead of twice), then integrates; what
@@ -644,18 +692,17 @@ def run_scenario(
             mujoco.mj_step1(model, data)
             mujoco.mj_step2(model, data)
             p1 = clock()
-            log_margin[k], other = meter(
-                log_zmp[k], log_force[k], log_foot_force[k], log_contact[k], log_polygon[k]
-            )
+            other = meter.log(k, log_zmp, log_force, log_foot_force, log_contact, log_polygon,
+                              log_margin)  # fmt: skip
             # robot.com_position and robot.momentum, read into the logs
             mujoco.mj_subtreeVel(model, data)
-            log_cog[k] = com
-            log_com_velocity[k] = com_velocity
-            log_momentum[k] = momentum
-            log_ctrl[k] = ctrl
             reference = out.reference
-            log_zmp_ref[k] = reference.zmp
-            log_cog_ref[k] = reference.com
+            height, z = _log_tick(k, ctrl, com, com_velocity, momentum, reference.zmp,
+                                  reference.com, out.saturated, geom_xpos, geom_xmat, foot_geoms,
+                                  foot_depth, sole, base_position, level_height, trunk_rotation,
+                                  *tick_logs)  # fmt: skip
+            if height != height:  # not decided by the kernel (a tilted plane, a zero)
+                log_base_height[k] = height = meter.plane_height(base_position)
             plan = getattr(controller, "last_plan", None)
             planner_s = 0.0  # the planners' share of controller.update [s]
             if plan is not None:
@@ -676,16 +723,12 @@ def run_scenario(
                 horizon_com[n_horizon] = hc
                 horizon_zmp[n_horizon] = hz
                 n_horizon += 1
-            robot.foot_positions(data, out=log_feet[k])
             if pushing:
                 ts["xfrc_applied"][k] = xfrc
                 f = xfrc[:, :3]
                 arm = data.xipos - com
                 ts["external_force"][k] = f.sum(axis=0)
                 ts["external_moment"][k] = np.cross(arm, f).sum(axis=0) + xfrc[:, 3:].sum(axis=0)
-            log_base_height[k] = height = meter.plane_height(base_position)
-            trunk_z[k] = z = trunk_rotation[8]
-            saturated[k] = out.saturated
             if progress is not None and t - last_progress >= 0.1:
                 progress(t, scenario.duration)
                 last_progress = t

@@ -366,6 +366,13 @@ class ZmpMeter:
         self._point_foot = np.zeros(n, dtype=np.int64)
         self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
 
+    @property
+    def level_height(self) -> float:
+        """p0_z [m] if the plane is level (n = e_z), else NaN: on a level plane,
+        :meth:`plane_height` of a point p is ``p_z − p0_z`` wherever that is non-zero and
+        finite (the control loop's logging kernel computes it there)."""
+        return self._p0_z if self._flat else math.nan
+
     def plane_height(self, point: NDArray[np.float64]) -> float:
         """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
         if self._flat:
@@ -395,6 +402,36 @@ class ZmpMeter:
             The ZMP's margin [m] in the support polygon (NaN without a ZMP), and whether a robot
             geom that is not part of a foot touches the ground (a fall).
         """
+        margin = np.empty(1)
+        rows = (zmp[None], force[None], foot_force[None], in_contact[None], polygon[None])
+        other = self.log(0, *rows, margin)
+        return float(margin[0]), other
+
+    def log(
+        self,
+        k: int,
+        zmp: NDArray[np.float64],
+        force: NDArray[np.float64],
+        foot_force: NDArray[np.float64],
+        in_contact: NDArray[np.bool_],
+        polygon: NDArray[np.float64],
+        margin: NDArray[np.float64],
+    ) -> bool:
+        """:meth:`__call__` into row k of the control loop's logs: the loop passes its whole
+        logs, so that a tick makes no row view in Python (some 0.2 µs each, in the loop).
+
+        Args:
+            k: The row.
+            zmp: (K, 2) out: row k, the ZMP xy [m].
+            force: (K, 3) out: row k, the total ground force [N].
+            foot_force: (K, nfeet, 3) out: row k, the ground force per foot [N].
+            in_contact: (K, nfeet) out: row k, the contact flags.
+            polygon: (K, P, 2) out: row k, the support polygon, NaN-padded.
+            margin: (K,) out: row k, the ZMP's margin [m] (NaN without a ZMP).
+
+        Returns:
+            Whether a robot geom that is not part of a foot touches the ground (a fall).
+        """
         data = self._data
         ncon = data.ncon
         if ncon > self._capacity:
@@ -402,7 +439,7 @@ class ZmpMeter:
         con = self._contact
         totals, scratch, wrench = self._totals, self._scratch, self._wrench
         if self._flat:
-            margin, other, code, n_support, n_hull = _flat_measurement(
+            other, code, n_support, n_hull = _flat_measurement(
                 data.efc_force,
                 con.efc_address,
                 con.dim,
@@ -422,12 +459,16 @@ class ZmpMeter:
                 self._point_foot,
                 scratch,
                 totals,
+                k,
                 force,
                 foot_force,
                 in_contact,
                 zmp,
                 polygon,
+                margin,
             )
+            if code == _OK:
+                return other
         else:
             _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
                               self._pyramidal, self._torque_free, wrench)  # fmt: skip
@@ -443,19 +484,19 @@ class ZmpMeter:
                 self._points,
                 self._point_foot,
                 totals,
-                force,
-                foot_force,
+                force[k],
+                foot_force[k],
             )
-            margin, n_support, n_hull = math.nan, 0, 0
+            margin[k], n_support, n_hull = math.nan, 0, 0
             if code == _OK:
                 fn, normal = self._fn, self._normal
-                for k in range(self._nfeet):
-                    fn[k] = float(normal @ foot_force[k])
+                for j in range(self._nfeet):
+                    fn[j] = float(normal @ foot_force[k, j])
                 fn[-1] = float(normal @ totals[:3])
-                margin, code, n_support, n_hull = _support(
+                margin[k], code, n_support, n_hull = _support(
                     self._points[:n_points],
                     self._point_foot[:n_points],
-                    foot_force,
+                    foot_force[k],
                     totals,
                     fn,
                     False,
@@ -463,24 +504,28 @@ class ZmpMeter:
                     self._p0,
                     self._limit,
                     scratch,
-                    in_contact,
-                    zmp,
-                    polygon,
+                    in_contact[k],
+                    zmp[k],
+                    polygon[k],
                 )
-        if code == _OK:
-            return margin, other
+            if code == _OK:
+                return other
         if code == _NON_FINITE:
-            return self._general(zmp, force, foot_force, in_contact, polygon)
+            margin[k], other = self._general(zmp[k], force[k], foot_force[k], in_contact[k],
+                                             polygon[k])  # fmt: skip
+            return other
         if code == _MARGIN:  # the ZMP not strictly inside the polygon
             hull = scratch[2, :n_hull].copy()
         else:  # a degenerate hull's area near its threshold: convex_hull decides
             hull = geometry.convex_hull(scratch[0, :n_support].copy())
-            m = min(len(hull), len(polygon))
-            polygon[:m] = hull[:m]
-            polygon[m:] = np.nan
+            m = min(len(hull), polygon.shape[1])
+            polygon[k, :m] = hull[:m]
+            polygon[k, m:] = np.nan
             if code == _BORDERLINE_NO_ZMP:
-                return math.nan, other
-        return float(geometry.signed_margin(zmp.copy(), hull)), other
+                margin[k] = math.nan
+                return other
+        margin[k] = float(geometry.signed_margin(zmp[k].copy(), hull))
+        return other
 
     def _general(self, zmp, force, foot_force, in_contact, polygon) -> tuple[float, bool]:
         meas = measure(self._robot, self._data, self._plane, self._threshold)
@@ -769,17 +814,21 @@ def _flat_measurement(
     point_foot,
     scratch,
     totals,
+    k,
     force,
     foot_force,
     in_contact,
     zmp,
     polygon,
+    margin,
 ):
     """:func:`_contact_wrenches`, :func:`_wrench_sums` then :func:`_support` on a plane of
-    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call.
+    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call, into
+    row k of the logs force (K, 3), foot_force (K, nfeet, 3), in_contact (K, nfeet), zmp
+    (K, 2), polygon (K, P, 2) and, when done (_OK), margin (K,).
 
     Returns:
-        margin, other contact, outcome (with _NON_FINITE), support points, hull vertices.
+        other contact, outcome (with _NON_FINITE), support points, hull vertices.
     """
     _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
     world = wrench[1, : geom.shape[0]]
@@ -794,15 +843,15 @@ def _flat_measurement(
         points,
         point_foot,
         totals,
-        force,
-        foot_force,
+        force[k],
+        foot_force[k],
     )
     if code != _OK:
-        return math.nan, other, code, 0, 0
-    margin, code, ns, nh = _support(
+        return other, code, 0, 0
+    margin[k], code, ns, nh = _support(
         points[:n],
         point_foot[:n],
-        foot_force,
+        foot_force[k],
         totals,
         totals,
         True,
@@ -810,11 +859,11 @@ def _flat_measurement(
         p0,
         limit,
         scratch,
-        in_contact,
-        zmp,
-        polygon,
+        in_contact[k],
+        zmp[k],
+        polygon[k],
     )
-    return margin, other, code, ns, nh
+    return other, code, ns, nh
 
 
 @numba.njit(cache=True)
