@@ -151,7 +151,7 @@ def test_compiled_hull_is_convex_hull_bit_for_bit():
         total += 1
         n = len(points)
         q, hull = np.zeros((n + 1, 2)), np.full((n + 1, 2), np.nan)
-        m, is_polygon = zmp_mod._hull(points, q, hull)
+        m, is_polygon = zmp_mod._hull(points, q, hull, np.zeros((n, 2)))
         if m < 0:  # borderline area: left to convex_hull by the meter
             continue
         decided += 1

@@ -528,6 +528,7 @@ def run_scenario(
     controller = _controller(scenario, nominal, data.qpos.copy())
     solver = getattr(getattr(controller, "planner", None), "solver", None)
     swing_rhc = getattr(controller, "swing_rhc", None)
+    planned = hasattr(controller, "last_plan")  # (a getattr's default costs a raise a tick)
     if isinstance(solver, CGMRES):
         solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of bundled walks
     # start in that stance (the perturbed posture projected onto flat feet and an upright
@@ -703,7 +704,7 @@ def run_scenario(
                                   *tick_logs)  # fmt: skip
             if height != height:  # not decided by the kernel (a tilted plane, a zero)
                 log_base_height[k] = height = meter.plane_height(base_position)
-            plan = getattr(controller, "last_plan", None)
+            plan = controller.last_plan if planned else None
             planner_s = 0.0  # the planners' share of controller.update [s]
             if plan is not None:
                 log_solve_time[k] = planner_s = plan.solve_time

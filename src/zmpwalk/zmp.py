@@ -340,8 +340,10 @@ class ZmpMeter:
         self._threshold = threshold
         self._limit = threshold * robot.weight()  # as measure() computes it
         ground = set(idx.ground_geoms)
-        self._ground = np.array([g in ground for g in range(model.ngeom)], dtype=np.bool_)
-        self._foot_of_geom = idx.foot_of_body[model.geom_bodyid].astype(np.int64)  # (ngeom,)
+        # (ngeom,) each geom's foot, _GROUND for the ground's, −1 for any other (a robot's
+        # touching the ground: a fall)
+        foot_of_geom = idx.foot_of_body[model.geom_bodyid].astype(np.int64)
+        self._geom_role = np.where([g in ground for g in range(model.ngeom)], _GROUND, foot_of_geom)
         self._p0 = np.asarray(plane.point, dtype=float).copy()
         self._normal = np.asarray(plane.normal, dtype=float).copy()
         self._flat = self._normal.tolist() == [0.0, 0.0, 1.0]
@@ -364,7 +366,12 @@ class ZmpMeter:
         self._wrench = np.zeros((2, n, 6))
         self._points = np.zeros((n, 2))  # the feet's contact points, in contact order
         self._point_foot = np.zeros(n, dtype=np.int64)
-        self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
+        self._scratch = np.zeros((4, n, 2))  # support points, sorted, hull, upper chain
+        # the flat kernel's arguments after the contacts' (bound once: a tick's attribute
+        # loads cost as much as the kernel's work)
+        self._flat_args = (self._pyramidal, self._torque_free, self._geom_role, self._p0,
+                           self._normal, self._limit, self._wrench, self._points,
+                           self._point_foot, self._scratch, self._totals)  # fmt: skip
 
     @property
     def level_height(self) -> float:
@@ -437,79 +444,17 @@ class ZmpMeter:
         if ncon > self._capacity:
             self._grow(max(ncon, 2 * self._capacity))
         con = self._contact
-        totals, scratch, wrench = self._totals, self._scratch, self._wrench
         if self._flat:
             other, code, n_support, n_hull = _flat_measurement(
-                data.efc_force,
-                con.efc_address,
-                con.dim,
-                con.friction,
-                con.frame,
-                con.geom,
-                con.pos,
-                self._pyramidal,
-                self._torque_free,
-                self._ground,
-                self._foot_of_geom,
-                self._p0,
-                self._normal,
-                self._limit,
-                wrench,
-                self._points,
-                self._point_foot,
-                scratch,
-                totals,
-                k,
-                force,
-                foot_force,
-                in_contact,
-                zmp,
-                polygon,
-                margin,
-            )
-            if code == _OK:
-                return other
+                data.efc_force, con.efc_address, con.dim, con.friction, con.frame, con.geom,
+                con.pos, *self._flat_args, k, force, foot_force, in_contact, zmp, polygon, margin,
+            )  # fmt: skip
         else:
-            _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
-                              self._pyramidal, self._torque_free, wrench)  # fmt: skip
-            world = wrench[1, :ncon]
-            n_points, other, code = _wrench_sums(
-                con.geom,
-                con.pos,
-                world[:, :3],
-                world[:, 3:],
-                self._ground,
-                self._foot_of_geom,
-                self._p0,
-                self._points,
-                self._point_foot,
-                totals,
-                force[k],
-                foot_force[k],
-            )
-            margin[k], n_support, n_hull = math.nan, 0, 0
-            if code == _OK:
-                fn, normal = self._fn, self._normal
-                for j in range(self._nfeet):
-                    fn[j] = float(normal @ foot_force[k, j])
-                fn[-1] = float(normal @ totals[:3])
-                margin[k], code, n_support, n_hull = _support(
-                    self._points[:n_points],
-                    self._point_foot[:n_points],
-                    foot_force[k],
-                    totals,
-                    fn,
-                    False,
-                    normal,
-                    self._p0,
-                    self._limit,
-                    scratch,
-                    in_contact[k],
-                    zmp[k],
-                    polygon[k],
-                )
-            if code == _OK:
-                return other
+            other, code, n_support, n_hull = self._tilted(k, force, foot_force, in_contact, zmp,
+                                                          polygon, margin)  # fmt: skip
+        if code == _OK:
+            return other
+        scratch = self._scratch
         if code == _NON_FINITE:
             margin[k], other = self._general(zmp[k], force[k], foot_force[k], in_contact[k],
                                              polygon[k])  # fmt: skip
@@ -527,6 +472,50 @@ class ZmpMeter:
         margin[k] = float(geometry.signed_margin(zmp[k].copy(), hull))
         return other
 
+    def _tilted(self, k, force, foot_force, in_contact, zmp, polygon, margin):
+        """:meth:`log`'s kernels on a plane of another normal than e_z, with numpy's dots in
+        between; returns what the flat kernel returns."""
+        data, con, ncon = self._data, self._contact, self._data.ncon
+        totals, wrench = self._totals, self._wrench
+        _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
+                          self._pyramidal, self._torque_free, wrench)  # fmt: skip
+        world = wrench[1, :ncon]
+        n_points, other, code = _wrench_sums(
+            con.geom,
+            con.pos,
+            world[:, :3],
+            world[:, 3:],
+            self._geom_role,
+            self._p0,
+            self._points,
+            self._point_foot,
+            totals,
+            force[k],
+            foot_force[k],
+        )
+        if code != _OK:
+            return other, code, 0, 0
+        fn, normal = self._fn, self._normal
+        for j in range(self._nfeet):
+            fn[j] = float(normal @ foot_force[k, j])
+        fn[-1] = float(normal @ totals[:3])
+        margin[k], code, n_support, n_hull = _support(
+            self._points[:n_points],
+            self._point_foot[:n_points],
+            foot_force[k],
+            totals,
+            fn,
+            False,
+            normal,
+            self._p0,
+            self._limit,
+            self._scratch,
+            in_contact[k],
+            zmp[k],
+            polygon[k],
+        )
+        return other, code, n_support, n_hull
+
     def _general(self, zmp, force, foot_force, in_contact, polygon) -> tuple[float, bool]:
         meas = measure(self._robot, self._data, self._plane, self._threshold)
         zmp[:] = meas.zmp[:2]
@@ -541,6 +530,7 @@ class ZmpMeter:
 # area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
 # margin left to geometry.signed_margin (the ZMP not strictly inside a polygon)
 _OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
+_GROUND = -2  # the meter's role of a ground geom (others: their foot, or −1)
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
 
@@ -659,13 +649,11 @@ def _contact_forces(efc_force, efc_address, dim, friction, pyramidal, out):
 
 
 @numba.njit(cache=True)
-def _wrench_sums(
-    geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
-):
+def _wrench_sums(geom, pos, f, tau, role, p0, points, point_foot, totals, force, foot_force):
     """The robot's ground contacts summed: total force and moment about p0, per-foot forces.
 
     geom (ncon, 2), pos (ncon, 3): the contacts; f, tau (ncon, 3): their world force and torque
-    on geom 1; ground (ngeom,) bool, foot_of_geom (ngeom,) (−1: not a foot). Writes totals (6,)
+    on geom 1; role (ngeom,): each geom's foot, −1 if not a foot, _GROUND. Writes totals (6,)
     (force, moment), force (3,), foot_force (nfeet, 3), and the feet's contact points xy into
     points with their foot in point_foot.
 
@@ -684,10 +672,11 @@ def _wrench_sums(
     n = 0
     for i in range(geom.shape[0]):
         g0, g1 = geom[i, 0], geom[i, 1]
-        if ground[g0] and not ground[g1]:
-            k, neg = foot_of_geom[g1], False
-        elif ground[g1] and not ground[g0]:
-            k, neg = foot_of_geom[g0], True  # the robot's geom is geom 0: it gets −f
+        r0, r1 = role[g0], role[g1]
+        if r0 == _GROUND and r1 != _GROUND:
+            k, neg = r1, False
+        elif r1 == _GROUND and r0 != _GROUND:
+            k, neg = r0, True  # the robot's geom is geom 0: it gets −f
         else:
             continue
         fx, fy, fz = f[i, 0], f[i, 1], f[i, 2]
@@ -742,7 +731,8 @@ def _support(
     """Contact flags, support hull, ZMP and its inside margin, from :func:`_wrench_sums`.
 
     fn (nfeet + 1,): n·F of each foot and of the total, read only if not flat (else the z
-    components are those dots); scratch (3, n, 2): support points, sorted points, hull.
+    components are those dots); scratch (4, n, 2): support points, sorted points, hull, the
+    hull's upper chain.
 
     Returns:
         The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN: the ZMP not
@@ -775,7 +765,7 @@ def _support(
     zmp[0] = zx
     zmp[1] = zy
     hull = scratch[2]
-    nh, is_polygon = _hull(support[:ns], scratch[1], hull)
+    nh, is_polygon = _hull(support[:ns], scratch[1], hull, scratch[3])
     if nh < 0:
         return math.nan, _BORDERLINE if finite else _BORDERLINE_NO_ZMP, ns, 0
     m = min(nh, polygon.shape[0])
@@ -804,8 +794,7 @@ def _flat_measurement(
     pos,
     pyramidal,
     torque_free,
-    ground,
-    foot_of_geom,
+    role,
     p0,
     normal,
     limit,
@@ -837,8 +826,7 @@ def _flat_measurement(
         pos,
         world[:, :3],
         world[:, 3:],
-        ground,
-        foot_of_geom,
+        role,
         p0,
         points,
         point_foot,
@@ -888,10 +876,11 @@ def _chain(q, n, reverse, out):
 
 
 @numba.njit(cache=True)
-def _hull(points, q, hull):
+def _hull(points, q, hull, upper):
     """geometry.convex_hull for the loop's few contact points.
 
-    points (n, 2); q, hull: (≥ n + 1, 2) scratch and output.
+    points (n, 2); q, hull: (≥ n + 1, 2) scratch and output; upper (≥ n, 2) scratch (the
+    upper chain: no allocation a tick).
 
     Returns:
         The number of hull vertices (the same, in the same order, in hull) and whether it is
@@ -929,7 +918,6 @@ def _hull(points, q, hull):
             hull[i, 1] = q[i, 1]
         return nq, False
     lower = _chain(q, nq, False, hull) - 1
-    upper = np.empty((nq, 2))
     n_upper = _chain(q, nq, True, upper) - 1
     for i in range(n_upper):
         hull[lower + i, 0] = upper[i, 0]
