@@ -86,6 +86,20 @@ def test_compiled_meter_is_measure_bit_for_bit(name, terrain, cone):
     assert data.ncon == 0 and _meter_matches_measure(robot, data, meter)
 
 
+@pytest.mark.parametrize("name", ["biped", "quadruped"])
+def test_meter_grows_its_scratch_for_more_contacts(name):
+    # the flat kernel finds its scratch too small (it does not read data.ncon): grown, then
+    # measured, the same as measure()
+    robot = load_robot(name)
+    model = robot.model
+    data = mujoco.MjData(model)
+    initial_state(robot, data, 0, 0.0)
+    meter = ZmpMeter(robot, data, ground_plane(model, data, robot.index.floor_geom))
+    meter._grow(1)
+    checked = [_meter_matches_measure(robot, data, meter) for _ in _states(robot, data, 10, 1)]
+    assert all(checked) and meter._capacity > 1
+
+
 @pytest.mark.parametrize("condim", [1, 3, 4, 6])
 @pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC])
 def test_contact_forces_are_mj_contact_force_bit_for_bit(condim, cone):

@@ -439,12 +439,8 @@ class ZmpMeter:
         Returns:
             Whether a robot geom that is not part of a foot touches the ground (a fall).
         """
-        data = self._data
-        ncon = data.ncon
-        if ncon > self._capacity:
-            self._grow(max(ncon, 2 * self._capacity))
-        con = self._contact
-        if self._flat:
+        data, con = self._data, self._contact
+        if self._flat:  # (its kernel checks the scratch's size: data.ncon costs 1 µs a tick)
             other, code, n_support, n_hull = _flat_measurement(
                 data.efc_force, con.efc_address, con.dim, con.friction, con.frame, con.geom,
                 con.pos, *self._flat_args, k, force, foot_force, in_contact, zmp, polygon, margin,
@@ -454,6 +450,9 @@ class ZmpMeter:
                                                           polygon, margin)  # fmt: skip
         if code == _OK:
             return other
+        if code == _SMALL:
+            self._grow(max(data.ncon, 2 * self._capacity))
+            return self.log(k, zmp, force, foot_force, in_contact, polygon, margin)
         scratch = self._scratch
         if code == _NON_FINITE:
             margin[k], other = self._general(zmp[k], force[k], foot_force[k], in_contact[k],
@@ -476,6 +475,8 @@ class ZmpMeter:
         """:meth:`log`'s kernels on a plane of another normal than e_z, with numpy's dots in
         between; returns what the flat kernel returns."""
         data, con, ncon = self._data, self._contact, self._data.ncon
+        if ncon > self._capacity:
+            return False, _SMALL, 0, 0
         totals, wrench = self._totals, self._wrench
         _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
                           self._pyramidal, self._torque_free, wrench)  # fmt: skip
@@ -528,8 +529,9 @@ class ZmpMeter:
 
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
 # area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
-# margin left to geometry.signed_margin (the ZMP not strictly inside a polygon)
-_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
+# margin left to geometry.signed_margin (the ZMP not strictly inside a polygon); more contacts
+# than the scratch arrays hold (grown, then measured)
+_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN, _SMALL = 0, 1, 2, 3, 4, 5
 _GROUND = -2  # the meter's role of a ground geom (others: their foot, or −1)
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
@@ -817,8 +819,11 @@ def _flat_measurement(
     (K, 2), polygon (K, P, 2) and, when done (_OK), margin (K,).
 
     Returns:
-        other contact, outcome (with _NON_FINITE), support points, hull vertices.
+        other contact, outcome (with _NON_FINITE, and _SMALL: scratch for fewer contacts, nothing
+        written), support points, hull vertices.
     """
+    if geom.shape[0] > points.shape[0]:
+        return False, _SMALL, 0, 0
     _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
     world = wrench[1, : geom.shape[0]]
     n, other, code = _wrench_sums(
