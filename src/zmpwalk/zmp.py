@@ -340,8 +340,10 @@ class ZmpMeter:
         self._threshold = threshold
         self._limit = threshold * robot.weight()  # as measure() computes it
         ground = set(idx.ground_geoms)
-        self._ground = np.array([g in ground for g in range(model.ngeom)], dtype=np.bool_)
-        self._foot_of_geom = idx.foot_of_body[model.geom_bodyid].astype(np.int64)  # (ngeom,)
+        # (ngeom,) each geom's foot, _GROUND for the ground's, −1 for any other (a robot's
+        # touching the ground: a fall)
+        foot_of_geom = idx.foot_of_body[model.geom_bodyid].astype(np.int64)
+        self._geom_role = np.where([g in ground for g in range(model.ngeom)], _GROUND, foot_of_geom)
         self._p0 = np.asarray(plane.point, dtype=float).copy()
         self._normal = np.asarray(plane.normal, dtype=float).copy()
         self._flat = self._normal.tolist() == [0.0, 0.0, 1.0]
@@ -364,7 +366,19 @@ class ZmpMeter:
         self._wrench = np.zeros((2, n, 6))
         self._points = np.zeros((n, 2))  # the feet's contact points, in contact order
         self._point_foot = np.zeros(n, dtype=np.int64)
-        self._scratch = np.zeros((3, n, 2))  # support points, sorted, hull
+        self._scratch = np.zeros((4, n, 2))  # support points, sorted, hull, upper chain
+        # the flat kernel's arguments after the contacts' (bound once: a tick's attribute
+        # loads cost as much as the kernel's work)
+        self._flat_args = (self._pyramidal, self._torque_free, self._geom_role, self._p0,
+                           self._normal, self._limit, self._wrench, self._points,
+                           self._point_foot, self._scratch, self._totals)  # fmt: skip
+
+    @property
+    def level_height(self) -> float:
+        """p0_z [m] if the plane is level (n = e_z), else NaN: on a level plane,
+        :meth:`plane_height` of a point p is ``p_z − p0_z`` wherever that is non-zero and
+        finite (the control loop's logging kernel computes it there)."""
+        return self._p0_z if self._flat else math.nan
 
     def plane_height(self, point: NDArray[np.float64]) -> float:
         """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
@@ -395,92 +409,113 @@ class ZmpMeter:
             The ZMP's margin [m] in the support polygon (NaN without a ZMP), and whether a robot
             geom that is not part of a foot touches the ground (a fall).
         """
-        data = self._data
-        ncon = data.ncon
-        if ncon > self._capacity:
-            self._grow(max(ncon, 2 * self._capacity))
-        con = self._contact
-        totals, scratch, wrench = self._totals, self._scratch, self._wrench
-        if self._flat:
-            margin, other, code, n_support, n_hull = _flat_measurement(
-                data.efc_force,
-                con.efc_address,
-                con.dim,
-                con.friction,
-                con.frame,
-                con.geom,
-                con.pos,
-                self._pyramidal,
-                self._torque_free,
-                self._ground,
-                self._foot_of_geom,
-                self._p0,
-                self._normal,
-                self._limit,
-                wrench,
-                self._points,
-                self._point_foot,
-                scratch,
-                totals,
-                force,
-                foot_force,
-                in_contact,
-                zmp,
-                polygon,
-            )
+        margin = np.empty(1)
+        rows = (zmp[None], force[None], foot_force[None], in_contact[None], polygon[None])
+        other = self.log(0, *rows, margin)
+        return float(margin[0]), other
+
+    def log(
+        self,
+        k: int,
+        zmp: NDArray[np.float64],
+        force: NDArray[np.float64],
+        foot_force: NDArray[np.float64],
+        in_contact: NDArray[np.bool_],
+        polygon: NDArray[np.float64],
+        margin: NDArray[np.float64],
+    ) -> bool:
+        """:meth:`__call__` into row k of the control loop's logs: the loop passes its whole
+        logs, so that a tick makes no row view in Python (some 0.2 µs each, in the loop).
+
+        Args:
+            k: The row.
+            zmp: (K, 2) out: row k, the ZMP xy [m].
+            force: (K, 3) out: row k, the total ground force [N].
+            foot_force: (K, nfeet, 3) out: row k, the ground force per foot [N].
+            in_contact: (K, nfeet) out: row k, the contact flags.
+            polygon: (K, P, 2) out: row k, the support polygon, NaN-padded.
+            margin: (K,) out: row k, the ZMP's margin [m] (NaN without a ZMP).
+
+        Returns:
+            Whether a robot geom that is not part of a foot touches the ground (a fall).
+        """
+        data, con = self._data, self._contact
+        if self._flat:  # (its kernel checks the scratch's size: data.ncon costs 1 µs a tick)
+            other, code, n_support, n_hull = _flat_measurement(
+                data.efc_force, con.efc_address, con.dim, con.friction, con.frame, con.geom,
+                con.pos, *self._flat_args, k, force, foot_force, in_contact, zmp, polygon, margin,
+            )  # fmt: skip
         else:
-            _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
-                              self._pyramidal, self._torque_free, wrench)  # fmt: skip
-            world = wrench[1, :ncon]
-            n_points, other, code = _wrench_sums(
-                con.geom,
-                con.pos,
-                world[:, :3],
-                world[:, 3:],
-                self._ground,
-                self._foot_of_geom,
-                self._p0,
-                self._points,
-                self._point_foot,
-                totals,
-                force,
-                foot_force,
-            )
-            margin, n_support, n_hull = math.nan, 0, 0
-            if code == _OK:
-                fn, normal = self._fn, self._normal
-                for k in range(self._nfeet):
-                    fn[k] = float(normal @ foot_force[k])
-                fn[-1] = float(normal @ totals[:3])
-                margin, code, n_support, n_hull = _support(
-                    self._points[:n_points],
-                    self._point_foot[:n_points],
-                    foot_force,
-                    totals,
-                    fn,
-                    False,
-                    normal,
-                    self._p0,
-                    self._limit,
-                    scratch,
-                    in_contact,
-                    zmp,
-                    polygon,
-                )
+            other, code, n_support, n_hull = self._tilted(k, force, foot_force, in_contact, zmp,
+                                                          polygon, margin)  # fmt: skip
         if code == _OK:
-            return margin, other
+            return other
+        if code == _SMALL:
+            self._grow(max(data.ncon, 2 * self._capacity))
+            return self.log(k, zmp, force, foot_force, in_contact, polygon, margin)
+        scratch = self._scratch
         if code == _NON_FINITE:
-            return self._general(zmp, force, foot_force, in_contact, polygon)
+            margin[k], other = self._general(zmp[k], force[k], foot_force[k], in_contact[k],
+                                             polygon[k])  # fmt: skip
+            return other
         if code == _MARGIN:  # the ZMP not strictly inside the polygon
             hull = scratch[2, :n_hull].copy()
         else:  # a degenerate hull's area near its threshold: convex_hull decides
             hull = geometry.convex_hull(scratch[0, :n_support].copy())
-            m = min(len(hull), len(polygon))
-            polygon[:m] = hull[:m]
-            polygon[m:] = np.nan
+            m = min(len(hull), polygon.shape[1])
+            polygon[k, :m] = hull[:m]
+            polygon[k, m:] = np.nan
             if code == _BORDERLINE_NO_ZMP:
-                return math.nan, other
-        return float(geometry.signed_margin(zmp.copy(), hull)), other
+                margin[k] = math.nan
+                return other
+        margin[k] = float(geometry.signed_margin(zmp[k].copy(), hull))
+        return other
+
+    def _tilted(self, k, force, foot_force, in_contact, zmp, polygon, margin):
+        """:meth:`log`'s kernels on a plane of another normal than e_z, with numpy's dots in
+        between; returns what the flat kernel returns."""
+        data, con, ncon = self._data, self._contact, self._data.ncon
+        if ncon > self._capacity:
+            return False, _SMALL, 0, 0
+        totals, wrench = self._totals, self._wrench
+        _contact_wrenches(data.efc_force, con.efc_address, con.dim, con.friction, con.frame,
+                          self._pyramidal, self._torque_free, wrench)  # fmt: skip
+        world = wrench[1, :ncon]
+        n_points, other, code = _wrench_sums(
+            con.geom,
+            con.pos,
+            world[:, :3],
+            world[:, 3:],
+            self._geom_role,
+            self._p0,
+            self._points,
+            self._point_foot,
+            totals,
+            force[k],
+            foot_force[k],
+        )
+        if code != _OK:
+            return other, code, 0, 0
+        fn, normal = self._fn, self._normal
+        for j in range(self._nfeet):
+            fn[j] = float(normal @ foot_force[k, j])
+        fn[-1] = float(normal @ totals[:3])
+        margin[k], code, n_support, n_hull = _support(
+            self._points[:n_points],
+            self._point_foot[:n_points],
+            foot_force[k],
+            totals,
+            fn,
+            False,
+            normal,
+            self._p0,
+            self._limit,
+            self._scratch,
+            in_contact[k],
+            zmp[k],
+            polygon[k],
+        )
+        return other, code, n_support, n_hull
 
     def _general(self, zmp, force, foot_force, in_contact, polygon) -> tuple[float, bool]:
         meas = measure(self._robot, self._data, self._plane, self._threshold)
@@ -494,8 +529,10 @@ class ZmpMeter:
 
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
 # area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
-# margin left to geometry.signed_margin (the ZMP not strictly inside a polygon)
-_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN = 0, 1, 2, 3, 4
+# margin left to geometry.signed_margin (the ZMP not strictly inside a polygon); more contacts
+# than the scratch arrays hold (grown, then measured)
+_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN, _SMALL = 0, 1, 2, 3, 4, 5
+_GROUND = -2  # the meter's role of a ground geom (others: their foot, or −1)
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
 
@@ -614,13 +651,11 @@ def _contact_forces(efc_force, efc_address, dim, friction, pyramidal, out):
 
 
 @numba.njit(cache=True)
-def _wrench_sums(
-    geom, pos, f, tau, ground, foot_of_geom, p0, points, point_foot, totals, force, foot_force
-):
+def _wrench_sums(geom, pos, f, tau, role, p0, points, point_foot, totals, force, foot_force):
     """The robot's ground contacts summed: total force and moment about p0, per-foot forces.
 
     geom (ncon, 2), pos (ncon, 3): the contacts; f, tau (ncon, 3): their world force and torque
-    on geom 1; ground (ngeom,) bool, foot_of_geom (ngeom,) (−1: not a foot). Writes totals (6,)
+    on geom 1; role (ngeom,): each geom's foot, −1 if not a foot, _GROUND. Writes totals (6,)
     (force, moment), force (3,), foot_force (nfeet, 3), and the feet's contact points xy into
     points with their foot in point_foot.
 
@@ -639,10 +674,11 @@ def _wrench_sums(
     n = 0
     for i in range(geom.shape[0]):
         g0, g1 = geom[i, 0], geom[i, 1]
-        if ground[g0] and not ground[g1]:
-            k, neg = foot_of_geom[g1], False
-        elif ground[g1] and not ground[g0]:
-            k, neg = foot_of_geom[g0], True  # the robot's geom is geom 0: it gets −f
+        r0, r1 = role[g0], role[g1]
+        if r0 == _GROUND and r1 != _GROUND:
+            k, neg = r1, False
+        elif r1 == _GROUND and r0 != _GROUND:
+            k, neg = r0, True  # the robot's geom is geom 0: it gets −f
         else:
             continue
         fx, fy, fz = f[i, 0], f[i, 1], f[i, 2]
@@ -697,7 +733,8 @@ def _support(
     """Contact flags, support hull, ZMP and its inside margin, from :func:`_wrench_sums`.
 
     fn (nfeet + 1,): n·F of each foot and of the total, read only if not flat (else the z
-    components are those dots); scratch (3, n, 2): support points, sorted points, hull.
+    components are those dots); scratch (4, n, 2): support points, sorted points, hull, the
+    hull's upper chain.
 
     Returns:
         The margin (NaN without a ZMP), the outcome (_OK, _BORDERLINE, _MARGIN: the ZMP not
@@ -730,7 +767,7 @@ def _support(
     zmp[0] = zx
     zmp[1] = zy
     hull = scratch[2]
-    nh, is_polygon = _hull(support[:ns], scratch[1], hull)
+    nh, is_polygon = _hull(support[:ns], scratch[1], hull, scratch[3])
     if nh < 0:
         return math.nan, _BORDERLINE if finite else _BORDERLINE_NO_ZMP, ns, 0
     m = min(nh, polygon.shape[0])
@@ -759,8 +796,7 @@ def _flat_measurement(
     pos,
     pyramidal,
     torque_free,
-    ground,
-    foot_of_geom,
+    role,
     p0,
     normal,
     limit,
@@ -769,18 +805,25 @@ def _flat_measurement(
     point_foot,
     scratch,
     totals,
+    k,
     force,
     foot_force,
     in_contact,
     zmp,
     polygon,
+    margin,
 ):
     """:func:`_contact_wrenches`, :func:`_wrench_sums` then :func:`_support` on a plane of
-    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call.
+    normal e_z (``normal``, as the plane gives it: its zeros' signs kept), in one call, into
+    row k of the logs force (K, 3), foot_force (K, nfeet, 3), in_contact (K, nfeet), zmp
+    (K, 2), polygon (K, P, 2) and, when done (_OK), margin (K,).
 
     Returns:
-        margin, other contact, outcome (with _NON_FINITE), support points, hull vertices.
+        other contact, outcome (with _NON_FINITE, and _SMALL: scratch for fewer contacts, nothing
+        written), support points, hull vertices.
     """
+    if geom.shape[0] > points.shape[0]:
+        return False, _SMALL, 0, 0
     _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
     world = wrench[1, : geom.shape[0]]
     n, other, code = _wrench_sums(
@@ -788,21 +831,20 @@ def _flat_measurement(
         pos,
         world[:, :3],
         world[:, 3:],
-        ground,
-        foot_of_geom,
+        role,
         p0,
         points,
         point_foot,
         totals,
-        force,
-        foot_force,
+        force[k],
+        foot_force[k],
     )
     if code != _OK:
-        return math.nan, other, code, 0, 0
-    margin, code, ns, nh = _support(
+        return other, code, 0, 0
+    margin[k], code, ns, nh = _support(
         points[:n],
         point_foot[:n],
-        foot_force,
+        foot_force[k],
         totals,
         totals,
         True,
@@ -810,11 +852,11 @@ def _flat_measurement(
         p0,
         limit,
         scratch,
-        in_contact,
-        zmp,
-        polygon,
+        in_contact[k],
+        zmp[k],
+        polygon[k],
     )
-    return margin, other, code, ns, nh
+    return other, code, ns, nh
 
 
 @numba.njit(cache=True)
@@ -839,10 +881,11 @@ def _chain(q, n, reverse, out):
 
 
 @numba.njit(cache=True)
-def _hull(points, q, hull):
+def _hull(points, q, hull, upper):
     """geometry.convex_hull for the loop's few contact points.
 
-    points (n, 2); q, hull: (≥ n + 1, 2) scratch and output.
+    points (n, 2); q, hull: (≥ n + 1, 2) scratch and output; upper (≥ n, 2) scratch (the
+    upper chain: no allocation a tick).
 
     Returns:
         The number of hull vertices (the same, in the same order, in hull) and whether it is
@@ -880,7 +923,6 @@ def _hull(points, q, hull):
             hull[i, 1] = q[i, 1]
         return nq, False
     lower = _chain(q, nq, False, hull) - 1
-    upper = np.empty((nq, 2))
     n_upper = _chain(q, nq, True, upper) - 1
     for i in range(n_upper):
         hull[lower + i, 0] = upper[i, 0]
