@@ -629,11 +629,8 @@ class WalkingController:
                                    model.body(f"{side.value}_foot").id)
                 for side in Side
             }  # fmt: skip
-            self._leg_points = self._request_points[-2:]  # hip, ankle (the last requests')
-            self._leg_vels = np.zeros((2, 3))
-            # (1, 3) each: the hip's and the ankle's point and velocity, as the RHC takes them
-            self._leg_views = (self._leg_points[:1], self._leg_points[1:], self._leg_vels[:1],
-                               self._leg_vels[1:])  # fmt: skip
+            # hip, ankle (the last requests'): the points and Jacobians the RHC measures
+            self._leg_points = self._request_points[-2:]
             self._leg_jacs = self._jacobian_rows[n_kin + 3 : n_kin + 9].reshape(2, 3, nv)
             self._hip_jac_dot = self._jacobian_rows[n_kin + 9 :]
             for foot, (hip, ankle) in self._leg_bodies.items():
@@ -773,16 +770,12 @@ class WalkingController:
         )  # fmt: skip
 
     def _plan_swing(self, t: float, swing: int, com, com_vel, acc_des) -> None:
-        """Measure the swing leg (its hip's and ankle's velocities, from the Jacobians
+        """Measure the swing leg (its hip and ankle, their velocities from the Jacobians
         :meth:`_frames` computed) and re-plan it with the swing-leg RHC."""
-        qvel, vels, jacs = self._qvel, self._leg_vels, self._leg_jacs  # jacs: _frames'
-        np.dot(jacs[0], qvel, out=vels[0])
-        np.dot(jacs[1], qvel, out=vels[1])
         rot = self._trunk_xmat
         rhc = self.swing_rhc
-        hip, ankle, hip_vel, ankle_vel = self._leg_views
-        rhc.measure(math.atan2(rot[3], rot[0]), com, hip, ankle, hip_vel, ankle_vel,
-                    self.ground)  # fmt: skip
+        rhc.measure_jacobians(math.atan2(rot[3], rot[0]), com, self._leg_points, self._leg_jacs,
+                              self._qvel, self.ground)  # fmt: skip
         phase, start = self._phase, self._swing_start[swing]  # where the tracker's path starts
         cached = self._swing_path  # the path changes with the phase (footstep adjustments)
         if cached[0] is not phase or cached[1] is not start:
