@@ -841,7 +841,10 @@ class WalkingController:
         # m c̈_xy only as far as the trunk's orientation allows (soft), which is how the
         # multibody effects the point mass ignores (swing-leg momentum) are absorbed: by the
         # CoM, which the RHC re-plans from next tick, not by the ZMP
-        zmp_ref = plan.zmp + self._zmp_offset
+        # plan.zmp + offset by its two floats: the ufunc on two (2,) arrays, its code cold
+        # after the planner, took ~2 µs in the loop (py-spy), this ~1 µs
+        pz, off = plan.zmp, self._zmp_offset
+        zmp_ref = np.array((pz[0] + off[0], pz[1] + off[1]))
         zmp = zmp_ref
         if self.terrain is not None:  # the ground and the soles' pitch under the footsteps
             phase = self._phase
