@@ -100,6 +100,28 @@ def test_meter_grows_its_scratch_for_more_contacts(name):
     assert all(checked) and meter._capacity > 1
 
 
+def test_meter_makes_its_contact_views_again_when_the_contacts_move():
+    # the views kept for a contact count are another MjData's contacts (the same count):
+    # the kernel finds the geoms elsewhere, and the meter measures with views made again
+    robot = load_robot("biped")
+    model = robot.model
+    data = mujoco.MjData(model)
+    initial_state(robot, data, 0, 0.0)
+    meter = ZmpMeter(robot, data, ground_plane(model, data, robot.index.floor_geom))
+    elsewhere = mujoco.MjData(model)
+    for _ in _states(robot, data, 5, 2):
+        mujoco.mj_copyData(elsewhere, model, data)
+        mujoco.mj_forward(model, elsewhere)
+        con = elsewhere.contact
+        assert data.ncon == elsewhere.ncon > 0
+        meter._fields = {
+            data.ncon: (con.geom, con.efc_address, con.dim, con.friction, con.frame, con.pos)
+        }
+        elsewhere.contact.frame[:] = 0.0  # a measurement of these views would show it
+        assert _meter_matches_measure(robot, data, meter)
+        assert np.shares_memory(meter._fields[data.ncon][0], data.contact.geom)
+
+
 @pytest.mark.parametrize("condim", [1, 3, 4, 6])
 @pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC])
 def test_contact_forces_are_mj_contact_force_bit_for_bit(condim, cone):

@@ -355,6 +355,10 @@ class ZmpMeter:
         # MuJoCo's contact list, bound once: a live view (its fields read the current ncon
         # and contacts at each access), and making it costs a few µs a tick in the loop
         self._contact = data.contact
+        # and its fields' views per contact count: all are the contact array's (ncon of
+        # them), so a tick fetches one (geom) and the kernel compares its address with the
+        # kept one's (each fetch costs some 0.4 µs in the loop)
+        self._fields: dict[int, tuple[np.ndarray, ...]] = {}
         self._totals = np.zeros(6)  # total force (3,) and moment about p0 (3,)
         self._fn = np.zeros(idx.nfeet + 1)  # non-flat plane: n·F per foot, then the total's
         self._grow(8)
@@ -441,10 +445,18 @@ class ZmpMeter:
         """
         data, con = self._data, self._contact
         if self._flat:  # (its kernel checks the scratch's size: data.ncon costs 1 µs a tick)
+            geom, efc_force = con.geom, data.efc_force
+            fields = self._fields.get(len(geom)) or self._fetch_fields(geom)
+            rows = (k, force, foot_force, in_contact, zmp, polygon, margin)
             other, code, n_support, n_hull = _flat_measurement(
-                data.efc_force, con.efc_address, con.dim, con.friction, con.frame, con.geom,
-                con.pos, *self._flat_args, k, force, foot_force, in_contact, zmp, polygon, margin,
-            )  # fmt: skip
+                efc_force, geom, *fields, *self._flat_args, *rows
+            )
+            if code == _MOVED:  # the contacts are elsewhere: their views made again
+                self._fields.clear()
+                fields = self._fetch_fields(geom)
+                other, code, n_support, n_hull = _flat_measurement(
+                    efc_force, geom, *fields, *self._flat_args, *rows
+                )
         else:
             other, code, n_support, n_hull = self._tilted(k, force, foot_force, in_contact, zmp,
                                                           polygon, margin)  # fmt: skip
@@ -470,6 +482,14 @@ class ZmpMeter:
                 return other
         margin[k] = float(geometry.signed_margin(zmp[k].copy(), hull))
         return other
+
+    def _fetch_fields(self, geom: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The contact fields the flat kernel reads after the geoms (views of the current
+        contacts, whose geoms are ``geom``), kept for their count."""
+        con = self._contact
+        fields = (geom, con.efc_address, con.dim, con.friction, con.frame, con.pos)
+        self._fields[len(geom)] = fields
+        return fields
 
     def _tilted(self, k, force, foot_force, in_contact, zmp, polygon, margin):
         """:meth:`log`'s kernels on a plane of another normal than e_z, with numpy's dots in
@@ -530,8 +550,9 @@ class ZmpMeter:
 # the compiled meter's outcome: done; a non-finite wrench (measure() decides all); the hull's
 # area test too close to call (geometry.convex_hull decides), with or without a ZMP; the
 # margin left to geometry.signed_margin (the ZMP not strictly inside a polygon); more contacts
-# than the scratch arrays hold (grown, then measured)
-_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN, _SMALL = 0, 1, 2, 3, 4, 5
+# than the scratch arrays hold (grown, then measured); the contacts' views kept for their
+# count no longer theirs (made again, then measured)
+_OK, _NON_FINITE, _BORDERLINE, _BORDERLINE_NO_ZMP, _MARGIN, _SMALL, _MOVED = range(7)
 _GROUND = -2  # the meter's role of a ground geom (others: their foot, or −1)
 _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
@@ -788,11 +809,12 @@ def _support(
 @numba.njit(cache=True)
 def _flat_measurement(
     efc_force,
+    geom,
+    kept_geom,
     efc_address,
     dim,
     friction,
     frame,
-    geom,
     pos,
     pyramidal,
     torque_free,
@@ -819,9 +841,12 @@ def _flat_measurement(
     (K, 2), polygon (K, P, 2) and, when done (_OK), margin (K,).
 
     Returns:
-        other contact, outcome (with _NON_FINITE, and _SMALL: scratch for fewer contacts, nothing
-        written), support points, hull vertices.
+        other contact, outcome (with _NON_FINITE, and, nothing written, _SMALL: scratch for
+        fewer contacts, _MOVED: the other fields not the geoms' array's), support points, hull
+        vertices.
     """
+    if kept_geom.ctypes.data != geom.ctypes.data or kept_geom.shape[0] != geom.shape[0]:
+        return False, _MOVED, 0, 0
     if geom.shape[0] > points.shape[0]:
         return False, _SMALL, 0, 0
     _contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal, torque_free, wrench)
