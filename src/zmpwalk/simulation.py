@@ -387,7 +387,7 @@ def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
     return ids
 
 
-# the checks below call solvers.base.all_finite and _log_tick robot.write_foot_positions:
+# the kernels below call other modules' (solvers.base.all_finite, robot.write_foot_positions):
 # numba's cache of a kernel does not follow an edit of another module's (clear the cache after
 # one)
 @numba.njit(cache=True)
