@@ -355,21 +355,25 @@ def _pm_solver(ocp, dt: float = 0.05, **kwargs) -> CGMRES:
 
 
 def _break_step(solver: CGMRES, calls, *, residual: float = math.nan, poison: bool = True):
-    """From now on, the updates numbered in ``calls`` (0 = the next) produce garbage."""
-    step = solver._step
+    """From now on, the updates numbered in ``calls`` (0 = the next) produce garbage (the step
+    the solver's updates call: with its parameters computed inside when its provider is
+    compiled, which returns the horizon too)."""
+    provided = solver._param_args is not None
+    name = "_provided_step" if provided else "_step"
+    step = getattr(solver, name)
     count = [0]
 
     def faulty(U, Udot, *args):
-        err, iters = step(U, Udot, *args)
+        err, iters, *horizon = step(U, Udot, *args)
         n = count[0]
         count[0] += 1
         if n in calls:
             if poison:
                 U[:] = math.nan
-            return residual, iters
-        return err, iters
+            err = residual
+        return (err, iters, *horizon)
 
-    solver._step = faulty
+    setattr(solver, name, faulty)
 
 
 def _drive(solver, ocp, x, t0: float, n: int, dt: float):
