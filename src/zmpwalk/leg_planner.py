@@ -113,7 +113,7 @@ class SwingLegSettings:
     min_horizon: float = 0.02
     n_div: int = 5
     zeta: float = 450.0
-    gmres_iterations: int = 20
+    gmres_iterations: int = 16  # 20: every biped criterion the same, residual p99 5-8 % lower
     nonlinear: bool = False
     margin: float = 0.02
     joints: float = 1e4
