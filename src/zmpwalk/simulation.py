@@ -36,6 +36,7 @@ first and last rows are NaN.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import threading
 import time
@@ -642,6 +643,11 @@ def run_scenario(
               base_position, level_height, trunk_rotation, *tick_logs)  # fmt: skip
     _physics_ok(warning_counts, warnings0, qacc)
     _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
+    # everything made so far (the models, the generated problems' sympy trees, the logs: some
+    # 250 000 objects) out of the cyclic garbage collector's sight until the loop ends: its
+    # full collections, triggered by the loop's short-lived objects, traversed them all (2-7
+    # us a tick on biped_walk). The loop's own objects are still collected.
+    gc.freeze()
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
@@ -779,6 +785,8 @@ def run_scenario(
         status = RunStatus.INTERRUPTED
         reason = f"interrupted at t = {k * period:.3f} s"
         k -= 1
+    finally:
+        gc.unfreeze()
     wall = time.perf_counter() - wall0
     n_done = k + 1
     ts = {key: value[:n_done] for key, value in ts.items()}
