@@ -109,11 +109,10 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     nb = nu + nc  # unknowns per stage
 
     @numba.njit(cache=False)
-    def residual(U, x0, T, P, N, X, L, dx, out):
-        """F(U, x0, T) into out (N*nb,); X, L (N*M+1, nx) are work arrays.
-
-        Each stage holds u_i over M Euler sub-steps; F_i = [mean over sub-steps of H_u; C].
-        """
+    def rollout(U, x0, T, P, N, X, dx):
+        """The states into X (N*M+1, nx): forward Euler from x0, each stage's input held over
+        its M sub-steps (``residual``'s forward pass; alone, the predictions' states without
+        the co-states and the conditions). dx (nx,) is a work array."""
         h = T / (N * M)
         X[0, :] = x0
         for i in range(N):
@@ -123,6 +122,15 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
                 f(X[s], ui, P[i], dx)
                 for j in range(nx):
                     X[s + 1, j] = X[s, j] + h * dx[j]
+
+    @numba.njit(cache=False)
+    def residual(U, x0, T, P, N, X, L, dx, out):
+        """F(U, x0, T) into out (N*nb,); X, L (N*M+1, nx) are work arrays.
+
+        Each stage holds u_i over M Euler sub-steps; F_i = [mean over sub-steps of H_u; C].
+        """
+        h = T / (N * M)
+        rollout(U, x0, T, P, N, X, dx)
         phix(X[N * M], P[N], L[N * M])
         g = np.empty(nu + nx + nc)  # [H_u; H_x; C] of a sub-step (the problem's "stage")
         for i in range(N - 1, -1, -1):
@@ -139,22 +147,6 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
                     L[s, j] = L[s + 1, j] + h * g[nu + j]
             for j in range(nc):  # C at the stage's start: the last sub-step computed (m = 0)
                 out[i * nb + nu + j] = g[nu + nx + j]
-
-    @numba.njit(cache=False)
-    def rollout(U, x0, T, P, N, X):
-        """The states of ``residual``'s forward pass alone into X (N*M+1, nx): the
-        predictions' (the recording's horizon every few ticks, the trot's swing-leg plan
-        every swing tick) without the co-states and the conditions."""
-        h = T / (N * M)
-        dx = np.empty(nx)
-        X[0, :] = x0
-        for i in range(N):
-            ui = U[i * nb : i * nb + nu]
-            for m in range(M):
-                s = i * M + m
-                f(X[s], ui, P[i], dx)
-                for j in range(nx):
-                    X[s + 1, j] = X[s, j] + h * dx[j]
 
     @numba.njit(cache=False)
     def dot(a, b):
@@ -810,7 +802,7 @@ class CGMRES(RecedingHorizonSolver):
         # the states need the stage parameters only through f (the residual's rest is not kept)
         track, N = self._params, self.n_div
         P = track.at(t, T, N) if self._predict_params else track.constant[: N + 1]
-        self._rollout(self.U, x, T, P, N, self._X)
+        self._rollout(self.U, x, T, P, N, self._X, self._dx)
         nb = self.ocp.nu + self.ocp.nc
         states = self._X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
         return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
