@@ -341,18 +341,28 @@ def ref_measure(rhc: SwingLegRhc, yaw, com, hips, ends, hip_vels, end_vels, plan
     return x, shift
 
 
-@pytest.mark.parametrize("n_legs", [1, 2])
-def test_measure_matches_numpy(n_legs):
+def _measured_legs(n_legs):
+    """The measurement tests' legs (knee back, then forward) and their hip offsets."""
     legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
             for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
-    offsets = [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)]
-    rhc = SwingLegRhc(legs, offsets, dt=0.002)
+    return legs, [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)]
+
+
+def _random_pose(rng, n_legs):
+    """A random heading, CoM (3,), hips and end points (n_legs, 3) within the legs' reach."""
+    yaw = rng.uniform(-math.pi, math.pi)
+    com = rng.normal(size=3) + np.array([0.0, 0.0, 0.85])
+    hips = com + rng.normal(0, 0.1, (n_legs, 3))
+    ends = hips + rng.uniform((-0.2, -0.2, -0.55), (0.2, 0.2, -0.3), (n_legs, 3))
+    return yaw, com, hips, ends
+
+
+@pytest.mark.parametrize("n_legs", [1, 2])
+def test_measure_matches_numpy(n_legs):
+    rhc = SwingLegRhc(*_measured_legs(n_legs), dt=0.002)
     rng = np.random.default_rng(5)
     for _ in range(10):
-        yaw = rng.uniform(-math.pi, math.pi)
-        com = rng.normal(size=3) + np.array([0.0, 0.0, 0.85])
-        hips = com + rng.normal(0, 0.1, (n_legs, 3))
-        ends = hips + rng.uniform((-0.2, -0.2, -0.55), (0.2, 0.2, -0.3), (n_legs, 3))
+        yaw, com, hips, ends = _random_pose(rng, n_legs)
         hv, ev = rng.normal(0, 0.3, (2, n_legs, 3))
         rhc.measure(yaw, com, hips, ends, hv, ev, 0.02)
         x, shift = ref_measure(rhc, yaw, com, hips, ends, hv, ev, 0.02)
@@ -493,16 +503,10 @@ def test_leg_paths_match_numpy():
 
 @pytest.mark.parametrize("n_legs", [1, 2])
 def test_measure_from_jacobians_is_measure_of_their_velocities_bit_for_bit(n_legs):
-    legs = [LegGeometry(lengths=(0.3, 0.28), masses=(1.0, 0.5), sole=(0.03, 0.04), knee=k)
-            for k in (-1.0, 1.0)[:n_legs]]  # fmt: skip
-    offsets = [(0.1 - 0.2 * k, -0.1) for k in range(n_legs)]
-    a, b = (SwingLegRhc(legs, offsets, dt=0.002) for _ in range(2))
+    a, b = (SwingLegRhc(*_measured_legs(n_legs), dt=0.002) for _ in range(2))
     rng = np.random.default_rng(8)
     for _ in range(20):
-        yaw = rng.uniform(-math.pi, math.pi)
-        com = rng.normal(size=3) + np.array([0.0, 0.0, 0.85])
-        hips = com + rng.normal(0, 0.1, (n_legs, 3))
-        ends = hips + rng.uniform((-0.2, -0.2, -0.55), (0.2, 0.2, -0.3), (n_legs, 3))
+        yaw, com, hips, ends = _random_pose(rng, n_legs)
         # sparse rows, as a leg's Jacobian is (its own joints and the base only)
         jacs = rng.normal(size=(2 * n_legs, 3, 18)) * (rng.random((2 * n_legs, 3, 18)) < 0.5)
         qvel = rng.normal(size=18)
