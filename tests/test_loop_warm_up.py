@@ -1,7 +1,11 @@
-"""The loop's warm-up (a copy of the controller compiles its kernels before the clock) and
-runs shorter than the contact debounce."""
+"""The loop's warm-up (a copy of the controller compiles its kernels before the clock), runs
+shorter than the contact debounce, and the set-up's objects frozen out of the garbage
+collector during the loop only."""
 
 from __future__ import annotations
+
+import gc
+import threading
 
 import numpy as np
 import pytest
@@ -9,6 +13,7 @@ import pytest
 import zmpwalk.simulation as simulation
 from zmpwalk.results import RunStatus
 from zmpwalk.scenario import load_scenario
+from zmpwalk.tracking import PostureController
 
 
 @pytest.mark.parametrize("name", ["biped_walk", "quadruped_trot"])
@@ -69,3 +74,29 @@ def test_no_kernel_is_compiled_or_loaded_after_the_warm_up():
     out = subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, *names], check=True,
                          capture_output=True, text=True, timeout=600).stdout  # fmt: skip
     assert out.splitlines() == [f"{name} []" for name in names]
+
+
+def test_the_loop_gives_the_frozen_objects_back_to_the_garbage_collector(monkeypatch):
+    # the loop runs with the set-up's objects frozen out of the collector (gc.freeze): they
+    # are unfrozen when it ends, normally, on an interruption and on an error
+    scenario = load_scenario("biped_stand", ["duration=0.05"])
+    gc.unfreeze()
+    simulation.run_scenario(scenario)
+    assert gc.get_freeze_count() == 0
+    stop = threading.Event()
+    stop.set()  # interrupted at its first tick
+    result = simulation.run_scenario(scenario, stop=stop)
+    assert result.status is RunStatus.INTERRUPTED and gc.get_freeze_count() == 0
+    original = PostureController.update
+    frozen = []
+
+    def failing_in_the_loop(self, state, t):  # (the warm-up's updates run before the freeze)
+        if gc.get_freeze_count() == 0:
+            return original(self, state, t)
+        frozen.append(gc.get_freeze_count())
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(PostureController, "update", failing_in_the_loop)
+    with pytest.raises(RuntimeError, match="injected"):
+        simulation.run_scenario(scenario)
+    assert frozen and frozen[0] > 10_000 and gc.get_freeze_count() == 0

@@ -643,11 +643,6 @@ def run_scenario(
               base_position, level_height, trunk_rotation, *tick_logs)  # fmt: skip
     _physics_ok(warning_counts, warnings0, qacc)
     _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
-    # everything made so far (the models, the generated problems' sympy trees, the logs: some
-    # 250 000 objects) out of the cyclic garbage collector's sight until the loop ends: its
-    # full collections, triggered by the loop's short-lived objects, traversed them all (2-7
-    # us a tick on biped_walk). The loop's own objects are still collected.
-    gc.freeze()
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording
@@ -668,6 +663,11 @@ def run_scenario(
     # the enum members the loop compares with, bound once (an enum class's attribute costs
     # 0.1 µs a lookup)
     solver_diverged, diverged = SolverStatus.DIVERGED, RunStatus.DIVERGED
+    # everything made so far (the models, the generated problems' sympy trees, the logs: some
+    # 250 000 objects) out of the cyclic garbage collector's sight until the loop ends: its
+    # full collections, triggered by the loop's short-lived objects, traversed them all (2-7
+    # us a tick on biped_walk). The loop's own objects are still collected.
+    gc.freeze()
     try:
         for k in range(n_ticks):
             if stop_requested is not None and stop_requested():
