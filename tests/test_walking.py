@@ -176,3 +176,27 @@ def test_held_feet_follow_every_ticks_contacts(monkeypatch):
     result = run_scenario(load_scenario("biped_walk", overrides=["duration=1.6"]))
     assert result.status is RunStatus.OK, result.summary.get("reason")
     assert landings  # a foot landed: the contact test itself ran
+
+
+def test_the_sole_sway_index_counts_only_ticks_on_one_measured_foot():
+    # single support by the debounced phases, the stance sole at the origin, the ZMP 1 cm off
+    # it; then 30 ms after a touchdown the phases still say single support while both feet
+    # carry the robot and the ZMP is between them (0.1 m to the side): not the stance sole's
+    from zmpwalk.metrics import _single_support_metrics
+
+    n = 600
+    t = np.arange(n) * 0.002
+    contact = np.zeros((n, 2), dtype=bool)
+    contact[:, 0] = True
+    contact[300:, 1] = True  # the second foot lands at 0.6 s
+    feet = np.zeros((n, 2, 3))
+    feet[:, 1, 1] = 0.2
+    zmp = np.tile([0.01, -0.01], (n, 1))
+    zmp[300:] = [0.0, 0.1]  # between the feet once both carry the robot
+    ts = {"t": t, "foot_contact": contact, "foot_position": feet, "zmp_measured": zmp,
+          "zmp_ref": zmp.copy(), "zmp_margin": np.full(n, 0.02)}  # fmt: skip
+    m = _single_support_metrics(ts, 0.002)
+    # 2 × the 1 cm offset: the 10 double-contact ticks within the debounce (40 ms, less the
+    # 20 ms excluded around the debounced touchdown) would make it 0.2 m wide at p99
+    assert m["zmp_sway_sole_length"] == pytest.approx(0.02)
+    assert m["zmp_sway_sole_width"] == pytest.approx(0.02)

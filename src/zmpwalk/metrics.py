@@ -94,7 +94,11 @@ def _single_support_metrics(ts: Mapping[str, np.ndarray], period: float) -> dict
             feet = np.asarray(ts["foot_position"])[single][:, :, :2]
             stance = np.argmax(phases[single], axis=1)
             rel = zmp - feet[np.arange(len(stance)), stance]
-            ok = np.isfinite(rel).all(axis=1)
+            # on one foot as measured too: the debounced phases call single support the
+            # first ~40 ms after a touchdown, where both feet carry the robot and the ZMP is
+            # between them (they made a 0.065 m sole "need" 0.113 m)
+            alone = np.asarray(ts["foot_contact"])[single].sum(axis=1) == 1
+            ok = np.isfinite(rel).all(axis=1) & alone
             if ok.any():
                 # 99 % of the ticks, like the margin criterion (the last 1 % are the
                 # instants a CoP is pinned at its sole's edge); world axes: straight walks
@@ -172,7 +176,8 @@ def run_metrics(
         excluded): ``min_ss_zmp_margin_p1`` [m], ``max_ss_zmp_tracking_rms`` [m],
         ``min_ss_ref_inside_fraction``; ``zmp_sway_sole_length`` and ``_width`` [m] (twice the
         measured ZMP's distance from the stance sole's centre that 99 % of the ticks stay
-        within, world axes: the sole the sway needs, the seed's §3.4.1 index);
+        within, world axes, over those ticks with one foot in contact as measured too: the
+        sole the sway needs, the seed's §3.4.1 index);
         ``max_stance_slip`` [m] (needs ``foot_position``).
     """
     t = np.asarray(ts["t"], dtype=float)
