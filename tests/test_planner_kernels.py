@@ -18,6 +18,7 @@ from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
     DELTA,
     LegGeometry,
+    LocalPlan,
     SwingLegRhc,
     ankle_path,
     leg_angles,
@@ -517,3 +518,14 @@ def test_measure_from_jacobians_is_measure_of_their_velocities_bit_for_bit(n_leg
         assert np.array_equal(a._hip_dev, b._hip_dev)
         assert np.array_equal(a._hip_vel_dev, b._hip_vel_dev)
         assert a.heading == b.heading and a.plane == b.plane
+
+
+def test_local_plan_in_place_is_local_plan_bit_for_bit():
+    plan = LocalPlan(0.1)
+    rng = np.random.default_rng(9)
+    for k in range(5):
+        com, vel, acc = rng.normal(size=(3, 3))
+        got = plan(0.3 * k, com, vel, acc)
+        assert all(a is b for a, b in zip(got, plan.arrays, strict=True))  # its own, refilled
+        for a, b in zip(got, local_plan(0.3 * k, com, vel, acc, 0.1), strict=True):
+            assert np.array_equal(a, b)

@@ -413,6 +413,15 @@ def local_plan(t, com, com_vel, com_acc, horizon, nodes, gravity):
     times = np.empty(nodes)
     states = np.empty((nodes, 6))
     inputs = np.zeros((nodes - 1, 5))
+    local_plan_into(t, com, com_vel, com_acc, horizon, gravity, times, states, inputs)
+    return times, states, inputs
+
+
+@numba.njit(cache=True)
+def local_plan_into(t, com, com_vel, com_acc, horizon, gravity, times, states, inputs):
+    """:func:`local_plan` into times (nodes,), states (nodes, 6) and inputs (nodes − 1, 5)
+    (its ZMP columns left as they are): a swing tick's plan with no arrays to box."""
+    nodes = times.shape[0]
     step = horizon / (nodes - 1)
     for k in range(nodes):
         tau = horizon if k == nodes - 1 else k * step
@@ -424,7 +433,6 @@ def local_plan(t, com, com_vel, com_acc, horizon, nodes, gravity):
         inputs[k, 0] = com_acc[0]
         inputs[k, 1] = com_acc[1]
         inputs[k, 2] = com_acc[2] + gravity
-    return times, states, inputs
 
 
 @numba.njit(cache=True)

@@ -51,6 +51,7 @@ from zmpwalk.solvers.base import CompiledParams, all_finite
 
 __all__ = [
     "LegGeometry",
+    "LocalPlan",
     "SwingLegRhc",
     "SwingLegSettings",
     "ankle_path",
@@ -146,6 +147,21 @@ def local_plan(t: float, com, com_vel, com_acc, horizon: float, nodes: int = 6):
     return _kernels.local_plan(float(t), np.asarray(com, dtype=float),
                                np.asarray(com_vel, dtype=float), np.asarray(com_acc, dtype=float),
                                float(horizon), int(nodes), GRAVITY)  # fmt: skip
+
+
+class LocalPlan:
+    """:func:`local_plan` into arrays of its own, re-filled at each call (a swing tick's plan
+    without new arrays: numba's boxing of the three cost ~1 us a call)."""
+
+    def __init__(self, horizon: float, nodes: int = 6):
+        self.horizon = float(horizon)
+        self.arrays = (np.zeros(nodes), np.zeros((nodes, 6)), np.zeros((nodes - 1, 5)))
+
+    def __call__(self, t: float, com, com_vel, com_acc) -> tuple:
+        """The plan at t (:func:`local_plan`'s layout), float64 arrays (3,) only; the same
+        three arrays every call."""
+        _kernels.local_plan_into(t, com, com_vel, com_acc, self.horizon, GRAVITY, *self.arrays)
+        return self.arrays
 
 
 def swing_positions(p0, p1, start: float, duration: float, times, height: float):

@@ -58,12 +58,7 @@ from zmpwalk._walking_kernels import (
     step_residual,
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
-from zmpwalk.leg_planner import (
-    LegGeometry,
-    SwingLegRhc,
-    ankle_path_spec,
-    local_plan,
-)
+from zmpwalk.leg_planner import LegGeometry, LocalPlan, SwingLegRhc, ankle_path_spec
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -631,6 +626,7 @@ class WalkingController:
             }  # fmt: skip
             # hip, ankle (the last requests'): the points and Jacobians the RHC measures
             self._leg_points = self._request_points[-2:]
+            self._local_plan = LocalPlan(swing_rhc.settings.horizon)  # the plan it follows
             self._leg_jacs = self._jacobian_rows[n_kin + 3 : n_kin + 9].reshape(2, 3, nv)
             self._hip_jac_dot = self._jacobian_rows[n_kin + 9 :]
             for foot, (hip, ankle) in self._leg_bodies.items():
@@ -783,8 +779,7 @@ class WalkingController:
             path = ankle_path_spec(phase, self.ground, self.gait.swing_height,
                                    rhc.legs[0].sole, p0, yaw0)  # fmt: skip
             cached = self._swing_path = (phase, start, path[None])
-        plan = local_plan(t, com, com_vel, acc_des, rhc.settings.horizon)
-        rhc.update(t, phase.start, cached[2], plan)
+        rhc.update(t, phase.start, cached[2], self._local_plan(t, com, com_vel, acc_des))
 
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
