@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from zmpwalk._planner_kernels import interp_at, knot_index, leg_paths, line_params
+from zmpwalk._planner_kernels import horizon_plan, interp_at, knot_index, leg_paths, line_params
 from zmpwalk.errors import SolverError
 from zmpwalk.gait import plan_biped_walk
 from zmpwalk.leg_planner import (
@@ -529,3 +529,20 @@ def test_local_plan_in_place_is_local_plan_bit_for_bit():
         assert all(a is b for a, b in zip(got, plan.arrays, strict=True))  # its own, refilled
         for a, b in zip(got, local_plan(0.3 * k, com, vel, acc, 0.1), strict=True):
             assert np.array_equal(a, b)
+
+
+def test_horizon_plan_is_the_numpy_prediction_bit_for_bit():
+    # RhcPlanner.predict's arrays as it formed them in numpy: the CoM above the plane, the
+    # inputs' ZMP plus the track's offset at the stage starts (np.interp)
+    rng = np.random.default_rng(10)
+    track_t = np.linspace(0.0, 5.0, 5001)
+    ox, oy = rng.normal(0.0, 0.01, (2, len(track_t)))
+    for t in (0.0, 1.2345, 4.5):
+        states, inputs = rng.normal(size=(41, 6)), rng.normal(size=(40, 5))
+        com, zmp = horizon_plan(states, inputs, 0.03, t, 1.0, track_t, ox, oy)
+        want_com = states[:, :3].copy()
+        want_com[:, 2] += 0.03
+        times = t + np.arange(40) * (1.0 / 40)
+        offset = np.stack([np.interp(times, track_t, ox), np.interp(times, track_t, oy)], axis=-1)
+        assert np.array_equal(com, want_com)
+        assert np.array_equal(zmp, inputs[:, 3:5] + offset)

@@ -106,6 +106,30 @@ def interp_pair(times, xp, fx, fy):
 
 
 @numba.njit(cache=True)
+def horizon_plan(states, inputs, plane, t, horizon, track_t, ox, oy):
+    """:meth:`zmpwalk.planner.RhcPlanner.predict`'s arrays in one call: the CoM (N+1, 3) in
+    the world frame (the states' (N+1, 6) positions, z above the ZMP ``plane``) and the
+    robot's expected ZMP (N, 2) (the inputs' (N, 5) ZMP columns plus the track's multibody
+    offset (track_t, ox, oy) at the stage starts t + i T/N, as np.interp, to the bit). The
+    recording asks every 10 ticks; its numpy steps cost ~3 us a tick in the loop."""
+    N = inputs.shape[0]
+    com = np.empty((N + 1, 3))
+    for i in range(N + 1):
+        com[i, 0] = states[i, 0]
+        com[i, 1] = states[i, 1]
+        com[i, 2] = states[i, 2] + plane
+    step = horizon / N
+    zmp = np.empty((N, 2))
+    j = 0
+    for i in range(N):
+        ti = t + i * step
+        j = knot_index(ti, track_t, j)
+        zmp[i, 0] = inputs[i, 3] + interp_at(ti, track_t, ox, j)
+        zmp[i, 1] = inputs[i, 4] + interp_at(ti, track_t, oy, j)
+    return com, zmp
+
+
+@numba.njit(cache=True)
 def cog_params(times, base, track_t, track_x, track_y, cols, stand, walk, ramp_end):
     """(K, np) the CoG RHC's stage parameters at times (K,): ``base`` (np,) with the ZMP
     target (track_t, track_x, track_y: the table, less the multibody offset) in the columns

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import cog_params, interp_pair
+from zmpwalk._planner_kernels import cog_params, horizon_plan, interp_pair
 from zmpwalk.gait import BipedGait
 from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
@@ -243,12 +243,9 @@ class RhcPlanner:
         """The plan over the horizon from the last update's state: CoM (N+1, 3) in the world
         frame [m] and the robot's expected ZMP (N, 2) [m] (the point mass's plus the offset)."""
         states, inputs = self.solver.predicted(t, self._state)
-        com = states[:, :3].copy()
-        com[:, 2] += self._plane
-        n = inputs.shape[0]
-        times = t + np.arange(n) * (self.solver.horizon(t) / n)
         track = self.track
-        return com, inputs[:, 3:5] + interp_pair(times, track.t, track._ox, track._oy)
+        return horizon_plan(states, inputs, self._plane, t, self.solver.horizon(t), track.t,
+                            track._ox, track._oy)  # fmt: skip
 
     def plan_states(self, t: float):
         """The last update's plan over its horizon: node times (N+1,), the point mass's
