@@ -227,6 +227,9 @@ class RhcPlanner:
         self._cols = np.array([idx["uf_u_zmp_x"], idx["uf_u_zmp_y"], idx["xf_x"], idx["xf_y"],
                                idx["xf_z"]])  # fmt: skip
         self._iz = idx["xf_z"]
+        # on flat ground the parameters are cog_params' alone, called inside the update
+        flat = track.ground is None
+        params = CompiledParams(cog_params, self._cog_args) if flat else self._params
         self.solver = CGMRES(
             self.ocp,
             HorizonSchedule(horizon, "fixed"),
@@ -234,7 +237,7 @@ class RhcPlanner:
             dt=dt,
             zeta=zeta,
             gmres_iterations=gmres_iterations,
-            params=self._params if track.ground is not None else self._compiled_params(),
+            params=params,
         )
         self._state = np.zeros(6)
         self._plane = self.ground  # the tick's ZMP plane height [m]
@@ -264,11 +267,6 @@ class RhcPlanner:
         self.update(0.0, com, com_vel)
         self.predict(0.0)
         self.solver.reset()
-
-    def _compiled_params(self) -> CompiledParams:
-        """The parameters on flat ground: :func:`~zmpwalk._planner_kernels.cog_params` of
-        :meth:`_cog_args`, which C/GMRES calls inside its compiled update."""
-        return CompiledParams(cog_params, self._cog_args)
 
     def _cog_args(self) -> tuple:
         """:func:`~zmpwalk._planner_kernels.cog_params`' arguments after the times: the ZMP
