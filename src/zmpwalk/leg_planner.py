@@ -335,9 +335,7 @@ class SwingLegRhc:
         The model's CoG is put where its hips are the measured ones less the model's
         offsets (on average, for two legs), so each leg's end point (and so its clearance)
         is the measured one; the CoG RHC's plan is moved by the same amount (``shift``)."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        self.heading = (c, s)
-        self.plane = float(plane)
+        c, s = self._frame(yaw, plane)
         hips = np.asarray(hips, dtype=float).reshape(-1, 3)
         ends = np.asarray(ends, dtype=float).reshape(-1, 3)
         hip_vels = np.asarray(hip_vels, dtype=float).reshape(-1, 3)
@@ -354,14 +352,18 @@ class SwingLegRhc:
         first) and their position Jacobians ``jacs`` (2n, 3, nv) at the joint velocities
         ``qvel`` (nv,): the velocities J q̇ (numpy's np.dot, to the bit) and the state in one
         compiled call; float64 C-contiguous arrays only (the controller's own buffers)."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        self.heading = (c, s)
-        self.plane = float(plane)
+        c, s = self._frame(yaw, plane)
         _kernels.swing_state_jacobians(
             self.x, self.shift, self._hip_dev, self._hip_vel_dev, self._vels, c, s, com, points,
             jacs, qvel, self.plane, self.floor, self.hip_offsets, self._lengths, self._knees,
             self._th, self._w, self._d,
         )  # fmt: skip
+
+    def _frame(self, yaw: float, plane: float) -> tuple[float, float]:
+        """The measurement's heading (cos, sin of ``yaw``) and ground height, kept."""
+        self.heading = c_s = (math.cos(yaw), math.sin(yaw))
+        self.plane = float(plane)
+        return c_s
 
     # ------------------------------------------------------------------ references
 
