@@ -6,6 +6,7 @@ solve_bvp of the continuous finite-horizon problem for first inputs.
 """
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -272,3 +273,102 @@ def test_a_compiled_parameter_provider_updates_as_the_same_provider_called_from_
         assert np.array_equal(compiled.U, plain.U) and np.array_equal(compiled.Udot, plain.Udot)
     # the parameters the update used are the track's at t's nodes
     np.testing.assert_array_equal(compiled._P[:41], planners[0]._params(_node_times(t, 1.0, 40)))
+
+
+def _biped_line_solver(preconditioner: str, kmax: int, substeps: int = 1):
+    """A biped walk's CoG RHC (3D point mass, the ZMP's equality constraints) and a C/GMRES on
+    its problem with the given preconditioner, its parameters from the planner."""
+    gait = plan_biped_walk(n_steps=4, step_length=0.25, step_width=0.2, single_support=0.6,
+                           double_support=0.1)  # fmt: skip
+    planner = RhcPlanner(ZmpTrack(gait), height=0.8, dt=0.002, horizon=1.0, n_div=20)
+    solver = CGMRES(
+        planner.ocp, HorizonSchedule(1.0, "fixed"), n_div=20, dt=0.002, zeta=500.0,
+        gmres_iterations=kmax, params=lambda times: planner._params(times),
+        preconditioner=preconditioner, substeps=substeps,
+    )  # fmt: skip
+    return planner, solver
+
+
+def test_block_jacobi_factors_the_stages_saddle_points():
+    # the factor kernel against numpy's inverse of the blocks assembled from the problem's
+    # own second-derivative kernels: H_uu averaged over the stage's two sub-steps, C_u at the
+    # stage's start, the multipliers' block zero
+    _, solver = _biped_line_solver("block-jacobi", 10, substeps=2)
+    x = np.array([0.01, -0.02, 0.8, 0.1, 0.05, 0.0])
+    solver.update(0.5, x)  # a solution to factor at
+    n_div, nu, nc = solver.n_div, solver.ocp.nu, solver.ocp.nc
+    nb, k = nu + nc, solver.ocp.kernels
+    T = solver.horizon(0.5)
+    P = solver._params.at(0.5, T, n_div)
+    out = np.empty(solver.U.size)
+    solver._residual(solver.U, x, T, P, n_div, solver._X, solver._L, solver._dx, out)
+    generated = sys.modules[solver._step.py_func.__module__]
+    pc = np.zeros((n_div, nb * nb))
+    generated.block_factor(solver.U, P, n_div, solver._X, solver._L, pc)
+    applied = np.empty((n_div * nb, n_div * nb))  # M⁻¹ column by column
+    out = np.empty(n_div * nb)
+    for j, e in enumerate(np.eye(n_div * nb)):
+        generated.block_apply(e, n_div, pc, out)
+        applied[:, j] = out
+    for i in range(n_div):
+        u, rho = solver.U[i * nb : i * nb + nu], solver.U[i * nb + nu : (i + 1) * nb]
+        block = np.zeros((nb, nb))
+        for m in range(2):
+            huu = np.empty((nu, nu))
+            k.huu(solver._X[2 * i + m], u, solver._L[2 * i + m + 1], rho, P[i], huu)
+            block[:nu, :nu] += huu / 2
+        cu = np.empty((nc, nu))
+        k.cu(solver._X[2 * i], u, P[i], cu)
+        block[nu:, :nu], block[:nu, nu:] = cu, cu.T
+        sl = slice(i * nb, (i + 1) * nb)
+        want = np.linalg.inv(block)
+        # Gauss–Jordan against LAPACK's LU: rounding only (the blocks are conditioned ~1e4)
+        np.testing.assert_allclose(applied[sl, sl], want, rtol=1e-9,
+                                   atol=1e-12 * np.abs(want).max())  # fmt: skip
+        applied[sl, sl] = 0.0
+    assert not applied.any()  # nothing across stages
+
+
+def _krylov_error(preconditioner: str, kmax: int) -> float:
+    """Relative error of one update's U̇ against F_U U̇ = −ζF − F_x ẋ − F_t solved directly
+    (F_U by central differences of the residual, numpy's solve), from U̇ = 0."""
+    _, solver = _biped_line_solver(preconditioner, kmax)
+    x = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
+    for k in range(200):  # into the walk's first steps
+        x[:3] += 0.002 * x[3:]
+        x[3:] += 0.002 * np.array([0.2 * math.sin(3 * k * 0.002), 0.1, 0.0])
+        solver.update(0.4 + 0.002 * k, x)
+    t = 0.8
+    U = solver.U.copy()
+    solver.Udot[:] = 0.0
+    solver.update(t, x)
+    n, n_div, h = U.size, solver.n_div, solver.h
+    T0, T1 = solver.horizon(t), solver.horizon(t + h)
+    P0, P1 = solver._params.at_pair(t, T0, t + h, T1, n_div)
+
+    def residual(Uv, xv, T, P):
+        out = np.empty(n)
+        solver._residual(Uv, xv, T, P, n_div, solver._X, solver._L, solver._dx, out)
+        return out
+
+    xdot = np.empty(solver.ocp.nx)
+    solver.ocp.kernels.f(x, U[: solver.ocp.nu], P0[0], xdot)
+    x1 = x + h * xdot
+    F0, F1 = residual(U, x, T0, P0), residual(U, x1, T1, P1)
+    rhs = -solver.zeta * F0 - (F1 - F0) / h
+    eps, eye = 1e-6, np.eye(n)
+    jac = np.column_stack([
+        (residual(U + eps * e, x1, T1, P1) - residual(U - eps * e, x1, T1, P1)) / (2 * eps)
+        for e in eye
+    ])  # fmt: skip
+    want = np.linalg.solve(jac, rhs)
+    return float(np.linalg.norm(solver.Udot - want) / np.linalg.norm(want))
+
+
+def test_block_jacobi_solves_the_zmp_constrained_newton_system_in_fewer_iterations():
+    # the ZMP's equality constraints make F_U a saddle point with multipliers and inputs of
+    # different scales: plain GMRES leaves much of U̇'s error after 10 iterations, the
+    # stage-block preconditioned one little (measured 0.99 against 0.05)
+    plain, blocks = _krylov_error("none", 10), _krylov_error("block-jacobi", 10)
+    assert blocks < 0.25 * plain
+    assert blocks < 0.2

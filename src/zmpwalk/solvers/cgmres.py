@@ -27,6 +27,13 @@ Hessian of the cost (L_xx, L_uu, φ_xx on the stage maps linearised over the hel
 divided by Δτ, applied by a Riccati recursion in O(N) and factored once per update. The
 continuation, the forward-difference products and the residual are unchanged.
 
+With constraints (the ZMP's equality) ``preconditioner="block-jacobi"`` applies instead: M is
+F_U's block diagonal without the terms through the dynamics, per stage the saddle point
+[H_uu C_uᵀ; C_u 0] of its own inputs and multipliers (O(N nb³) to factor, O(N nb²) to apply).
+It removes the spread of the input weights and the multipliers' scale (on the trot's line
+problem F_U is conditioned ~3e6, F_U M⁻¹ ~2e5, and 30 plain iterations leave ~80 % of U̇'s
+error where 15 preconditioned ones leave 0.3 %).
+
 **Fallback (closed loop, ``fallback=True`` or :meth:`CGMRES.enable_fallback`).** An update whose
 residual is non-finite, or above ``max_residual``, has no usable solution. The solver then
 falls back, in this order, to (1) the last accepted solution shifted by the stages elapsed since
@@ -68,6 +75,9 @@ from zmpwalk.solvers.base import (
 )
 
 __all__ = ["CGMRES"]
+
+# the preconditioners and their codes in the kernels (``use_pc``)
+_PRECONDITIONERS = {"none": 0, "gauss-newton": 1, "block-jacobi": 2}
 
 
 @numba.njit(cache=True)
@@ -272,9 +282,106 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             dxi = A @ dxi + B @ d
 
     @numba.njit(cache=False)
+    def block_factor(U, P, N, X, L, pc):
+        """Factor the stage-block preconditioner into ``pc`` (N, nb²): per stage the inverse of
+
+            B_i = [H_uu  C_uᵀ]
+                  [C_u   0  ]   at (x_i, u_i, λ_{i+1}, ρ_i) (H_uu averaged over the sub-steps),
+
+        the part of F_U's diagonal block that does not pass through the dynamics (the rest is
+        O(Δτ)); X, L are those of the last ``residual`` at U (the same x0, T, P). Gauss–Jordan
+        in place with partial pivoting (the row swaps undone as column swaps at the end). A
+        singular block is replaced by the identity (a preconditioner only needs to be
+        invertible: the solution GMRES converges to is F_U's)."""
+        hb = np.empty((nu, nu))
+        cb = np.empty((nc, nu))
+        swaps = np.empty(nb, dtype=np.int64)
+        for i in range(N):
+            ui = U[i * nb : i * nb + nu]
+            rhoi = U[i * nb + nu : (i + 1) * nb]
+            a = pc[i].reshape((nb, nb))
+            a[:, :] = 0.0
+            for m in range(M):
+                s = i * M + m
+                huu(X[s], ui, L[s + 1], rhoi, P[i], hb)
+                for r in range(nu):
+                    for q in range(nu):
+                        a[r, q] += hb[r, q] / M
+            cu(X[i * M], ui, P[i], cb)
+            for r in range(nc):
+                for q in range(nu):
+                    a[nu + r, q] = cb[r, q]
+                    a[q, nu + r] = cb[r, q]
+            for col in range(nb):
+                p = col
+                big = abs(a[col, col])
+                for r in range(col + 1, nb):
+                    if abs(a[r, col]) > big:
+                        big = abs(a[r, col])
+                        p = r
+                if not big > 0.0:  # zero or NaN: this stage unpreconditioned
+                    a[:, :] = 0.0
+                    for r in range(nb):
+                        a[r, r] = 1.0
+                        swaps[r] = r
+                    break
+                swaps[col] = p
+                if p != col:
+                    for q in range(nb):
+                        tmp = a[col, q]
+                        a[col, q] = a[p, q]
+                        a[p, q] = tmp
+                inv = 1.0 / a[col, col]
+                a[col, col] = 1.0
+                for q in range(nb):
+                    a[col, q] *= inv
+                for r in range(nb):
+                    w = a[r, col]
+                    if r != col and w != 0.0:
+                        a[r, col] = 0.0
+                        for q in range(nb):
+                            a[r, q] -= w * a[col, q]
+            for col in range(nb - 1, -1, -1):
+                p = swaps[col]
+                if p != col:
+                    for r in range(nb):
+                        tmp = a[r, col]
+                        a[r, col] = a[r, p]
+                        a[r, p] = tmp
+
+    @numba.njit(cache=False)
+    def block_apply(v, N, pc, out):
+        """out = M⁻¹ v with M the stage blocks of ``block_factor``."""
+        for i in range(N):
+            row = pc[i]
+            o = i * nb
+            for r in range(nb):
+                acc = 0.0
+                for q in range(nb):
+                    acc += row[r * nb + q] * v[o + q]
+                out[o + r] = acc
+
+    @numba.njit(cache=False)
+    def precondition(v, dtau, N, pc, use_pc, out):
+        """out = M⁻¹ v by the preconditioner ``use_pc`` (1 Gauss–Newton, 2 stage blocks)."""
+        if use_pc == 1:
+            gn_apply(v, dtau, N, pc, out)
+        else:
+            block_apply(v, N, pc, out)
+
+    @numba.njit(cache=False)
+    def factor(U, x0, T, P, N, X, L, pc, use_pc):
+        """Factor the preconditioner ``use_pc`` at (U, x0, T, P); X, L those of the last
+        ``residual`` there (the stage blocks' inputs)."""
+        if use_pc == 1:
+            gn_factor(U, x0, T, P, N, pc)
+        elif use_pc == 2:
+            block_factor(U, P, N, X, L, pc)
+
+    @numba.njit(cache=False)
     def fdgmres(U, x, T, P, N, Fbase, b, kmax, h, X, L, dx, work, delta, pc, use_pc):
         """delta += v ≈ A⁻¹ (b − A delta) by GMRES(kmax) with A v = (F(U + h v) − Fbase) / h,
-        right-preconditioned by M⁻¹ (``pc``, see ``gn_factor``) when ``use_pc``.
+        right-preconditioned by M⁻¹ (``pc``, see ``factor``) when ``use_pc``.
 
         ``delta`` is the initial guess on entry (its product is taken into the right-hand
         side). Returns the Krylov iterations used.
@@ -304,7 +411,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         for kk in range(kmax):
             v = V[kk]
             if use_pc:
-                gn_apply(V[kk], T / N, N, pc, zv)
+                precondition(V[kk], T / N, N, pc, use_pc, zv)
                 v = zv
             for j in range(n):
                 Uh[j] = U[j] + h * v[j]
@@ -338,7 +445,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             for j in range(n):
                 corr[j] += y[i] * V[i, j]
         if use_pc:
-            gn_apply(corr, T / N, N, pc, zv)
+            precondition(corr, T / N, N, pc, use_pc, zv)
             corr[:] = zv
         for j in range(n):
             delta[j] += corr[j]
@@ -366,8 +473,8 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         for j in range(n):
             rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) * inv_h
         # F_U U̇ = −ζF − F_x ẋ − F_t, warm-started from the previous U̇.
-        if use_pc:
-            gn_factor(U, x1, T1, P1, N, pc)
+        if use_pc:  # (X, L are residual's at U, x1: F1's)
+            factor(U, x1, T1, P1, N, X, L, pc, use_pc)
         iters = fdgmres(U, x1, T1, P1, N, F1, rhs, kmax, h, X, L, dx, work, Udot, pc, use_pc)
         err = rms(F0, N)
         for j in range(nu):
@@ -394,8 +501,8 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             for j in range(n):
                 rhs[j] = -F0[j]
                 delta[j] = 0.0
-            if use_pc:
-                gn_factor(U, x, T, P, N, pc)
+            if use_pc:  # (X, L are residual's at U: F0's)
+                factor(U, x, T, P, N, X, L, pc, use_pc)
             fdgmres(U, x, T, P, N, F0, rhs, kmax, h, X, L, dx, work, delta, pc, use_pc)
             a = 1.0
             improved = False
@@ -545,9 +652,11 @@ class CGMRES(RecedingHorizonSolver):
             plant sees, which fast closed-loop modes need (the 3-link).
         init_newton_iterations / init_gmres_iterations: Newton–GMRES steps and Krylov size of
             the initialisation when T(t0) > 0 (a fixed horizon), after the zero-horizon guess.
-        preconditioner: ``"none"`` (default: Ohtsuka's plain GMRES) or ``"gauss-newton"``:
-            right preconditioning of GMRES by the Gauss–Newton approximation of F_U (see the
-            module docstring); unconstrained problems with second-order kernels only.
+        preconditioner: ``"none"`` (default: Ohtsuka's plain GMRES), ``"gauss-newton"``:
+            right preconditioning of GMRES by the Gauss–Newton approximation of F_U
+            (unconstrained problems with second-order kernels only), or ``"block-jacobi"``:
+            by the stages' own blocks [H_uu C_uᵀ; C_u 0] (any problem); see the module
+            docstring.
         init_continuation_steps: Horizon continuation of the initialisation: Newton–GMRES on
             T(t0)·k/n for k = 1..n (same N), each from the previous solution (default 1).
         fallback: Fall back when an update's solution is unusable (see the module docstring;
@@ -604,11 +713,10 @@ class CGMRES(RecedingHorizonSolver):
             ocp, ("cgmres", self.substeps, name),
             lambda: _load_kernels(ocp, self.substeps, kernel),
         )  # fmt: skip
-        if preconditioner not in ("none", "gauss-newton"):
-            raise SolverError(
-                f"preconditioner {preconditioner!r}: expected 'none' or 'gauss-newton'"
-            )
-        if preconditioner != "none" and (ocp.nc or not hasattr(ocp.kernels, "hxx")):
+        if preconditioner not in _PRECONDITIONERS:
+            expected = ", ".join(repr(k) for k in _PRECONDITIONERS)
+            raise SolverError(f"preconditioner {preconditioner!r}: expected one of {expected}")
+        if preconditioner == "gauss-newton" and (ocp.nc or not hasattr(ocp.kernels, "hxx")):
             raise SolverError(
                 f"{ocp.name}: the Gauss–Newton preconditioner needs an unconstrained problem "
                 "with second-order kernels"
@@ -617,12 +725,15 @@ class CGMRES(RecedingHorizonSolver):
             raise SolverError("init_continuation_steps must be ≥ 1")
         self.preconditioner = preconditioner
         self.init_continuation_steps = int(init_continuation_steps)
-        self._use_pc = preconditioner != "none"
+        self._use_pc = _PRECONDITIONERS[preconditioner]  # the kernels' code of it
         nxx, nuu = ocp.nx, ocp.nu
-        self._pc = np.zeros(
-            (self.n_div if self._use_pc else 1, nxx * nxx + 2 * nxx * nuu + nuu * nuu + nuu * nxx)
-        )
         nb = ocp.nu + ocp.nc
+        width = {
+            "none": 1,
+            "gauss-newton": nxx * nxx + 2 * nxx * nuu + nuu * nuu + nuu * nxx,
+            "block-jacobi": nb * nb,
+        }[preconditioner]
+        self._pc = np.zeros((self.n_div if self._use_pc else 1, width))
         n = self.n_div * nb
         self._params = ParameterTrack(ocp.np, ocp.default_params, params, self.n_div + 1)
         # the parameters at t's and t + h's nodes, when the update computes them (rows 0..N
