@@ -180,7 +180,7 @@ class LinePlanner(RhcPlanner):
         old = self.solver  # the same solver settings, on the line model
         self.solver = CGMRES(
             self.ocp, old.horizon, n_div=old.n_div, dt=old.dt, zeta=old.zeta,
-            gmres_iterations=old.kmax,
+            gmres_iterations=old.kmax, preconditioner="block-jacobi",
             params=CompiledParams(line_params, lambda: self._line_args),  # called in its update
         )  # fmt: skip
 
@@ -633,9 +633,12 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
         # a point foot may go only 1 cm below its centre's height on the ground (the biped's
         # ankle 2 cm: a sole's depth under it; with 2 cm the foot's sphere struck the ground);
         # a 0.3 s swing needs a stiffer leg (R of Θ̈ 0.01, not 0.1: measured 61 % of the
-        # touchdowns more than 30 ms early with 0.1) and the pair's 60 unknowns 30 GMRES
-        # iterations (residual median 0.17, p99 2.8; with 20: 0.58, 13)
-        settings = SwingLegSettings(margin=0.01, torque=0.01, gmres_iterations=30)
+        # touchdowns more than 30 ms early with 0.1). The pair's 60 unknowns took 30 plain
+        # GMRES iterations (residual median 0.17, p99 2.8; with 20: 0.58, 13); preconditioned
+        # by the stages' blocks 8 do as well (the trot's median 0.199, p99 1.84 against 0.202,
+        # 1.91 with 30 plain; 6 too), a quarter of the time
+        settings = SwingLegSettings(margin=0.01, torque=0.01, gmres_iterations=8,
+                                    preconditioner="block-jacobi")  # fmt: skip
         swing_rhc = SwingLegRhc([geometry, geometry], offsets, dt=period, settings=settings)
         swing_rhc.warm_up()
     return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground,
