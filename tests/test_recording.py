@@ -205,3 +205,31 @@ def test_a_run_recording_reads_back_equal_to_the_timeseries(tmp_path):
         times, values = series[entity]
         np.testing.assert_allclose(times, ts["t"], atol=1e-9)  # durations are whole ns
         np.testing.assert_array_equal(values, ts[key])  # float64 round trip
+
+
+def test_the_loops_body_poses_are_forward_kinematics_of_the_logged_states(tmp_path):
+    """The recording's body poses come from the loop's kinematics of each tick (mj_step1's):
+    the same numbers as forward kinematics of the logged qpos, to the bit."""
+    import mujoco
+
+    from zmpwalk.run_record import _body_poses
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    captured = {}
+
+    class Capture(RerunRecorder):
+        def poses(self, entity, t, positions, quaternions):
+            captured[entity] = (np.array(positions), np.array(quaternions))
+            super().poses(entity, t, positions, quaternions)
+
+    with Capture(tmp_path / "trot.rrd", recording_name="trot") as rec:
+        result = run_scenario(load_scenario("quadruped_trot", ["duration=0.3"]), recorder=rec)
+    model = result.model
+    bodies = [b for b in range(model.nbody) if f"world/robot/{model.body(b).name}" in captured]
+    assert len(bodies) == 17  # the trunk and four legs of four bodies
+    pos, quat = _body_poses(model, mujoco.MjData(model), result.timeseries["qpos"], bodies)
+    for j, b in enumerate(bodies):
+        got_pos, got_quat = captured[f"world/robot/{model.body(b).name}"]
+        np.testing.assert_array_equal(got_pos, pos[:, j])
+        np.testing.assert_array_equal(got_quat, quat[:, j])

@@ -68,6 +68,28 @@ def _sole_outline(x: float, y: float, yaw: float, length: float, width: float) -
     return corners @ np.array([[c, s], [-s, c]]) + [x, y]
 
 
+def _body_poses(model, data, qpos_rows, bodies) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (K, B, 3) and quaternions (K, B, 4) of ``bodies`` by forward kinematics of
+    each row of qpos_rows (K, nq): every body's pose copied whole per row into a block of
+    rows, the robot's picked per block (a fancy index per row cost twice the kinematics)."""
+    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat
+    pos = np.zeros((len(qpos_rows), len(bodies), 3))
+    quat = np.zeros((len(qpos_rows), len(bodies), 4))
+    block = 1024
+    block_pos = np.zeros((block, model.nbody, 3))
+    block_quat = np.zeros((block, model.nbody, 4))
+    for start in range(0, len(qpos_rows), block):
+        rows = qpos_rows[start : start + block]
+        for k, q in enumerate(rows):
+            qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            block_pos[k] = xpos
+            block_quat[k] = xquat
+        pos[start : start + len(rows)] = block_pos[: len(rows), bodies]
+        quat[start : start + len(rows)] = block_quat[: len(rows), bodies]
+    return pos, quat
+
+
 def record_run(
     recorder: Recorder,
     ts: dict[str, np.ndarray],
@@ -80,6 +102,7 @@ def record_run(
     footsteps: Sequence[tuple[float, float, float]] = (),
     sole: tuple[float, float] | None = None,
     adjustments: Sequence[tuple[float, float, float, float, float]] = (),
+    body_poses: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
     """Hand a run's arrays to ``recorder`` (see the module docstring).
 
@@ -93,6 +116,9 @@ def record_run(
         adjustments: Footstep changes the controller made, (t, x, y, dx, dy): at t the
             footstep at (x, y) moved by (dx, dy) [s, m]; drawn as arrows at their instants.
         footsteps: Planned footsteps (x, y, yaw), drawn as sole outlines with ``sole``.
+        body_poses: The robot bodies' positions (K, B, 3) and quaternions (K, B, 4) per tick,
+            in ``robot_bodies``' order, if the loop logged them; else forward kinematics of
+            the logged qpos gives them here.
     """
     t = ts["t"]
     if len(t) == 0:
@@ -105,26 +131,10 @@ def record_run(
         [Shape("box", (10.0, 10.0, 0.001), (0.0, 0.0, -0.001), (1.0, 0.0, 0.0, 0.0),
                (0.8, 0.85, 0.8, 1.0))],
     )  # fmt: skip
-    # body poses every tick, from the logged qpos (forward kinematics, after the loop): every
-    # body's pose copied whole per row into a block of rows, the robot's picked per block (a
-    # fancy index per row cost twice the kinematics)
+    # body poses every tick: the loop's, else from the logged qpos
     data = mujoco.MjData(model)
     bodies = list(robot_bodies)
-    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat
-    pos = np.zeros((len(t), len(bodies), 3))
-    quat = np.zeros((len(t), len(bodies), 4))
-    block = 1024
-    block_pos = np.zeros((block, model.nbody, 3))
-    block_quat = np.zeros((block, model.nbody, 4))
-    for start in range(0, len(t), block):
-        rows = ts["qpos"][start : start + block]
-        for k, q in enumerate(rows):
-            qpos[:] = q
-            mujoco.mj_kinematics(model, data)
-            block_pos[k] = xpos
-            block_quat[k] = xquat
-        pos[start : start + len(rows)] = block_pos[: len(rows), bodies]
-        quat[start : start + len(rows)] = block_quat[: len(rows), bodies]
+    pos, quat = _body_poses(model, data, ts["qpos"], bodies) if body_poses is None else body_poses
     for j, b in enumerate(bodies):
         entity = f"world/robot/{model.body(b).name or f'body{b}'}"
         recorder.shapes(entity, _body_shapes(model, b))

@@ -413,7 +413,8 @@ def _physics_ok(warning_counts: np.ndarray, warnings0: int, qacc: np.ndarray) ->
 def _log_tick(k, ctrl, com, com_velocity, momentum, zmp_ref, com_ref, saturated, geom_xpos,
               geom_xmat, foot_geoms, foot_depth, sole, base_position, level_height,
               trunk_rotation, log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref,
-              log_cog_ref, log_saturated, log_feet, log_base_height, log_trunk_z):  # fmt: skip
+              log_cog_ref, log_saturated, log_feet, log_base_height, log_trunk_z, xpos, xquat,
+              bodies, log_body_pos, log_body_quat):  # fmt: skip
     """Row k of the loop's per-tick logs but the measurement's and the state's, in one call
     (a numpy row assignment costs some 0.3 µs in the loop, a kernel's argument 0.05 µs):
     ctrl (nu,), the CoM (3,), its velocity (3,), the angular momentum (3,), the references'
@@ -421,7 +422,9 @@ def _log_tick(k, ctrl, com, com_velocity, momentum, zmp_ref, com_ref, saturated,
     ``Robot.foot_positions`` (:func:`~zmpwalk.robot.write_foot_positions` of the geoms' poses
     geom_xpos (ngeom, 3), geom_xmat (ngeom, 9) and the robot's ``foot_points``); the base's
     height above a level ground (``ZmpMeter.level_height``) as ``ZmpMeter.plane_height``
-    computes it there; the z component of the trunk's z axis (``trunk_rotation`` (9,)).
+    computes it there; the z component of the trunk's z axis (``trunk_rotation`` (9,)); the
+    poses of ``bodies`` (B,) from xpos (nbody, 3) and xquat (nbody, 4), for the recording
+    (B = 0 without one: the logs (0, 0, 3), (0, 0, 4)).
 
     Returns:
         The base's height [m] (NaN where ``ZmpMeter.plane_height`` decides: not written), and
@@ -437,6 +440,10 @@ def _log_tick(k, ctrl, com, com_velocity, momentum, zmp_ref, com_ref, saturated,
     write_foot_positions(geom_xpos, geom_xmat, foot_geoms, foot_depth, sole, log_feet[k])
     z = trunk_rotation[8]
     log_trunk_z[k] = z
+    for j in range(bodies.shape[0]):
+        b = bodies[j]
+        log_body_pos[k, j] = xpos[b]
+        log_body_quat[k, j] = xquat[b]
     height = base_position[2] - level_height  # NaN on a tilted plane
     if height != 0.0 and math.isfinite(height):
         log_base_height[k] = height
@@ -634,8 +641,18 @@ def run_scenario(
     geom_xpos, geom_xmat = data.geom_xpos, data.geom_xmat
     foot_geoms, foot_depth, sole = robot.foot_points
     level_height = meter.level_height
+    # the robot's body poses for the recording, from the kinematics mj_step1 computes of each
+    # tick's state (the same numbers as forward kinematics of the logged qpos after the loop,
+    # at a tenth of its cost); none without a recording
+    pose_bodies = np.asarray(
+        [] if isinstance(recorder, NullRecorder) else idx.robot_bodies, dtype=np.int64
+    )
+    n_posed = n_ticks if pose_bodies.size else 0
+    body_pos = np.zeros((n_posed, pose_bodies.size, 3))
+    body_quat = np.zeros((n_posed, pose_bodies.size, 4))
     tick_logs = (log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref, log_cog_ref,
-                 saturated, log_feet, log_base_height, trunk_z)  # fmt: skip
+                 saturated, log_feet, log_base_height, trunk_z, data.xpos, data.xquat,
+                 pose_bodies, body_pos, body_quat)  # fmt: skip
     # (into row 0, which the first tick rewrites)
     _send_and_log_state(ctrl, ctrl, 0, qpos, qvel, log_qpos, log_qvel)
     _log_tick(0, ctrl, com, com_velocity, momentum, np.zeros(2), np.zeros(3),
@@ -851,7 +868,8 @@ def run_scenario(
         ts["horizon_com"] = horizon_com[:n_horizon]
         ts["horizon_zmp"] = horizon_zmp[:n_horizon]
     c_rec = clock()
-    _record(recorder, ts, robot, scenario, controller)
+    poses = (body_pos[:n_done], body_quat[:n_done]) if pose_bodies.size else None
+    _record(recorder, ts, robot, scenario, controller, poses)
     summary["stage_times"] = {
         "planner": planner_total,
         "tracking": tracking_total,
@@ -885,9 +903,15 @@ def _wbd_zmp(
 
 
 def _record(
-    recorder: Recorder, ts: dict[str, np.ndarray], robot: Robot, scenario, controller
+    recorder: Recorder,
+    ts: dict[str, np.ndarray],
+    robot: Robot,
+    scenario,
+    controller,
+    poses: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
-    """Hand the run to the recorder (``zmpwalk.run_record``), one batched call per signal."""
+    """Hand the run to the recorder (``zmpwalk.run_record``), one batched call per signal;
+    ``poses`` the robot bodies' positions and orientations per tick, if logged."""
     from zmpwalk.run_record import record_run
     from zmpwalk.scenario import scenario_to_toml
 
@@ -909,5 +933,5 @@ def _record(
         recorder, ts, robot.model, robot_bodies=robot.index.robot_bodies,
         foot_names=robot.foot_names, actuator_names=robot.index.actuator_names,
         scenario_text=scenario_to_toml(scenario), footsteps=footsteps, sole=sole,
-        adjustments=adjustments,
+        adjustments=adjustments, body_poses=poses,
     )  # fmt: skip
