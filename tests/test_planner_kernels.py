@@ -546,3 +546,25 @@ def test_horizon_plan_is_the_numpy_prediction_bit_for_bit():
         offset = np.stack([np.interp(times, track_t, ox), np.interp(times, track_t, oy)], axis=-1)
         assert np.array_equal(com, want_com)
         assert np.array_equal(zmp, inputs[:, 3:5] + offset)
+
+
+def test_plan_states_are_the_solvers_prediction_bit_for_bit():
+    # RhcPlanner.plan_states as it was formed in numpy: the solver's predicted states with the
+    # plane added to z, its inputs, and the node times; re-filled in the planner's own arrays
+    gait = plan_biped_walk(n_steps=4, step_length=0.25, step_width=0.2, single_support=0.6,
+                           double_support=0.1)  # fmt: skip
+    planner = RhcPlanner(ZmpTrack(gait), height=0.8, dt=0.002, horizon=1.0, n_div=20)
+    rng = np.random.default_rng(11)
+    com, vel = np.array([0.0, 0.0, 0.8]), np.zeros(3)
+    for k in range(30):
+        t = 0.5 + 0.002 * k
+        com = com + 0.002 * vel
+        vel = vel + rng.normal(0.0, 0.01, 3)
+        planner.update(t, com, vel)
+        got = planner.plan_states(t)
+        states, inputs = planner.solver.predicted(t, planner._state)
+        states[:, 2] += planner._plane
+        want = (_node_times(t, planner.solver.horizon(t), 20), states, inputs)
+        assert got is planner.plan_states(t)  # the same arrays, re-filled
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a, b)

@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._planner_kernels import cog_params, horizon_plan, interp_pair
+from zmpwalk._planner_kernels import cog_params, horizon_plan, interp_pair, plan_nodes
 from zmpwalk.gait import BipedGait
 from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule
-from zmpwalk.solvers.base import CompiledParams, _node_times
+from zmpwalk.solvers.base import CompiledParams
 
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
@@ -241,6 +241,8 @@ class RhcPlanner:
         )
         self._state = np.zeros(6)
         self._plane = self.ground  # the tick's ZMP plane height [m]
+        n = self.solver.n_div  # plan_states' arrays
+        self._plan = (np.zeros(n + 1), np.zeros((n + 1, 6)), np.zeros((n, 5)))
 
     def predict(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The plan over the horizon from the last update's state: CoM (N+1, 3) in the world
@@ -253,11 +255,13 @@ class RhcPlanner:
     def plan_states(self, t: float):
         """The last update's plan over its horizon: node times (N+1,), the point mass's
         states (N+1, 6) [x, y, z, ẋ, ẏ, ż] in the world frame and its inputs (N, 5)
-        [u_x, u_y, u_z, u_zmp_x, u_zmp_y] (the point mass's ZMP, without the offset)."""
-        states, inputs = self.solver.predicted(t, self._state)
-        states[:, 2] += self._plane
-        times = _node_times(t, self.solver.horizon(t), len(states) - 1)
-        return times, states, inputs
+        [u_x, u_y, u_z, u_zmp_x, u_zmp_y] (the point mass's ZMP, without the offset). The
+        same three arrays every call, re-filled (the swing-leg RHC reads them within its
+        update; a copy each cost ~2 us a tick)."""
+        solver = self.solver
+        X, T = solver.rollout(t, self._state)
+        plan_nodes(X, solver.U, solver.substeps, t, T, self._plane, *self._plan)
+        return self._plan
 
     def warm_up(self, com, com_vel) -> None:
         """Compile the solver's kernels (numba, on their first call; or load them from its

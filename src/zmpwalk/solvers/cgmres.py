@@ -908,15 +908,21 @@ class CGMRES(RecedingHorizonSolver):
 
     def predicted(self, t: float, x) -> tuple[np.ndarray, np.ndarray]:
         """States (N+1, nx) and inputs (N, nu) predicted over the horizon by the current U."""
-        x = check_state(x, self.ocp.nx)
+        X, _ = self.rollout(t, check_state(x, self.ocp.nx))
+        nb = self.ocp.nu + self.ocp.nc
+        states = X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
+        return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
+
+    def rollout(self, t: float, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """The states over the horizon by the current U from (t, x) ((nx,) float64, not
+        checked), every sub-step: (N * substeps + 1, nx), the solver's work array (valid until
+        its next call), and T(t)."""
         T = self.horizon(t)
         # the states need the stage parameters only through f (the residual's rest is not kept)
         track, N = self._params, self.n_div
         P = track.at(t, T, N) if self._predict_params else track.constant[: N + 1]
         self._rollout(self.U, x, T, P, N, self._X, self._dx)
-        nb = self.ocp.nu + self.ocp.nc
-        states = self._X[:: self.substeps].copy()  # (N+1, nx) at the stage boundaries
-        return states, self.U.reshape(self.n_div, nb)[:, : self.ocp.nu].copy()
+        return self._X, T
 
     def _first_input(self) -> np.ndarray:
         return self._u
