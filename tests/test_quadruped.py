@@ -121,7 +121,7 @@ def test_swing_targets_run_from_lift_off_to_foothold_with_their_derivatives():
     i = next(k for k, p in enumerate(gait.phases) if len(p.swing) == 2 and k > 2)
     phase, after = gait.phases[i], gait.phases[i + 1]
     held = tuple(FEET[n] for n in phase.stance)
-    *_, swinging, targets = controller._feet(i, held)
+    *_, swinging, _ = controller._feet(i, held)
     assert sorted(k for k, _, _ in swinging) == sorted(FEET[n] for n in phase.swing)
     points = np.zeros((4, 3))
     for n in QUADRUPED_FEET:
@@ -129,7 +129,7 @@ def test_swing_targets_run_from_lift_off_to_foothold_with_their_derivatives():
 
     def rows(t):
         controller._swing_targets(i, *controller._progress(i, t), points, swinging)
-        return {k: targets[k].copy() for k, _, _ in swinging}  # (3, 3) pos, vel, acc
+        return {k: row.reshape(3, 3).copy() for k, _, row in swinging}  # pos, vel, acc
 
     ground, dur, h = controller.ground, phase.duration, gait.swing_height
     start, mid, end = rows(phase.start), rows(phase.start + dur / 2), rows(phase.end)

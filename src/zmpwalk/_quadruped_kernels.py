@@ -4,8 +4,9 @@
 The quadruped's tick calls its big kernel (:func:`zmpwalk._walking_kernels.control_point_feet`)
 once; what it gathers before that is a few small array steps, each of which as numpy costs
 a call's overhead (a temporary, a dispatch) for a handful of numbers. Here they are one
-compiled call each. They call nothing compiled in another module (numba's cache of a
-function follows only its own file).
+compiled call each. Those that call compiled functions of another module (MuJoCo's Jacobians,
+the swing-leg RHC's task) keep a copy of them in numba's cache, which follows only its own
+file: clear ``__pycache__`` after changing those.
 
 No MuJoCo in here: only arrays.
 """
@@ -14,6 +15,10 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+
+from zmpwalk._jacobian_kernels import jacobians
+from zmpwalk._planner_kernels import end_acceleration, relative_swing_task
+from zmpwalk._walking_kernels import dense_mass
 
 
 @numba.njit(cache=True)
@@ -31,6 +36,37 @@ def contact_points(geom_xpos, contact_geoms, radius, out):
 
 
 @numba.njit(cache=True)
+def point_frames(
+    geom_xpos, contact_geoms, radius, xpos, pair_bodies, requests, request_points, rows,
+    body_table, dof_table, body_mass, cdof, cdof_dot, cvel, subtree_com, xipos, qm, sparsity,
+    mass_matrix,
+):  # fmt: skip
+    """The quadruped controller's tick kinematics, in place, one compiled call instead of
+    three and mj_fullM's binding call (each call's dispatch cost more than its arithmetic;
+    :meth:`zmpwalk.quadruped.QuadrupedController._points`):
+
+    - :func:`contact_points` into the first nfeet rows of request_points (K, 3);
+    - a swinging pair's hips' and feet's bodies ``pair_bodies`` (2, 2) (hip/foot, slot; (0, 2):
+      no pair) their origins (xpos (nbody, 3)) into request_points' last four rows, hips
+      first;
+    - :func:`~zmpwalk._jacobian_kernels.jacobians` of ``requests`` at ``request_points`` into
+      ``rows`` (the model tables and MjData arrays after them are that function's);
+    - M into mass_matrix (nv, nv) (:func:`~zmpwalk._walking_kernels.dense_mass` of qm and
+      sparsity: mj_fullM's numbers).
+    """
+    nf = contact_geoms.shape[0]
+    contact_points(geom_xpos, contact_geoms, radius, request_points[:nf])
+    top = request_points.shape[0] - 2 * pair_bodies.shape[0]
+    for a in range(pair_bodies.shape[0]):
+        for b in range(2):
+            for i in range(3):
+                request_points[top + 2 * a + b, i] = xpos[pair_bodies[a, b], i]
+    jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
+              cvel, subtree_com, xipos)  # fmt: skip
+    dense_mass(qm, sparsity, mass_matrix)
+
+
+@numba.njit(cache=True)
 def line_zmp(params, cols, s, e):
     """(K, 2) the ZMP a + s d + m e n (n = d rotated +90°) of the line RHC's inputs s, e (K,)
     on the lines of the first K rows of its stage parameters params (≥ K, np), whose columns
@@ -43,3 +79,34 @@ def line_zmp(params, cols, s, e):
         out[k, 0] = ax + s[k] * dx - m * e[k] * dy
         out[k, 1] = ay + s[k] * dy + m * e[k] * dx
     return out
+
+
+@numba.njit(cache=True)
+def pair_swing_tasks(x, u, th, w, ut, lengths, c, s, feet, rows, jac, jac_dot, hip_jacs,
+                     hip_jac_dots, qvel, points, swing):  # fmt: skip
+    """The swinging pair's feet's tasks relative to their hips with the swing-leg RHC's plan,
+    in place: :meth:`zmpwalk.leg_planner.SwingLegRhc.swing_task` (the linear leg's) of each
+    slot k whose foot swings (rows[k] ≥ 0), both legs in one call (the two calls' Python, their
+    returned arrays and the targets' copy cost four times the arithmetic).
+
+    The plan: the swing-leg model's state x and first input u, leg k's θ1, θ̇1 and u_θ1
+    columns th[k], w[k], ut[k], its links lengths[k] (2,), the heading (c, s). Slot k's foot
+    feet[k]: its position rows jac[3 f : 3 f + 3] and jac_dot (3 nfeet, nv) become the foot's
+    less hip k's (hip_jacs, hip_jac_dots (2, 3, nv)); its path row swing[rows[k]] (9,:
+    position, velocity, acceleration) becomes the rows' targets; points (nfeet, 3) the feet's
+    measured points, qvel (nv,)."""
+    for k in range(feet.shape[0]):
+        r = rows[k]
+        if r < 0:
+            continue
+        f = feet[k]
+        m = ut[k]
+        rel_acc = end_acceleration(x, th[k], w[k], u[m], u[m + 1], lengths[k, 0], lengths[k, 1],
+                                   c, s)  # fmt: skip
+        row = swing[r]
+        pos, vel, acc = relative_swing_task(
+            c, s, jac[3 * f : 3 * f + 3], jac_dot[3 * f : 3 * f + 3], hip_jacs[k],
+            hip_jac_dots[k], qvel, points[f], row[0:3], row[3:6], row[6:9], rel_acc,
+        )  # fmt: skip
+        for i in range(3):
+            row[i], row[3 + i], row[6 + i] = pos[i], vel[i], acc[i]

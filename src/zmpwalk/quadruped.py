@@ -40,9 +40,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._jacobian_kernels import jacobians, model_tables
+from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._planner_kernels import line_params
-from zmpwalk._quadruped_kernels import contact_points, line_zmp
+from zmpwalk._quadruped_kernels import line_zmp, pair_swing_tasks, point_frames
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
 from zmpwalk.leg_planner import (
@@ -263,7 +263,7 @@ class QuadrupedController:
         nv, nf = model.nv, idx.nfeet
         self._mass = np.zeros((nv, nv))
         # every Jacobian of the tick, row blocks of one array that _points fills in one
-        # compiled call (_jacobian_kernels.jacobians, MuJoCo's bit for bit): the feet's J and
+        # compiled call (_quadruped_kernels.point_frames, MuJoCo's bit for bit): the feet's J and
         # J̇ at their contact points, the trunk's rotational J and J̇, the CoM's J, and the
         # swinging pair's hips' J and J̇ and feet's J (see below)
         self._jacobian_rows = np.zeros((6 * nf + 9 + 18, nv))
@@ -273,24 +273,32 @@ class QuadrupedController:
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
         # views made once (each attribute access of an MjData array makes a new one): the
-        # state, the geoms' positions, the trunk's rotation and the CoM
+        # state, the trunk's rotation and the CoM
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
-        self._geom_xpos = data.geom_xpos
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
         # the Jacobians' requests (a body, then the first row of each block it fills, -1 none;
-        # _requests[pair] with the pair's) and their points, the feet's contact points first
+        # _frame_requests[pair] with the pair's) and their points, the feet's contact points
+        # first
         feet = [(idx.foot_bodies[k], 3 * k, -1, 3 * nf + 3 * k, -1, -1) for k in range(nf)]
         common = [*feet, (idx.trunk_body, -1, 6 * nf, -1, 6 * nf + 3, -1),
                   (idx.base_body, -1, -1, -1, -1, 6 * nf + 6)]  # fmt: skip
-        self._requests: dict = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((nf + 6, 3))
         self._contact_points = self._request_points[:nf]
         self._jacobian_model = model_tables(model)
         self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
                                data.xipos)  # fmt: skip
+        # point_frames' arguments that are the same arrays every tick, before and after the
+        # pair's: the contact geoms' centres, the bodies' origins; the requests' points and
+        # rows, the Jacobians' tables and MjData arrays, M's nonzeros and their layout
+        # (mj_fullM's: rows' first entries and counts, columns) and the dense M it fills
+        m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
+                                     model.M_colind]).astype(np.int64)  # fmt: skip
+        self._frame_head = (data.geom_xpos, self._contact_geoms, self._radius, data.xpos)
+        self._frame_tail = (self._request_points, self._jacobian_rows, *self._jacobian_model,
+                            *self._jacobian_data, data.M, m_sparsity, self._mass)  # fmt: skip
         # per foot its J and J̇ rows
         self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
                            for k in range(nf)]  # fmt: skip
@@ -303,6 +311,11 @@ class QuadrupedController:
         self._footholds = [{n: tuple(float(v) for v in a.foot(n)) for n in p.swing}
                            for p, a in zip(phases, after, strict=True)]  # fmt: skip
         self._pairs = [_swinging_pair(p) for p in phases]
+        # per swinging pair (None: none) point_frames' pair's hips' and feet's bodies (2, 2)
+        # (hip/foot, slot; (0, 2): none) and requests; without the swing-leg RHC, every pair's
+        # are None's (below, the pairs' own)
+        none = (np.zeros((0, 2), dtype=np.int64), np.array(common, dtype=np.int64))
+        self._frame_requests = dict.fromkeys([None, *self._pairs], none)
         self._timing = [(p.start, p.duration, p.heading, a.heading)
                         for p, a in zip(phases, after, strict=True)]  # fmt: skip
         self._feet_of: dict[tuple[int, tuple[int, ...]], tuple] = {}  # see _feet
@@ -345,7 +358,13 @@ class QuadrupedController:
             self._pair_points = self._pair_pos.reshape(4, 3)  # the same, as measure_jacobians'
             self._pair_point_jacs = self._pair_jacs.reshape(4, 3, nv)
             self._hip_jac_dots = pair_rows[12:].reshape(2, 3, nv)
-            self._xpos = data.xpos
+            # pair_swing_tasks' arguments that are the same arrays every tick: the legs'
+            # columns of the swing-leg model and links (fixed at its construction), and the
+            # tracker's rows and points
+            self._swing_columns = (swing_rhc._th, swing_rhc._w, swing_rhc._ut,
+                                   swing_rhc._lengths)  # fmt: skip
+            self._swing_rows = (self._jac, self._jac_dot, self._pair_jacs[0], self._hip_jac_dots,
+                                self._qvel, self._contact_points)  # fmt: skip
             legs = {
                 name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
                        model.body(f"{name}_foot").id)
@@ -354,15 +373,14 @@ class QuadrupedController:
             # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
             # and its requests: each hip's J and J̇, then each foot's J, at their origins
             first = 6 * nf + 9  # _pair_jacs' first row, then _hip_jac_dots'
-            self._pair_bodies = {}
             for pair in set(self._pairs) - {None}:
                 hips = [(legs[n][0], first + 3 * k, -1, first + 12 + 3 * k, -1, -1)
                         for k, n in enumerate(pair)]  # fmt: skip
                 pair_feet = [(legs[n][1], first + 6 + 3 * k, -1, -1, -1, -1)
                              for k, n in enumerate(pair)]  # fmt: skip
-                self._requests[pair] = np.array([*common, *hips, *pair_feet], dtype=np.int64)
-                self._pair_bodies[pair] = np.array([[legs[n][0] for n in pair],
-                                                    [legs[n][1] for n in pair]])  # fmt: skip
+                requests = np.array([*common, *hips, *pair_feet], dtype=np.int64)
+                bodies = np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]])
+                self._frame_requests[pair] = (bodies.astype(np.int64), requests)
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -372,23 +390,16 @@ class QuadrupedController:
     # ------------------------------------------------------------------ helpers
 
     def _points(self, pair: tuple[str, str] | None) -> NDArray[np.float64]:
-        """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
-        at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv), the trunk's rotational
-        ones into ``_trunk_jr`` / ``_trunk_jrd``, the CoM's J into ``_jcom`` and, for a
-        swinging pair the swing-leg RHC plans, its hips' and feet's positions into
-        ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇ into ``_hip_jac_dots``:
-        MuJoCo's Jacobians bit for bit, in one compiled call
-        (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of up to 17 binding calls.
-        The points' array is the controller's own, refilled every tick."""
-        points = contact_points(self._geom_xpos, self._contact_geoms, self._radius,
-                                self._contact_points)  # fmt: skip
-        if pair is not None and self.swing_rhc is not None:
-            self._xpos.take(self._pair_bodies[pair], axis=0, out=self._pair_pos)
-        else:
-            pair = None
-        jacobians(self._requests[pair], self._request_points, self._jacobian_rows,
-                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
-        return points
+        """(nfeet, 3) contact points (the spheres' lowest points), with M into ``_mass``
+        (nv, nv), every foot's J and J̇ at its point into ``_jac`` and ``_jac_dot``
+        (3 nfeet, nv), the trunk's rotational ones into ``_trunk_jr`` / ``_trunk_jrd``, the
+        CoM's J into ``_jcom`` and, for a swinging pair the swing-leg RHC plans, its hips'
+        and feet's positions into ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇
+        into ``_hip_jac_dots``: mj_fullM's M and MuJoCo's Jacobians bit for bit, in one
+        compiled call (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18
+        binding calls. The points' array is the controller's own, refilled every tick."""
+        point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail)
+        return self._contact_points
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`~zmpwalk.walking.feet_in_contact`)."""
@@ -405,8 +416,9 @@ class QuadrupedController:
         re-used: held (nh,) and free (nfree,) as arrays, descend (nfree,) whether a free foot
         is a planned stance foot still descending, the swing array (nfree, 9) whose rows the
         swinging feet's paths fill every tick (a descending foot's row is not read), the
-        swinging feet as (k, name, row (9,)) and {k: its row as (3, 3)} (position, velocity,
-        acceleration; views)."""
+        swinging feet as (k, name, row (9,): position, velocity, acceleration; a view), and
+        the phase's swinging pair's (front, rear) feet and their rows of the swing array (2,)
+        each (−1: not swinging; None: no pair)."""
         feet = self._feet_of.get((i, held))
         if feet is None:
             free = tuple(k for k in range(self._nfeet) if k not in held)
@@ -415,10 +427,16 @@ class QuadrupedController:
             swing = np.zeros((len(free), 9))  # each path's position, velocity, acceleration
             swinging = tuple((k, self._name[k], swing[f]) for f, k in enumerate(free)
                              if not descend[f])  # fmt: skip
-            targets = {k: row.reshape(3, 3) for k, _, row in swinging}
+            pair = self._pairs[i]
+            slots = None
+            if pair is not None:
+                row_of = {k: f for f, k in enumerate(free) if not descend[f]}
+                pair_feet = [self._foot[n] for n in pair]
+                pair_rows = [row_of.get(k, -1) for k in pair_feet]
+                slots = (np.array(pair_feet, dtype=np.int64), np.array(pair_rows, dtype=np.int64))
             feet = self._feet_of[(i, held)] = (
                 np.array(held, dtype=np.int64), np.array(free, dtype=np.int64), descend, swing,
-                swinging, targets,
+                swinging, slots,
             )  # fmt: skip
         return feet
 
@@ -490,15 +508,27 @@ class QuadrupedController:
         # uses, tipped the trot over a calf at 10 s)
         rhc.update(t, start, paths, self.planner.plan_states(t))
 
-    def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
-        """Foot k's swing task with its sagittal part from the swing-leg RHC's slot, relative
-        to its hip (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac`` and
-        ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
-        acceleration, replaced in place."""
-        jac, jac_dot = self._jac_views[k]
-        target[:] = self.swing_rhc.swing_task(slot, jac, jac_dot, self._pair_jacs[0, slot],
-                                              self._hip_jac_dots[slot], self._qvel, point,
-                                              target)  # fmt: skip
+    def _legged_swing(self, slots: tuple, swing: NDArray, points: NDArray) -> None:
+        """The swinging pair's feet's tasks with their sagittal part from the swing-leg RHC,
+        relative to their hips (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac``
+        and ``_jac_dot`` are changed in place, the swinging feet's rows of ``swing`` (nfree,
+        9) replaced by the tasks' targets): ``slots`` the pair's feet and rows (:meth:`_feet`).
+        The linear leg's (the trot's) in one compiled call for both
+        (:func:`~zmpwalk._quadruped_kernels.pair_swing_tasks`)."""
+        rhc = self.swing_rhc
+        pair_feet, rows = slots
+        if rhc.settings.nonlinear:  # the torque inputs' accelerations: leg by leg
+            for slot, (k, r) in enumerate(zip(pair_feet.tolist(), rows.tolist(), strict=True)):
+                if r >= 0:
+                    jac, jac_dot = self._jac_views[k]
+                    target = swing[r].reshape(3, 3)
+                    target[:] = rhc.swing_task(slot, jac, jac_dot, self._pair_jacs[0, slot],
+                                               self._hip_jac_dots[slot], self._qvel, points[k],
+                                               target)  # fmt: skip
+            return
+        c, s = rhc.heading
+        pair_swing_tasks(rhc.x, rhc.u, *self._swing_columns, c, s, pair_feet, rows,
+                         *self._swing_rows, swing)  # fmt: skip
 
     def _heading(self, i: int, b: float) -> float:
         """The trunk's yaw: phase i's heading, blended to the next phase's by the phase's
@@ -520,8 +550,7 @@ class QuadrupedController:
         control_kinematics(model, data)
         i = self.gait.phase_index(t)
         held = self._support(i)
-        mujoco.mj_fullM(model, data, self._mass)
-        points = self._points(self._pairs[i])  # the tick's Jacobians too, the CoM's among them
+        points = self._points(self._pairs[i])  # the tick's M and Jacobians too, the CoM's
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
         plan = self.planner.update(t, com, com_vel)
@@ -531,7 +560,7 @@ class QuadrupedController:
             wc = g.com_omega
             acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
 
-        held_ids, free_ids, descend, swing, swinging, targets = self._feet(i, held)
+        held_ids, free_ids, descend, swing, swinging, slots = self._feet(i, held)
         fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
         zmp_ref = np.asarray(plan.zmp, dtype=float)
         s, blend = self._progress(i, t)
@@ -546,11 +575,7 @@ class QuadrupedController:
                 # lift-off points, which the paths start from)
                 self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
-                    for slot, name in enumerate(pair):
-                        k = self._foot[name]
-                        target = targets.get(k)
-                        if target is not None:
-                            self._legged_swing(slot, k, target, points[k])
+                    self._legged_swing(slots, swing, points)
         ctrl, saturated, qacc = control_point_feet(
             *self._kernel_head, held_ids, free_ids, descend, swing, zmp_ref, acc_des, fz,
             self._trunk_xmat, heading, *self._kernel_tail,

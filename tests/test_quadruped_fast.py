@@ -1,0 +1,97 @@
+"""The quadruped tracker's merged compiled calls against the calls they replaced, bit for bit.
+
+Each reference is the per-call path the controller took before (kept here, not in the
+package): the closed loop is bit-identical only if every merged call gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from zmpwalk._jacobian_kernels import jacobians
+from zmpwalk._quadruped_kernels import contact_points, pair_swing_tasks
+from zmpwalk.leg_planner import LegGeometry, SwingLegRhc
+from zmpwalk.quadruped import quadruped_controller
+from zmpwalk.robot import load_robot
+from zmpwalk.scenario import load_scenario
+from zmpwalk.walking import control_kinematics
+
+
+@pytest.fixture(scope="module")
+def trot():
+    """The bundled trot's controller (its swing-leg RHC planning the swinging pairs)."""
+    scenario = load_scenario("quadruped_trot")
+    robot = load_robot(scenario.robot)
+    return quadruped_controller(scenario, robot, robot.stand_qpos())
+
+
+@pytest.mark.parametrize("pair", [None, ("FL", "RR"), ("FR", "RL")])
+def test_points_are_the_separate_calls(trot, pair):
+    # the one call (point_frames): the contact points, the pair's hips' and feet's origins, the
+    # Jacobians and mj_fullM's M as the separate calls gave them, bit for bit
+    c, model = trot, trot.robot.model
+    data, nf = c._data, c._nfeet
+    rng = np.random.default_rng(2)
+    bodies, requests = c._frame_requests[pair]
+    assert (pair is None) == (bodies.shape[0] == 0)
+    for _ in range(5):
+        data.qpos[:] = c.stance_qpos + 0.2 * rng.normal(size=model.nq)
+        mujoco.mj_normalizeQuat(model, data.qpos)
+        data.qvel[:] = rng.normal(size=model.nv)
+        control_kinematics(model, data)
+        c._request_points[nf:] = rng.normal(size=(6, 3))  # rows a pair's call overwrites
+        want_points, want_rows = c._request_points.copy(), np.full_like(c._jacobian_rows, np.nan)
+        want_mass = np.empty_like(c._mass)
+        contact_points(data.geom_xpos, c._contact_geoms, c._radius, want_points[:nf])
+        if pair is not None:
+            data.xpos.take(bodies, axis=0, out=want_points[nf + 2 :].reshape(2, 2, 3))
+        jacobians(requests, want_points, want_rows, *c._jacobian_model, *c._jacobian_data)
+        mujoco.mj_fullM(model, data, want_mass)
+        c._jacobian_rows[:] = np.nan  # the rows no request fills stay as they were
+        c._mass[:] = np.nan
+        points = c._points(pair)
+        assert points.base is c._request_points
+        np.testing.assert_array_equal(c._request_points, want_points)
+        np.testing.assert_array_equal(c._jacobian_rows, want_rows)
+        np.testing.assert_array_equal(c._mass, want_mass)
+
+
+def _planned_pair(seed: int, yaw: float) -> tuple[SwingLegRhc, np.random.Generator]:
+    """A two-leg swing-leg RHC (the trot's front and rear) with a random state and plan."""
+    legs = [LegGeometry(lengths=(0.2, 0.21), masses=(1.0, 0.4), sole=(0.0, 0.02), knee=1.0)] * 2
+    rhc = SwingLegRhc(legs, [(0.25, 0.0), (-0.25, 0.0)], dt=0.002)
+    rng = np.random.default_rng(seed)
+    rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
+    rhc.u = rng.normal(0.0, 3.0, rhc.u.shape)
+    rhc.heading = (math.cos(yaw), math.sin(yaw))
+    return rhc, rng
+
+
+@pytest.mark.parametrize("rows", [(0, 1), (1, 0), (-1, 0), (0, -1)])
+def test_pair_swing_tasks_are_the_legs_swing_tasks(rows):
+    # both legs in one call: the same rows and targets as SwingLegRhc.swing_task leg by leg,
+    # a slot whose foot is not swinging (row −1) left alone
+    rhc, rng = _planned_pair(3, 0.4)
+    nv, nfeet = 18, 4
+    feet = np.array([0, 3], dtype=np.int64)  # FL, RR
+    jac, jac_dot = rng.normal(size=(2, 3 * nfeet, nv))
+    hip_jacs, hip_jac_dots = rng.normal(size=(2, 2, 3, nv))
+    qvel, points = rng.normal(size=nv), rng.normal(size=(nfeet, 3))
+    swing = rng.normal(size=(2, 9))
+    want_jac, want_jac_dot, want_swing = jac.copy(), jac_dot.copy(), swing.copy()
+    for slot, (k, r) in enumerate(zip(feet, rows, strict=True)):
+        if r >= 0:
+            rows_k = slice(3 * k, 3 * k + 3)
+            target = want_swing[r].reshape(3, 3)
+            target[:] = rhc.swing_task(slot, want_jac[rows_k], want_jac_dot[rows_k],
+                                       hip_jacs[slot], hip_jac_dots[slot], qvel, points[k],
+                                       target)  # fmt: skip
+    pair_swing_tasks(rhc.x, rhc.u, rhc._th, rhc._w, rhc._ut, rhc._lengths, *rhc.heading, feet,
+                     np.array(rows, dtype=np.int64), jac, jac_dot, hip_jacs, hip_jac_dots, qvel,
+                     points, swing)  # fmt: skip
+    for got, want in ((jac, want_jac), (jac_dot, want_jac_dot), (swing, want_swing)):
+        np.testing.assert_array_equal(got, want)
