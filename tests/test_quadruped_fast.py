@@ -14,6 +14,7 @@ import pytest
 
 from zmpwalk._jacobian_kernels import jacobians
 from zmpwalk._quadruped_kernels import contact_points, pair_swing_tasks
+from zmpwalk.gait import phase_span
 from zmpwalk.leg_planner import LegGeometry, SwingLegRhc
 from zmpwalk.quadruped import quadruped_controller
 from zmpwalk.robot import load_robot
@@ -95,3 +96,19 @@ def test_pair_swing_tasks_are_the_legs_swing_tasks(rows):
                      points, swing)  # fmt: skip
     for got, want in ((jac, want_jac), (jac_dot, want_jac_dot), (swing, want_swing)):
         np.testing.assert_array_equal(got, want)
+
+
+def test_phase_span_is_where_phase_index_holds(trot):
+    # the controllers look the phase up only when t leaves [lo, hi): within it, and at its
+    # edges, the gait's own lookup must give the same phase, and just outside another one
+    gait = trot.gait
+    starts = [p.start for p in gait.phases]
+    times = [-1.0, *starts, *(s + 1e-4 for s in starts), gait.duration, gait.duration + 1.0]
+    for t in times:
+        i, lo, hi = phase_span(starts, t)
+        assert i == gait.phase_index(t)
+        assert lo <= t < hi
+        inside = [x for x in (lo, math.nextafter(hi, -math.inf)) if math.isfinite(x)]
+        assert all(gait.phase_index(x) == i for x in inside)
+        outside = [x for x in (math.nextafter(lo, -math.inf), hi) if math.isfinite(x)]
+        assert all(gait.phase_index(x) != i for x in outside)

@@ -29,7 +29,7 @@ from zmpwalk.errors import ScenarioError
 
 __all__ = [
     "BipedGait", "Footstep", "Phase", "Side", "SupportPhase", "TrotGait", "TrotPhase",
-    "plan_biped_walk", "plan_crawl", "plan_trot",
+    "phase_span", "plan_biped_walk", "plan_crawl", "plan_trot",
 ]  # fmt: skip
 
 
@@ -87,6 +87,15 @@ def _phase_index(starts, t: float) -> int:
     and the last."""
     i = bisect.bisect_right(starts, t) - 1
     return min(max(i, 0), len(starts) - 1)
+
+
+def phase_span(starts, t: float) -> tuple[int, float, float]:
+    """The phase containing t (:func:`_phase_index` of the start times ``starts``, in order) and
+    the times [lo, hi) it holds for (±inf beyond the first and the last): a controller looks the
+    phase up again only when t leaves them, once a phase instead of every tick."""
+    i = _phase_index(starts, t)
+    last = len(starts) - 1
+    return i, (starts[i] if i > 0 else -math.inf), (starts[i + 1] if i < last else math.inf)
 
 
 def _rot(yaw: float) -> np.ndarray:

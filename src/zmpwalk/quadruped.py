@@ -44,7 +44,7 @@ from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._planner_kernels import line_params
 from zmpwalk._quadruped_kernels import line_zmp, pair_swing_tasks, point_frames
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
-from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
+from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase, phase_span
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
@@ -318,6 +318,9 @@ class QuadrupedController:
         self._frame_requests = dict.fromkeys([None, *self._pairs], none)
         self._timing = [(p.start, p.duration, p.heading, a.heading)
                         for p, a in zip(phases, after, strict=True)]  # fmt: skip
+        self._phase_starts = [p.start for p in phases]
+        self._phase_index = 0
+        self._phase_window = (math.inf, math.inf)  # where _phase_index holds (none yet)
         self._feet_of: dict[tuple[int, tuple[int, ...]], tuple] = {}  # see _feet
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
@@ -530,12 +533,6 @@ class QuadrupedController:
         pair_swing_tasks(rhc.x, rhc.u, *self._swing_columns, c, s, pair_feet, rows,
                          *self._swing_rows, swing)  # fmt: skip
 
-    def _heading(self, i: int, b: float) -> float:
-        """The trunk's yaw: phase i's heading, blended to the next phase's by the phase's
-        blend b (:meth:`_progress`)."""
-        _, _, yaw, next_yaw = self._timing[i]
-        return yaw + b * (next_yaw - yaw)
-
     # ------------------------------------------------------------------ update
 
     def update(self, state: mujoco.MjData, t: float) -> TrackingOutput:
@@ -548,7 +545,12 @@ class QuadrupedController:
         qpos[:] = plant_qpos
         qvel[:] = plant_qvel
         control_kinematics(model, data)
-        i = self.gait.phase_index(t)
+        lo, hi = self._phase_window
+        if lo <= t < hi:
+            i = self._phase_index
+        else:  # (the gait's phase_index, looked up once a phase)
+            i, lo, hi = phase_span(self._phase_starts, t)
+            self._phase_index, self._phase_window = i, (lo, hi)
         held = self._support(i)
         points = self._points(self._pairs[i])  # the tick's M and Jacobians too, the CoM's
         com = self._com.copy()
@@ -565,7 +567,8 @@ class QuadrupedController:
         zmp_ref = np.asarray(plan.zmp, dtype=float)
         s, blend = self._progress(i, t)
         self._swing_targets(i, s, blend, points, swinging)
-        heading = self._heading(i, blend[0])
+        _, _, yaw, next_yaw = self._timing[i]  # the trunk's: blended to the next phase's
+        heading = yaw + blend[0] * (next_yaw - yaw)
         if self.swing_rhc is not None:
             pair = self._pairs[i]
             if pair is None:
@@ -580,10 +583,9 @@ class QuadrupedController:
             *self._kernel_head, held_ids, free_ids, descend, swing, zmp_ref, acc_des, fz,
             self._trunk_xmat, heading, *self._kernel_tail,
         )  # fmt: skip
-        ref = PostureReference(
-            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
-            zmp=zmp_ref.copy(),
-        )  # fmt: skip
+        # the plan's own arrays (a Plan is a value: never changed)
+        ref = PostureReference(qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com,
+                               zmp=zmp_ref)  # fmt: skip
         return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)
 
 

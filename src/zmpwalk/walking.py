@@ -40,7 +40,6 @@ The controller reads only qpos and qvel of the plant and computes with its own m
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass, replace
 
@@ -57,7 +56,7 @@ from zmpwalk._walking_kernels import (
     frames,
     step_residual,
 )
-from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase
+from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase, phase_span
 from zmpwalk.leg_planner import LegGeometry, LocalPlan, SwingLegRhc, ankle_path_spec
 from zmpwalk.robot import Robot
 from zmpwalk.terrain import Terrain
@@ -564,7 +563,6 @@ class WalkingController:
         self._is_ground[list(idx.ground_geoms)] = True
         self._foot_of_geom = np.asarray(idx.foot_of_body, dtype=np.int64)[model.geom_bodyid]
         self._phase_starts = [p.start for p in gait.phases]  # (footstep changes keep them)
-        self._last_phase = len(gait.phases) - 1
         self._nfeet = nf
         # the contact test's kernel compiled (or loaded from numba's cache) now: its first use
         # is the first landing, well inside the loop's clock
@@ -688,10 +686,8 @@ class WalkingController:
         if lo <= t < hi:
             i = self._phase_index
         else:
-            starts, last = self._phase_starts, self._last_phase
-            i = min(max(bisect.bisect_right(starts, t) - 1, 0), last)
-            self._phase_window = (starts[i] if i > 0 else -math.inf,
-                                  starts[i + 1] if i < last else math.inf)  # fmt: skip
+            i, lo, hi = phase_span(self._phase_starts, t)
+            self._phase_window = (lo, hi)
         self._phase, self._phase_index = self.gait.phases[i], i
         planned, swing = self._phase_plans[i]
         self._held = held = held_feet(planned, self._held, self._in_contact)
