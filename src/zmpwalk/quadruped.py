@@ -293,12 +293,14 @@ class QuadrupedController:
         # point_frames' arguments that are the same arrays every tick, before and after the
         # pair's: the contact geoms' centres, the bodies' origins; the requests' points and
         # rows, the Jacobians' tables and MjData arrays, M's nonzeros and their layout
-        # (mj_fullM's: rows' first entries and counts, columns) and the dense M it fills
+        # (mj_fullM's: rows' first entries and counts, columns), the dense M it fills, the
+        # CoM's J and the joint velocities
         m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
                                      model.M_colind]).astype(np.int64)  # fmt: skip
         self._frame_head = (data.geom_xpos, self._contact_geoms, self._radius, data.xpos)
         self._frame_tail = (self._request_points, self._jacobian_rows, *self._jacobian_model,
-                            *self._jacobian_data, data.M, m_sparsity, self._mass)  # fmt: skip
+                            *self._jacobian_data, data.M, m_sparsity, self._mass, self._jcom,
+                            self._qvel)  # fmt: skip
         # per foot its J and J̇ rows
         self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
                            for k in range(nf)]  # fmt: skip
@@ -392,8 +394,9 @@ class QuadrupedController:
 
     # ------------------------------------------------------------------ helpers
 
-    def _points(self, pair: tuple[str, str] | None) -> NDArray[np.float64]:
-        """(nfeet, 3) contact points (the spheres' lowest points), with M into ``_mass``
+    def _points(self, pair: tuple[str, str] | None) -> tuple[NDArray, NDArray]:
+        """(nfeet, 3) contact points (the spheres' lowest points) and the CoM's velocity (3,)
+        [m/s] (a new array), with M into ``_mass``
         (nv, nv), every foot's J and J̇ at its point into ``_jac`` and ``_jac_dot``
         (3 nfeet, nv), the trunk's rotational ones into ``_trunk_jr`` / ``_trunk_jrd``, the
         CoM's J into ``_jcom`` and, for a swinging pair the swing-leg RHC plans, its hips'
@@ -401,8 +404,8 @@ class QuadrupedController:
         into ``_hip_jac_dots``: mj_fullM's M and MuJoCo's Jacobians bit for bit, in one
         compiled call (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18
         binding calls. The points' array is the controller's own, refilled every tick."""
-        point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail)
-        return self._contact_points
+        com_vel = point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail)
+        return self._contact_points, com_vel
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`~zmpwalk.walking.feet_in_contact`)."""
@@ -552,9 +555,8 @@ class QuadrupedController:
             i, lo, hi = phase_span(self._phase_starts, t)
             self._phase_index, self._phase_window = i, (lo, hi)
         held = self._support(i)
-        points = self._points(self._pairs[i])  # the tick's M and Jacobians too, the CoM's
+        points, com_vel = self._points(self._pairs[i])  # the tick's M and Jacobians too
         com = self._com.copy()
-        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
         acc_des = plan.com_acc  # the plan's own array: the kernel only reads it
