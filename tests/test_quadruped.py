@@ -122,18 +122,22 @@ def test_swing_targets_run_from_lift_off_to_foothold_with_their_derivatives():
     phase, after = gait.phases[i], gait.phases[i + 1]
     held = tuple(FEET[n] for n in phase.stance)
     *_, swinging, _ = controller._feet(i, held)
-    assert sorted(k for k, _, _ in swinging) == sorted(FEET[n] for n in phase.swing)
+    feet, feet_rows, _, swing = swinging
+    names = {FEET[n]: n for n in QUADRUPED_FEET}
+    assert sorted(feet.tolist()) == sorted(FEET[n] for n in phase.swing)
     points = np.zeros((4, 3))
     for n in QUADRUPED_FEET:
         points[FEET[n]] = (*phase.foot(n), 0.02)  # lifted off 2 cm above the ground
 
     def rows(t):
         controller._swing_targets(i, *controller._progress(i, t), points, swinging)
-        return {k: row.reshape(3, 3).copy() for k, _, row in swinging}  # pos, vel, acc
+        # pos, vel, acc of each swinging foot
+        return {k: swing[r].reshape(3, 3).copy() for k, r in zip(feet, feet_rows, strict=True)}
 
     ground, dur, h = controller.ground, phase.duration, gait.swing_height
     start, mid, end = rows(phase.start), rows(phase.start + dur / 2), rows(phase.end)
-    for k, name, _ in swinging:
+    for k in feet:
+        name = names[k]
         # exact: the blend is 0 and 1 and sin²(π s) vanishes at the ends
         np.testing.assert_allclose(start[k][0], points[k], rtol=0, atol=1e-15)
         np.testing.assert_allclose(end[k][0], (*after.foot(name), ground), rtol=0, atol=1e-15)

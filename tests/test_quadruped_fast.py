@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from zmpwalk._jacobian_kernels import jacobians
-from zmpwalk._quadruped_kernels import contact_points, pair_swing_tasks
+from zmpwalk._quadruped_kernels import contact_points, pair_swing_tasks, swing_rows
 from zmpwalk.gait import phase_span
 from zmpwalk.leg_planner import LegGeometry, SwingLegRhc
 from zmpwalk.quadruped import quadruped_controller
@@ -115,3 +115,28 @@ def test_phase_span_is_where_phase_index_holds(trot):
         assert all(gait.phase_index(x) == i for x in inside)
         outside = [x for x in (math.nextafter(lo, -math.inf), hi) if math.isfinite(x)]
         assert all(gait.phase_index(x) != i for x in outside)
+
+
+def test_swing_rows_are_the_float_paths():
+    # the compiled rows: the floats the controller computed per foot before, bit for bit; a
+    # foot lifts off (its point kept) at the first call of a phase, not at the later ones
+    rng = np.random.default_rng(4)
+    feet, rows = np.array([3, 0], dtype=np.int64), np.array([1, 0], dtype=np.int64)
+    footholds, points = rng.normal(size=(2, 2)), rng.normal(size=(4, 3))
+    lift_offs, lift_times = np.zeros((4, 3)), np.full(4, np.nan)
+    lift_times[0], lift_offs[0] = 1.5, rng.normal(size=3)  # foot 0: lifted off in this phase
+    kept = lift_offs[0].copy()
+    swing = np.full((2, 9), np.nan)
+    b, v, a, lift, lift_rate, lift_acc = rng.normal(size=6)
+    ground = 0.02
+    swing_rows(1.5, b, v, a, lift, lift_rate, lift_acc, ground, feet, rows, footholds, swing,
+               points, lift_offs, lift_times)  # fmt: skip
+    for j, k in enumerate(feet):
+        x0, y0, z0 = (kept if k == 0 else points[k]).tolist()
+        tx, ty = footholds[j].tolist()
+        dx, dy, dz = tx - x0, ty - y0, ground - z0
+        want = (x0 + b * dx, y0 + b * dy, z0 + b * dz + lift, v * dx, v * dy, v * dz + lift_rate,
+                a * dx, a * dy, a * dz + lift_acc)  # fmt: skip
+        np.testing.assert_array_equal(swing[rows[j]], want)
+    np.testing.assert_array_equal(lift_offs[[0, 3]], [kept, points[3]])
+    np.testing.assert_array_equal(lift_times[[0, 3]], [1.5, 1.5])

@@ -85,6 +85,33 @@ def line_zmp(params, cols, s, e):
 
 
 @numba.njit(cache=True)
+def swing_rows(start, b, v, a, lift, lift_rate, lift_acc, ground, feet, rows, footholds, swing,
+               points, lift_offs, lift_times):  # fmt: skip
+    """The swinging feet's paths into their rows of the tick's swing array, in place
+    (:meth:`zmpwalk.quadruped.QuadrupedController._swing_targets`: one call instead of a
+    sequence's conversion and a lift-off lookup per foot).
+
+    Foot feet[j] moves from its lift-off point lift_offs[k] (nfeet, 3) to footholds[j] (2,)
+    on the ground at ``ground`` [m] by the phase's blend b and its rates v, a (per second),
+    plus the apex's height ``lift``, rate and acceleration; position, velocity and
+    acceleration into swing[rows[j]] (9,). A foot whose lift-off point is not of the phase
+    from ``start`` [s] (lift_times (nfeet,), NaN: none yet) lifts off now, at points[k]
+    (nfeet, 3)."""
+    for j in range(feet.shape[0]):
+        k = feet[j]
+        if lift_times[k] != start:
+            lift_times[k] = start
+            for i in range(3):
+                lift_offs[k, i] = points[k, i]
+        x0, y0, z0 = lift_offs[k, 0], lift_offs[k, 1], lift_offs[k, 2]
+        dx, dy, dz = footholds[j, 0] - x0, footholds[j, 1] - y0, ground - z0
+        row = swing[rows[j]]
+        row[0], row[1], row[2] = x0 + b * dx, y0 + b * dy, z0 + b * dz + lift
+        row[3], row[4], row[5] = v * dx, v * dy, v * dz + lift_rate
+        row[6], row[7], row[8] = a * dx, a * dy, a * dz + lift_acc
+
+
+@numba.njit(cache=True)
 def pair_swing_tasks(x, u, th, w, ut, lengths, c, s, feet, rows, jac, jac_dot, hip_jacs,
                      hip_jac_dots, qvel, points, swing):  # fmt: skip
     """The swinging pair's feet's tasks relative to their hips with the swing-leg RHC's plan,

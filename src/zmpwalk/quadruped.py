@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._planner_kernels import line_params
-from zmpwalk._quadruped_kernels import line_zmp, pair_swing_tasks, point_frames
+from zmpwalk._quadruped_kernels import line_zmp, pair_swing_tasks, point_frames, swing_rows
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
 from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase, phase_span
 from zmpwalk.leg_planner import (
@@ -334,7 +334,8 @@ class QuadrupedController:
         mujoco.mj_kinematics(model, data)
         self._in_contact()
         # foot → (its lift-off point (x, y, z), the phase start)
-        self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
+        self._lift_offs = np.zeros((nf, 3))
+        self._lift_times = np.full(nf, np.nan)  # the phase start each lift-off point is of
         # the swinging pair's paths for the swing-leg RHC: (phase start, leg_path rows)
         self._pair_paths: tuple = (math.nan, None)
         gain_row = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
@@ -422,17 +423,22 @@ class QuadrupedController:
         re-used: held (nh,) and free (nfree,) as arrays, descend (nfree,) whether a free foot
         is a planned stance foot still descending, the swing array (nfree, 9) whose rows the
         swinging feet's paths fill every tick (a descending foot's row is not read), the
-        swinging feet as (k, name, row (9,): position, velocity, acceleration; a view), and
-        the phase's swinging pair's (front, rear) feet and their rows of the swing array (2,)
-        each (−1: not swinging; None: no pair)."""
+        swinging feet (nsw,), their rows of it (nsw,) and their footholds (nsw, 2) [m], with
+        the swing array (None: no foot swings), and the phase's swinging pair's (front,
+        rear) feet and their rows of the swing array (2,) each (−1: not swinging; None: no
+        pair)."""
         feet = self._feet_of.get((i, held))
         if feet is None:
             free = tuple(k for k in range(self._nfeet) if k not in held)
             footholds = self._footholds[i]
             descend = np.array([self._name[k] not in footholds for k in free], dtype=np.bool_)
             swing = np.zeros((len(free), 9))  # each path's position, velocity, acceleration
-            swinging = tuple((k, self._name[k], swing[f]) for f, k in enumerate(free)
-                             if not descend[f])  # fmt: skip
+            rows = [f for f in range(len(free)) if not descend[f]]
+            swinging = None
+            if rows:
+                targets = [footholds[self._name[free[f]]] for f in rows]
+                swinging = (np.array([free[f] for f in rows], dtype=np.int64),
+                            np.array(rows, dtype=np.int64), np.array(targets), swing)  # fmt: skip
             pair = self._pairs[i]
             slots = None
             if pair is not None:
@@ -446,14 +452,6 @@ class QuadrupedController:
             )  # fmt: skip
         return feet
 
-    def _lift_off(self, k: int, start: float, points: NDArray) -> tuple[float, float, float]:
-        """Foot k's lift-off point in the phase from ``start`` [s]: where it was at the
-        phase's first tick (that tick's ``points[k]``)."""
-        lift_off = self._swing_start.get(k)
-        if lift_off is None or lift_off[1] != start:
-            lift_off = self._swing_start[k] = (tuple(points[k].tolist()), start)
-        return lift_off[0]
-
     def _progress(self, i: int, t: float) -> tuple[float, tuple[float, float, float]]:
         """Phase i's progress s at t (0 at its start, 1 at its end) and its minimum-jerk
         blend (b, db/ds, d²b/ds²), which the swing paths and the heading share."""
@@ -464,13 +462,15 @@ class QuadrupedController:
     def _swing_targets(self, i: int, s: float, blend: tuple, points: NDArray,
                        swinging: tuple) -> None:  # fmt: skip
         """Each swinging foot's path in phase i at progress s, ``blend`` its blend
-        (:meth:`_progress`; minimum-jerk from its lift-off point to its foothold, apex
-        ``swing_height`` · sin²(π s)): position, velocity and acceleration into its row (9,)
-        of the tick's swing array (``swinging`` as :meth:`_feet`'s). In floats, the phase's
-        blend once for all feet: every tick, where numpy's per-call cost would tell."""
-        if not swinging:
+        (:meth:`_progress`; minimum-jerk from its lift-off point, where it was at the phase's
+        first tick (that tick's ``points``), to its foothold, apex ``swing_height`` ·
+        sin²(π s)): position, velocity and acceleration into its row (9,) of the tick's swing
+        array (``swinging`` as :meth:`_feet`'s). The phase's blend and apex in floats, once for
+        all feet; the rows in one compiled call
+        (:func:`~zmpwalk._quadruped_kernels.swing_rows`): every tick, where numpy's per-call
+        cost would tell."""
+        if swinging is None:
             return
-        footholds = self._footholds[i]
         start, dur, _, _ = self._timing[i]
         b, db, ddb = blend
         sc = min(max(s, 0.0), 1.0)
@@ -480,15 +480,8 @@ class QuadrupedController:
         lift = h * math.sin(math.pi * sc) ** 2  # the apex's height, rate and curvature
         lift_rate = h * w * math.sin(2 * math.pi * sc)
         lift_acc = 2 * h * w * w * math.cos(2 * math.pi * sc)
-        for k, name, row in swinging:
-            x0, y0, z0 = self._lift_off(k, start, points)
-            tx, ty = footholds[name]
-            dx, dy, dz = tx - x0, ty - y0, self.ground - z0
-            row[:] = (
-                x0 + b * dx, y0 + b * dy, z0 + b * dz + lift,
-                v * dx, v * dy, v * dz + lift_rate,
-                a * dx, a * dy, a * dz + lift_acc,
-            )  # fmt: skip
+        swing_rows(start, b, v, a, lift, lift_rate, lift_acc, self.ground, *swinging, points,
+                   self._lift_offs, self._lift_times)  # fmt: skip
 
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com, yaw: float) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
@@ -504,7 +497,7 @@ class QuadrupedController:
             # TOUCHDOWN_DEPTH under the ground, by the paths' own blend
             height, up = self.gait.swing_height, rhc.legs[0].sole[1]
             paths = np.array([
-                leg_path(self._swing_start[self._foot[n]][0], (*self._footholds[i][n], self.ground),
+                leg_path(self._lift_offs[self._foot[n]], (*self._footholds[i][n], self.ground),
                          start, dur, height, up=up, depth=TOUCHDOWN_DEPTH)
                 for n in pair
             ])  # fmt: skip
