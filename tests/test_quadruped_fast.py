@@ -33,8 +33,8 @@ def trot():
 @pytest.mark.parametrize("pair", [None, ("FL", "RR"), ("FR", "RL")])
 def test_points_are_the_separate_calls(trot, pair):
     # the one call (point_frames): the contact points, the pair's hips' and feet's origins, the
-    # Jacobians, mj_fullM's M and the CoM's velocity as the separate calls gave them, bit for
-    # bit
+    # Jacobians, mj_fullM's M, the CoM and its velocity as the separate calls gave them, bit
+    # for bit
     c, model = trot, trot.robot.model
     data, nf = c._data, c._nfeet
     rng = np.random.default_rng(2)
@@ -55,8 +55,9 @@ def test_points_are_the_separate_calls(trot, pair):
         mujoco.mj_fullM(model, data, want_mass)
         c._jacobian_rows[:] = np.nan  # the rows no request fills stay as they were
         c._mass[:] = np.nan
-        points, com_vel = c._points(pair)
+        points, com, com_vel = c._points(pair)
         assert points.base is c._request_points
+        np.testing.assert_array_equal(com, data.subtree_com[trot.robot.index.base_body])
         # (the CoM's rows after the feet's J and J̇ and the trunk's)
         np.testing.assert_array_equal(com_vel, want_rows[6 * nf + 6 : 6 * nf + 9].dot(data.qvel))
         np.testing.assert_array_equal(c._request_points, want_points)

@@ -39,11 +39,11 @@ def contact_points(geom_xpos, contact_geoms, radius, out):
 def point_frames(
     geom_xpos, contact_geoms, radius, xpos, pair_bodies, requests, request_points, rows,
     body_table, dof_table, body_mass, cdof, cdof_dot, cvel, subtree_com, xipos, qm, sparsity,
-    mass_matrix, jcom, qvel,
+    mass_matrix, com_in, jcom, qvel, com, com_vel,
 ):  # fmt: skip
     """The quadruped controller's tick kinematics, in place, one compiled call instead of
     four and mj_fullM's binding call (each call's dispatch cost more than its arithmetic;
-    :meth:`zmpwalk.quadruped.QuadrupedController._points`); returns the CoM's velocity (3,):
+    :meth:`zmpwalk.quadruped.QuadrupedController._points`):
 
     - :func:`contact_points` into the first nfeet rows of request_points (K, 3);
     - a swinging pair's hips' and feet's bodies ``pair_bodies`` (2, 2) (hip/foot, slot; (0, 2):
@@ -53,8 +53,10 @@ def point_frames(
       ``rows`` (the model tables and MjData arrays after them are that function's);
     - M into mass_matrix (nv, nv) (:func:`~zmpwalk._walking_kernels.dense_mass` of qm and
       sparsity: mj_fullM's numbers);
-    - the CoM's velocity J_com q̇ from jcom (3, nv), the CoM's rows of ``rows``, and qvel
-      (nv,): np.dot here calls the BLAS numpy's np.dot calls, so they are its numbers.
+    - the CoM com_in (3,) (MjData's) into com (3,), and its velocity J_com q̇ from jcom
+      (3, nv), the CoM's rows of ``rows``, and qvel (nv,) into com_vel (3,): np.dot here calls
+      the BLAS numpy's np.dot calls, so they are its numbers (com and com_vel the caller's
+      new arrays of the tick: numba's boxing of a returned one calls back into Python).
     """
     nf = contact_geoms.shape[0]
     contact_points(geom_xpos, contact_geoms, radius, request_points[:nf])
@@ -66,7 +68,9 @@ def point_frames(
     jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
               cvel, subtree_com, xipos)  # fmt: skip
     dense_mass(qm, sparsity, mass_matrix)
-    return np.dot(jcom, qvel)
+    com_vel[:] = np.dot(jcom, qvel)
+    for i in range(3):
+        com[i] = com_in[i]
 
 
 @numba.njit(cache=True)

@@ -883,7 +883,7 @@ def project_into_support(point, support):
 def control_point_feet(
     mass_matrix, bias, damping, qvel, qpos, base_dof, dof, joint_qpos, q_nom, jac, jac_dot,
     trunk_jr, trunk_jrd, points, held, free, descend, swing, zmp_ref, acc_des, fz, trunk_rot,
-    heading, ground, mass, gravity, gains, gear, low, high,
+    heading, ground, mass, gravity, gains, gear, low, high, ctrl, saturated, qacc,
 ):  # fmt: skip
     """One tick of the quadruped's tracking: the reference ZMP zmp_ref (2,) projected into
     the held feet's support (:func:`project_into_support`), the trunk's rotation error from
@@ -891,7 +891,9 @@ def control_point_feet(
     each path's position, velocity and acceleration), the normal equations
     (AᵀA + RIDGE I) y = Aᵀb (:func:`solve_normal`) and the torques; one compiled call, where
     numpy's solve, the support's hull and MuJoCo's rotation helpers cost more than the
-    problem. Returns ctrl, saturated (nu,) and q̈ (nv,).
+    problem. The torques into ctrl, saturated (nu,) and q̈ into qacc (nv,), arrays the
+    caller made for the tick (numba's boxing of three returned arrays cost more than making
+    them: each calls back into Python).
 
     Here, not in :mod:`zmpwalk.quadruped`, because numba's cache of a function follows only
     its own file: a kernel there calling these would keep a stale copy of them.
@@ -908,7 +910,11 @@ def control_point_feet(
         acc_des, fz, ang, ground, mass, gravity, gains,
     )  # fmt: skip
     y = solve_normal(a, b, RIDGE)
-    return torques(mass_matrix, bias, qvel, damping, jc, y, dof, gear, low, high)
+    out_ctrl, out_saturated, out_qacc = torques(mass_matrix, bias, qvel, damping, jc, y, dof,
+                                                gear, low, high)  # fmt: skip
+    ctrl[:] = out_ctrl
+    saturated[:] = out_saturated
+    qacc[:] = out_qacc
 
 
 @numba.njit(cache=True)

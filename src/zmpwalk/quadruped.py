@@ -272,6 +272,7 @@ class QuadrupedController:
         self._contact_geoms = np.asarray(idx.contact_geoms, dtype=np.int64)
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
+        self._nu_nv = (len(idx.actuator_dof), nv)  # the torques' and q̈'s sizes
         # views made once (each attribute access of an MjData array makes a new one): the
         # state, the trunk's rotation and the CoM
         data = self._data
@@ -294,13 +295,13 @@ class QuadrupedController:
         # pair's: the contact geoms' centres, the bodies' origins; the requests' points and
         # rows, the Jacobians' tables and MjData arrays, M's nonzeros and their layout
         # (mj_fullM's: rows' first entries and counts, columns), the dense M it fills, the
-        # CoM's J and the joint velocities
+        # CoM (MjData's), its J and the joint velocities
         m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
                                      model.M_colind]).astype(np.int64)  # fmt: skip
         self._frame_head = (data.geom_xpos, self._contact_geoms, self._radius, data.xpos)
         self._frame_tail = (self._request_points, self._jacobian_rows, *self._jacobian_model,
-                            *self._jacobian_data, data.M, m_sparsity, self._mass, self._jcom,
-                            self._qvel)  # fmt: skip
+                            *self._jacobian_data, data.M, m_sparsity, self._mass, self._com,
+                            self._jcom, self._qvel)  # fmt: skip
         # per foot its J and J̇ rows
         self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
                            for k in range(nf)]  # fmt: skip
@@ -395,9 +396,9 @@ class QuadrupedController:
 
     # ------------------------------------------------------------------ helpers
 
-    def _points(self, pair: tuple[str, str] | None) -> tuple[NDArray, NDArray]:
-        """(nfeet, 3) contact points (the spheres' lowest points) and the CoM's velocity (3,)
-        [m/s] (a new array), with M into ``_mass``
+    def _points(self, pair: tuple[str, str] | None) -> tuple[NDArray, NDArray, NDArray]:
+        """(nfeet, 3) contact points (the spheres' lowest points), the CoM (3,) [m] and its
+        velocity (3,) [m/s] (new arrays), with M into ``_mass``
         (nv, nv), every foot's J and J̇ at its point into ``_jac`` and ``_jac_dot``
         (3 nfeet, nv), the trunk's rotational ones into ``_trunk_jr`` / ``_trunk_jrd``, the
         CoM's J into ``_jcom`` and, for a swinging pair the swing-leg RHC plans, its hips'
@@ -405,8 +406,10 @@ class QuadrupedController:
         into ``_hip_jac_dots``: mj_fullM's M and MuJoCo's Jacobians bit for bit, in one
         compiled call (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18
         binding calls. The points' array is the controller's own, refilled every tick."""
-        com_vel = point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail)
-        return self._contact_points, com_vel
+        com, com_vel = np.empty(3), np.empty(3)
+        point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail, com,
+                     com_vel)  # fmt: skip
+        return self._contact_points, com, com_vel
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`~zmpwalk.walking.feet_in_contact`)."""
@@ -540,7 +543,7 @@ class QuadrupedController:
             self._plant = plant, plant_qpos, plant_qvel = state, state.qpos, state.qvel
         qpos[:] = plant_qpos
         qvel[:] = plant_qvel
-        control_kinematics(model, data)
+        control_kinematics(model, data, self._qfrc_bias)
         lo, hi = self._phase_window
         if lo <= t < hi:
             i = self._phase_index
@@ -548,8 +551,7 @@ class QuadrupedController:
             i, lo, hi = phase_span(self._phase_starts, t)
             self._phase_index, self._phase_window = i, (lo, hi)
         held = self._support(i)
-        points, com_vel = self._points(self._pairs[i])  # the tick's M and Jacobians too
-        com = self._com.copy()
+        points, com, com_vel = self._points(self._pairs[i])  # the tick's M and Jacobians too
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
         acc_des = plan.com_acc  # the plan's own array: the kernel only reads it
@@ -574,9 +576,11 @@ class QuadrupedController:
                 self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
                     self._legged_swing(slots, swing, points)
-        ctrl, saturated, qacc = control_point_feet(
+        nu, nv = self._nu_nv
+        ctrl, saturated, qacc = np.empty(nu), np.empty(nu, dtype=np.bool_), np.empty(nv)
+        control_point_feet(
             *self._kernel_head, held_ids, free_ids, descend, swing, zmp_ref, acc_des, fz,
-            self._trunk_xmat, heading, *self._kernel_tail,
+            self._trunk_xmat, heading, *self._kernel_tail, ctrl, saturated, qacc,
         )  # fmt: skip
         # the plan's own arrays (a Plan is a value: never changed)
         ref = PostureReference(qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com,
