@@ -7,6 +7,7 @@ package): the closed loop is bit-identical only if every merged call gives the s
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -141,3 +142,31 @@ def test_swing_rows_are_the_float_paths():
         np.testing.assert_array_equal(swing[rows[j]], want)
     np.testing.assert_array_equal(lift_offs[[0, 3]], [kept, points[3]])
     np.testing.assert_array_equal(lift_times[[0, 3]], [1.5, 1.5])
+
+
+def test_legged_swing_takes_the_legs_path_with_torque_inputs(trot):
+    # with a nonlinear leg (torque inputs) the pair's tasks go leg by leg through swing_task;
+    # on the linear model with the flag flipped its Θ̈ (the dynamics' joint rows) are the
+    # inputs themselves, so both paths must give the same rows and targets
+    c, rhc = trot, trot.swing_rhc
+    i = next(k for k, p in enumerate(c.gait.phases) if len(p.swing) == 2 and k > 2)
+    *_, swing, _, slots = c._feet(i, c._planned[i])
+    rng = np.random.default_rng(5)
+    rhc.x[:] = rng.normal(0.0, 1.0, rhc.x.shape)
+    rhc.u = rng.normal(0.0, 3.0, rhc.u.shape)
+    rhc.heading = (math.cos(0.3), math.sin(0.3))
+    rows0, swing0 = rng.normal(size=c._jacobian_rows.shape), rng.normal(size=swing.shape)
+    c._contact_points[:] = rng.normal(size=c._contact_points.shape)
+    c._qvel[:] = rng.normal(size=c._qvel.shape)
+    got = []
+    linear = rhc.settings
+    for settings in (linear, replace(linear, nonlinear=True)):
+        rhc.settings = settings
+        c._jacobian_rows[:], swing[:] = rows0, swing0
+        c._legged_swing(slots, swing, c._contact_points)
+        got.append((c._jacobian_rows.copy(), swing.copy()))
+    rhc.settings = linear
+    assert not np.array_equal(got[0][1], swing0)  # the rows were replaced
+    for a, b in zip(*got, strict=True):
+        # exact: f's joint rows copy u_θ, and the task is the same compiled arithmetic
+        np.testing.assert_array_equal(a, b)
