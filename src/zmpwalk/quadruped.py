@@ -334,9 +334,10 @@ class QuadrupedController:
         data.qpos[:] = stance_qpos
         mujoco.mj_kinematics(model, data)
         self._in_contact()
-        # foot → (its lift-off point (x, y, z), the phase start)
+        # each foot's lift-off point (x, y, z) [m] and the start of the phase it is of (NaN:
+        # none yet), which swing_rows sets at a swing's first tick
         self._lift_offs = np.zeros((nf, 3))
-        self._lift_times = np.full(nf, np.nan)  # the phase start each lift-off point is of
+        self._lift_times = np.full(nf, np.nan)
         # the swinging pair's paths for the swing-leg RHC: (phase start, leg_path rows)
         self._pair_paths: tuple = (math.nan, None)
         gain_row = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
@@ -386,8 +387,9 @@ class QuadrupedController:
                 pair_feet = [(legs[n][1], first + 6 + 3 * k, -1, -1, -1, -1)
                              for k, n in enumerate(pair)]  # fmt: skip
                 requests = np.array([*common, *hips, *pair_feet], dtype=np.int64)
-                bodies = np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]])
-                self._frame_requests[pair] = (bodies.astype(np.int64), requests)
+                bodies = np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]],
+                                  dtype=np.int64)  # fmt: skip
+                self._frame_requests[pair] = (bodies, requests)
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -398,14 +400,14 @@ class QuadrupedController:
 
     def _points(self, pair: tuple[str, str] | None) -> tuple[NDArray, NDArray, NDArray]:
         """(nfeet, 3) contact points (the spheres' lowest points), the CoM (3,) [m] and its
-        velocity (3,) [m/s] (new arrays), with M into ``_mass``
-        (nv, nv), every foot's J and J̇ at its point into ``_jac`` and ``_jac_dot``
-        (3 nfeet, nv), the trunk's rotational ones into ``_trunk_jr`` / ``_trunk_jrd``, the
-        CoM's J into ``_jcom`` and, for a swinging pair the swing-leg RHC plans, its hips'
-        and feet's positions into ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇
-        into ``_hip_jac_dots``: mj_fullM's M and MuJoCo's Jacobians bit for bit, in one
-        compiled call (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18
-        binding calls. The points' array is the controller's own, refilled every tick."""
+        velocity (3,) [m/s] (new arrays), with M into ``_mass`` (nv, nv), every foot's J and
+        J̇ at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv), the trunk's rotational
+        ones into ``_trunk_jr`` / ``_trunk_jrd``, the CoM's J into ``_jcom`` and, for a
+        swinging pair the swing-leg RHC plans, its hips' and feet's positions into
+        ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇ into ``_hip_jac_dots``:
+        mj_fullM's M and MuJoCo's Jacobians bit for bit, in one compiled call
+        (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18 binding
+        calls. The points' array is the controller's own, refilled every tick."""
         com, com_vel = np.empty(3), np.empty(3)
         point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail, com,
                      com_vel)  # fmt: skip
