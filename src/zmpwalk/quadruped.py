@@ -40,11 +40,11 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk._jacobian_kernels import jacobians, model_tables
+from zmpwalk._jacobian_kernels import model_tables
 from zmpwalk._planner_kernels import line_params
-from zmpwalk._quadruped_kernels import contact_points, line_zmp
+from zmpwalk._quadruped_kernels import line_zmp, pair_swing_tasks, point_frames, swing_rows
 from zmpwalk._walking_kernels import POINT_FOOT_GAIN_FIELDS, control_point_feet
-from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase
+from zmpwalk.gait import QUADRUPED_FEET, TrotGait, TrotPhase, phase_span
 from zmpwalk.leg_planner import (
     LegGeometry,
     SwingLegRhc,
@@ -263,7 +263,7 @@ class QuadrupedController:
         nv, nf = model.nv, idx.nfeet
         self._mass = np.zeros((nv, nv))
         # every Jacobian of the tick, row blocks of one array that _points fills in one
-        # compiled call (_jacobian_kernels.jacobians, MuJoCo's bit for bit): the feet's J and
+        # compiled call (_quadruped_kernels.point_frames, MuJoCo's bit for bit): the feet's J and
         # J̇ at their contact points, the trunk's rotational J and J̇, the CoM's J, and the
         # swinging pair's hips' J and J̇ and feet's J (see below)
         self._jacobian_rows = np.zeros((6 * nf + 9 + 18, nv))
@@ -272,25 +272,36 @@ class QuadrupedController:
         self._contact_geoms = np.asarray(idx.contact_geoms, dtype=np.int64)
         self._radius = model.geom_size[self._contact_geoms, 0].copy()
         self._nfeet = nf
+        self._nu_nv = (len(idx.actuator_dof), nv)  # the torques' and q̈'s sizes
         # views made once (each attribute access of an MjData array makes a new one): the
-        # state, the geoms' positions, the trunk's rotation and the CoM
+        # state, the trunk's rotation and the CoM
         data = self._data
         self._qpos, self._qvel, self._qfrc_bias = data.qpos, data.qvel, data.qfrc_bias
-        self._geom_xpos = data.geom_xpos
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
         # the Jacobians' requests (a body, then the first row of each block it fills, -1 none;
-        # _requests[pair] with the pair's) and their points, the feet's contact points first
+        # _frame_requests[pair] with the pair's) and their points, the feet's contact points
+        # first
         feet = [(idx.foot_bodies[k], 3 * k, -1, 3 * nf + 3 * k, -1, -1) for k in range(nf)]
         common = [*feet, (idx.trunk_body, -1, 6 * nf, -1, 6 * nf + 3, -1),
                   (idx.base_body, -1, -1, -1, -1, 6 * nf + 6)]  # fmt: skip
-        self._requests: dict = {None: np.array(common, dtype=np.int64)}
         self._request_points = np.zeros((nf + 6, 3))
         self._contact_points = self._request_points[:nf]
         self._jacobian_model = model_tables(model)
         self._jacobian_data = (data.cdof, data.cdof_dot, data.cvel, data.subtree_com,
                                data.xipos)  # fmt: skip
+        # point_frames' arguments that are the same arrays every tick, before and after the
+        # pair's: the contact geoms' centres, the bodies' origins; the requests' points and
+        # rows, the Jacobians' tables and MjData arrays, M's nonzeros and their layout
+        # (mj_fullM's: rows' first entries and counts, columns), the dense M it fills, the
+        # CoM (MjData's), its J and the joint velocities
+        m_sparsity = np.concatenate([model.M_rowadr, model.M_rownnz,
+                                     model.M_colind]).astype(np.int64)  # fmt: skip
+        self._frame_head = (data.geom_xpos, self._contact_geoms, self._radius, data.xpos)
+        self._frame_tail = (self._request_points, self._jacobian_rows, *self._jacobian_model,
+                            *self._jacobian_data, data.M, m_sparsity, self._mass, self._com,
+                            self._jcom, self._qvel)  # fmt: skip
         # per foot its J and J̇ rows
         self._jac_views = [(self._jac[3 * k : 3 * k + 3], self._jac_dot[3 * k : 3 * k + 3])
                            for k in range(nf)]  # fmt: skip
@@ -303,8 +314,16 @@ class QuadrupedController:
         self._footholds = [{n: tuple(float(v) for v in a.foot(n)) for n in p.swing}
                            for p, a in zip(phases, after, strict=True)]  # fmt: skip
         self._pairs = [_swinging_pair(p) for p in phases]
+        # per swinging pair (None: none) point_frames' pair's hips' and feet's bodies (2, 2)
+        # (hip/foot, slot; (0, 2): none) and requests; without the swing-leg RHC, every pair's
+        # are None's (below, the pairs' own)
+        none = (np.zeros((0, 2), dtype=np.int64), np.array(common, dtype=np.int64))
+        self._frame_requests = dict.fromkeys([None, *self._pairs], none)
         self._timing = [(p.start, p.duration, p.heading, a.heading)
                         for p, a in zip(phases, after, strict=True)]  # fmt: skip
+        self._phase_starts = [p.start for p in phases]
+        self._phase_index = 0
+        self._phase_window = (math.inf, math.inf)  # where _phase_index holds (none yet)
         self._feet_of: dict[tuple[int, tuple[int, ...]], tuple] = {}  # see _feet
         self._is_ground = np.zeros(model.ngeom, dtype=bool)
         self._is_ground[list(idx.ground_geoms)] = True
@@ -315,8 +334,10 @@ class QuadrupedController:
         data.qpos[:] = stance_qpos
         mujoco.mj_kinematics(model, data)
         self._in_contact()
-        # foot → (its lift-off point (x, y, z), the phase start)
-        self._swing_start: dict[int, tuple[tuple[float, float, float], float]] = {}
+        # each foot's lift-off point (x, y, z) [m] and the start of the phase it is of (NaN:
+        # none yet), which swing_rows sets at a swing's first tick
+        self._lift_offs = np.zeros((nf, 3))
+        self._lift_times = np.full(nf, np.nan)
         # the swinging pair's paths for the swing-leg RHC: (phase start, leg_path rows)
         self._pair_paths: tuple = (math.nan, None)
         gain_row = np.array([getattr(gains, f) for f in POINT_FOOT_GAIN_FIELDS], dtype=float)
@@ -345,7 +366,13 @@ class QuadrupedController:
             self._pair_points = self._pair_pos.reshape(4, 3)  # the same, as measure_jacobians'
             self._pair_point_jacs = self._pair_jacs.reshape(4, 3, nv)
             self._hip_jac_dots = pair_rows[12:].reshape(2, 3, nv)
-            self._xpos = data.xpos
+            # pair_swing_tasks' arguments that are the same arrays every tick: the legs'
+            # columns of the swing-leg model and links (fixed at its construction), and the
+            # tracker's rows and points
+            self._swing_columns = (swing_rhc._th, swing_rhc._w, swing_rhc._ut,
+                                   swing_rhc._lengths)  # fmt: skip
+            self._swing_rows = (self._jac, self._jac_dot, self._pair_jacs[0], self._hip_jac_dots,
+                                self._qvel, self._contact_points)  # fmt: skip
             legs = {
                 name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
                        model.body(f"{name}_foot").id)
@@ -354,15 +381,15 @@ class QuadrupedController:
             # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
             # and its requests: each hip's J and J̇, then each foot's J, at their origins
             first = 6 * nf + 9  # _pair_jacs' first row, then _hip_jac_dots'
-            self._pair_bodies = {}
             for pair in set(self._pairs) - {None}:
                 hips = [(legs[n][0], first + 3 * k, -1, first + 12 + 3 * k, -1, -1)
                         for k, n in enumerate(pair)]  # fmt: skip
                 pair_feet = [(legs[n][1], first + 6 + 3 * k, -1, -1, -1, -1)
                              for k, n in enumerate(pair)]  # fmt: skip
-                self._requests[pair] = np.array([*common, *hips, *pair_feet], dtype=np.int64)
-                self._pair_bodies[pair] = np.array([[legs[n][0] for n in pair],
-                                                    [legs[n][1] for n in pair]])  # fmt: skip
+                requests = np.array([*common, *hips, *pair_feet], dtype=np.int64)
+                bodies = np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]],
+                                  dtype=np.int64)  # fmt: skip
+                self._frame_requests[pair] = (bodies, requests)
 
     @property
     def stance_qpos(self) -> NDArray[np.float64]:
@@ -371,24 +398,20 @@ class QuadrupedController:
 
     # ------------------------------------------------------------------ helpers
 
-    def _points(self, pair: tuple[str, str] | None) -> NDArray[np.float64]:
-        """(nfeet, 3) contact points (the spheres' lowest points), with every foot's J and J̇
-        at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv), the trunk's rotational
+    def _points(self, pair: tuple[str, str] | None) -> tuple[NDArray, NDArray, NDArray]:
+        """(nfeet, 3) contact points (the spheres' lowest points), the CoM (3,) [m] and its
+        velocity (3,) [m/s] (new arrays), with M into ``_mass`` (nv, nv), every foot's J and
+        J̇ at its point into ``_jac`` and ``_jac_dot`` (3 nfeet, nv), the trunk's rotational
         ones into ``_trunk_jr`` / ``_trunk_jrd``, the CoM's J into ``_jcom`` and, for a
         swinging pair the swing-leg RHC plans, its hips' and feet's positions into
         ``_pair_pos``, their J into ``_pair_jacs`` and the hips' J̇ into ``_hip_jac_dots``:
-        MuJoCo's Jacobians bit for bit, in one compiled call
-        (:func:`~zmpwalk._jacobian_kernels.jacobians`) instead of up to 17 binding calls.
-        The points' array is the controller's own, refilled every tick."""
-        points = contact_points(self._geom_xpos, self._contact_geoms, self._radius,
-                                self._contact_points)  # fmt: skip
-        if pair is not None and self.swing_rhc is not None:
-            self._xpos.take(self._pair_bodies[pair], axis=0, out=self._pair_pos)
-        else:
-            pair = None
-        jacobians(self._requests[pair], self._request_points, self._jacobian_rows,
-                  *self._jacobian_model, *self._jacobian_data)  # fmt: skip
-        return points
+        mj_fullM's M and MuJoCo's Jacobians bit for bit, in one compiled call
+        (:func:`~zmpwalk._quadruped_kernels.point_frames`) instead of up to 18 binding
+        calls. The points' array is the controller's own, refilled every tick."""
+        com, com_vel = np.empty(3), np.empty(3)
+        point_frames(*self._frame_head, *self._frame_requests[pair], *self._frame_tail, com,
+                     com_vel)  # fmt: skip
+        return self._contact_points, com, com_vel
 
     def _in_contact(self) -> NDArray[np.bool_]:
         """(nfeet,) the feet touching a ground geom (:func:`~zmpwalk.walking.feet_in_contact`)."""
@@ -405,30 +428,34 @@ class QuadrupedController:
         re-used: held (nh,) and free (nfree,) as arrays, descend (nfree,) whether a free foot
         is a planned stance foot still descending, the swing array (nfree, 9) whose rows the
         swinging feet's paths fill every tick (a descending foot's row is not read), the
-        swinging feet as (k, name, row (9,)) and {k: its row as (3, 3)} (position, velocity,
-        acceleration; views)."""
+        swinging feet (nsw,), their rows of it (nsw,) and their footholds (nsw, 2) [m], with
+        the swing array (None: no foot swings), and the phase's swinging pair's (front,
+        rear) feet and their rows of the swing array (2,) each (−1: not swinging; None: no
+        pair)."""
         feet = self._feet_of.get((i, held))
         if feet is None:
             free = tuple(k for k in range(self._nfeet) if k not in held)
             footholds = self._footholds[i]
             descend = np.array([self._name[k] not in footholds for k in free], dtype=np.bool_)
             swing = np.zeros((len(free), 9))  # each path's position, velocity, acceleration
-            swinging = tuple((k, self._name[k], swing[f]) for f, k in enumerate(free)
-                             if not descend[f])  # fmt: skip
-            targets = {k: row.reshape(3, 3) for k, _, row in swinging}
+            rows = [f for f in range(len(free)) if not descend[f]]
+            swinging = None
+            if rows:
+                targets = [footholds[self._name[free[f]]] for f in rows]
+                swinging = (np.array([free[f] for f in rows], dtype=np.int64),
+                            np.array(rows, dtype=np.int64), np.array(targets), swing)  # fmt: skip
+            pair = self._pairs[i]
+            slots = None
+            if pair is not None:
+                row_of = {k: f for f, k in enumerate(free) if not descend[f]}
+                pair_feet = [self._foot[n] for n in pair]
+                pair_rows = [row_of.get(k, -1) for k in pair_feet]
+                slots = (np.array(pair_feet, dtype=np.int64), np.array(pair_rows, dtype=np.int64))
             feet = self._feet_of[(i, held)] = (
                 np.array(held, dtype=np.int64), np.array(free, dtype=np.int64), descend, swing,
-                swinging, targets,
+                swinging, slots,
             )  # fmt: skip
         return feet
-
-    def _lift_off(self, k: int, start: float, points: NDArray) -> tuple[float, float, float]:
-        """Foot k's lift-off point in the phase from ``start`` [s]: where it was at the
-        phase's first tick (that tick's ``points[k]``)."""
-        lift_off = self._swing_start.get(k)
-        if lift_off is None or lift_off[1] != start:
-            lift_off = self._swing_start[k] = (tuple(points[k].tolist()), start)
-        return lift_off[0]
 
     def _progress(self, i: int, t: float) -> tuple[float, tuple[float, float, float]]:
         """Phase i's progress s at t (0 at its start, 1 at its end) and its minimum-jerk
@@ -440,13 +467,15 @@ class QuadrupedController:
     def _swing_targets(self, i: int, s: float, blend: tuple, points: NDArray,
                        swinging: tuple) -> None:  # fmt: skip
         """Each swinging foot's path in phase i at progress s, ``blend`` its blend
-        (:meth:`_progress`; minimum-jerk from its lift-off point to its foothold, apex
-        ``swing_height`` · sin²(π s)): position, velocity and acceleration into its row (9,)
-        of the tick's swing array (``swinging`` as :meth:`_feet`'s). In floats, the phase's
-        blend once for all feet: every tick, where numpy's per-call cost would tell."""
-        if not swinging:
+        (:meth:`_progress`; minimum-jerk from its lift-off point, where it was at the phase's
+        first tick (that tick's ``points``), to its foothold, apex ``swing_height`` ·
+        sin²(π s)): position, velocity and acceleration into its row (9,) of the tick's swing
+        array (``swinging`` as :meth:`_feet`'s). The phase's blend and apex in floats, once for
+        all feet; the rows in one compiled call
+        (:func:`~zmpwalk._quadruped_kernels.swing_rows`): every tick, where numpy's per-call
+        cost would tell."""
+        if swinging is None:
             return
-        footholds = self._footholds[i]
         start, dur, _, _ = self._timing[i]
         b, db, ddb = blend
         sc = min(max(s, 0.0), 1.0)
@@ -456,15 +485,8 @@ class QuadrupedController:
         lift = h * math.sin(math.pi * sc) ** 2  # the apex's height, rate and curvature
         lift_rate = h * w * math.sin(2 * math.pi * sc)
         lift_acc = 2 * h * w * w * math.cos(2 * math.pi * sc)
-        for k, name, row in swinging:
-            x0, y0, z0 = self._lift_off(k, start, points)
-            tx, ty = footholds[name]
-            dx, dy, dz = tx - x0, ty - y0, self.ground - z0
-            row[:] = (
-                x0 + b * dx, y0 + b * dy, z0 + b * dz + lift,
-                v * dx, v * dy, v * dz + lift_rate,
-                a * dx, a * dy, a * dz + lift_acc,
-            )  # fmt: skip
+        swing_rows(start, b, v, a, lift, lift_rate, lift_acc, self.ground, *swinging, points,
+                   self._lift_offs, self._lift_times)  # fmt: skip
 
     def _plan_swing(self, t: float, i: int, pair: tuple[str, str], com, yaw: float) -> None:
         """Measure the swinging pair (front, rear: hips and feet, the hips' J̇) and re-plan
@@ -480,7 +502,7 @@ class QuadrupedController:
             # TOUCHDOWN_DEPTH under the ground, by the paths' own blend
             height, up = self.gait.swing_height, rhc.legs[0].sole[1]
             paths = np.array([
-                leg_path(self._swing_start[self._foot[n]][0], (*self._footholds[i][n], self.ground),
+                leg_path(self._lift_offs[self._foot[n]], (*self._footholds[i][n], self.ground),
                          start, dur, height, up=up, depth=TOUCHDOWN_DEPTH)
                 for n in pair
             ])  # fmt: skip
@@ -490,21 +512,27 @@ class QuadrupedController:
         # uses, tipped the trot over a calf at 10 s)
         rhc.update(t, start, paths, self.planner.plan_states(t))
 
-    def _legged_swing(self, slot: int, k: int, target: NDArray, point: NDArray) -> None:
-        """Foot k's swing task with its sagittal part from the swing-leg RHC's slot, relative
-        to its hip (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac`` and
-        ``_jac_dot`` are changed in place). ``target`` (3, 3): position, velocity,
-        acceleration, replaced in place."""
-        jac, jac_dot = self._jac_views[k]
-        target[:] = self.swing_rhc.swing_task(slot, jac, jac_dot, self._pair_jacs[0, slot],
-                                              self._hip_jac_dots[slot], self._qvel, point,
-                                              target)  # fmt: skip
-
-    def _heading(self, i: int, b: float) -> float:
-        """The trunk's yaw: phase i's heading, blended to the next phase's by the phase's
-        blend b (:meth:`_progress`)."""
-        _, _, yaw, next_yaw = self._timing[i]
-        return yaw + b * (next_yaw - yaw)
+    def _legged_swing(self, slots: tuple, swing: NDArray, points: NDArray) -> None:
+        """The swinging pair's feet's tasks with their sagittal part from the swing-leg RHC,
+        relative to their hips (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac``
+        and ``_jac_dot`` are changed in place, the swinging feet's rows of ``swing`` (nfree,
+        9) replaced by the tasks' targets): ``slots`` the pair's feet and rows (:meth:`_feet`).
+        The linear leg's (the trot's) in one compiled call for both
+        (:func:`~zmpwalk._quadruped_kernels.pair_swing_tasks`)."""
+        rhc = self.swing_rhc
+        pair_feet, rows = slots
+        if rhc.settings.nonlinear:  # the torque inputs' accelerations: leg by leg
+            for slot, (k, r) in enumerate(zip(pair_feet.tolist(), rows.tolist(), strict=True)):
+                if r >= 0:
+                    jac, jac_dot = self._jac_views[k]
+                    target = swing[r].reshape(3, 3)
+                    target[:] = rhc.swing_task(slot, jac, jac_dot, self._pair_jacs[0, slot],
+                                               self._hip_jac_dots[slot], self._qvel, points[k],
+                                               target)  # fmt: skip
+            return
+        c, s = rhc.heading
+        pair_swing_tasks(rhc.x, rhc.u, *self._swing_columns, c, s, pair_feet, rows,
+                         *self._swing_rows, swing)  # fmt: skip
 
     # ------------------------------------------------------------------ update
 
@@ -517,13 +545,15 @@ class QuadrupedController:
             self._plant = plant, plant_qpos, plant_qvel = state, state.qpos, state.qvel
         qpos[:] = plant_qpos
         qvel[:] = plant_qvel
-        control_kinematics(model, data)
-        i = self.gait.phase_index(t)
+        control_kinematics(model, data, self._qfrc_bias)
+        lo, hi = self._phase_window
+        if lo <= t < hi:
+            i = self._phase_index
+        else:  # (the gait's phase_index, looked up once a phase)
+            i, lo, hi = phase_span(self._phase_starts, t)
+            self._phase_index, self._phase_window = i, (lo, hi)
         held = self._support(i)
-        mujoco.mj_fullM(model, data, self._mass)
-        points = self._points(self._pairs[i])  # the tick's Jacobians too, the CoM's among them
-        com = self._com.copy()
-        com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
+        points, com, com_vel = self._points(self._pairs[i])  # the tick's M and Jacobians too
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
         acc_des = plan.com_acc  # the plan's own array: the kernel only reads it
@@ -531,12 +561,13 @@ class QuadrupedController:
             wc = g.com_omega
             acc_des = acc_des + (wc * wc * (plan.com - com) + 2 * wc * (plan.com_vel - com_vel))
 
-        held_ids, free_ids, descend, swing, swinging, targets = self._feet(i, held)
+        held_ids, free_ids, descend, swing, swinging, slots = self._feet(i, held)
         fz = self.mass * max(float(acc_des[2]) + self.gravity, 0.05 * self.gravity)
         zmp_ref = np.asarray(plan.zmp, dtype=float)
         s, blend = self._progress(i, t)
         self._swing_targets(i, s, blend, points, swinging)
-        heading = self._heading(i, blend[0])
+        _, _, yaw, next_yaw = self._timing[i]  # the trunk's: blended to the next phase's
+        heading = yaw + blend[0] * (next_yaw - yaw)
         if self.swing_rhc is not None:
             pair = self._pairs[i]
             if pair is None:
@@ -546,19 +577,16 @@ class QuadrupedController:
                 # lift-off points, which the paths start from)
                 self._plan_swing(t, i, pair, com, heading)
                 if self.swing_rhc.ready:
-                    for slot, name in enumerate(pair):
-                        k = self._foot[name]
-                        target = targets.get(k)
-                        if target is not None:
-                            self._legged_swing(slot, k, target, points[k])
-        ctrl, saturated, qacc = control_point_feet(
+                    self._legged_swing(slots, swing, points)
+        nu, nv = self._nu_nv
+        ctrl, saturated, qacc = np.empty(nu), np.empty(nu, dtype=np.bool_), np.empty(nv)
+        control_point_feet(
             *self._kernel_head, held_ids, free_ids, descend, swing, zmp_ref, acc_des, fz,
-            self._trunk_xmat, heading, *self._kernel_tail,
+            self._trunk_xmat, heading, *self._kernel_tail, ctrl, saturated, qacc,
         )  # fmt: skip
-        ref = PostureReference(
-            qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com.copy(),
-            zmp=zmp_ref.copy(),
-        )  # fmt: skip
+        # the plan's own arrays (a Plan is a value: never changed)
+        ref = PostureReference(qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com,
+                               zmp=zmp_ref)  # fmt: skip
         return TrackingOutput(ctrl=ctrl, saturated=saturated, reference=ref)
 
 
