@@ -36,7 +36,9 @@ from zmpwalk.solvers.base import CompiledParams
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
 
-@dataclass(frozen=True)
+# made every tick: slots, not frozen (a frozen dataclass's __init__ sets each field through
+# object.__setattr__, ~0.8 us more a construction); treat it as read-only
+@dataclass(slots=True)
 class Plan:
     """The planner's output at one tick.
 

@@ -122,7 +122,9 @@ class SwayProfile:
         return e * y, ed * y + e * yd, edd * y + 2.0 * ed * yd + e * ydd
 
 
-@dataclass(frozen=True)
+# made every tick: slots, not frozen (a frozen dataclass's __init__ sets each field through
+# object.__setattr__, ~0.8 us more a construction); treat it as read-only
+@dataclass(slots=True)
 class PostureReference:
     """References at one instant.
 
@@ -138,7 +140,9 @@ class PostureReference:
     zmp: NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+# made every tick: slots, not frozen (a frozen dataclass's __init__ sets each field through
+# object.__setattr__, ~0.8 us more a construction); treat it as read-only
+@dataclass(slots=True)
 class TrackingOutput:
     """One control update: the commanded (saturated) ctrl and what went into it.
 
