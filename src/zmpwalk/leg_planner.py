@@ -434,6 +434,13 @@ class SwingLegRhc:
         # horizon_length is T(t))
         self.ready = self.solver.horizon_length >= self.settings.min_horizon - 1e-12
 
+    @property
+    def task_columns(self) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """What a compiled swing task reads of the model, fixed at construction: each leg's
+        θ1 state column (θ2 next to it), θ̇1 state column and u_θ1 input column (n,), and its
+        links (n, 2) (:func:`~zmpwalk._quadruped_kernels.pair_swing_tasks`)."""
+        return self._th, self._w, self._ut, self._lengths
+
     def warm_up(self) -> None:
         """Compile the solver's kernels (numba, on their first call; or load them from its
         cache) outside the loop: a swing started at its first update (horizon 0: the

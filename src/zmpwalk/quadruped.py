@@ -369,8 +369,7 @@ class QuadrupedController:
             # pair_swing_tasks' arguments that are the same arrays every tick: the legs'
             # columns of the swing-leg model and links (fixed at its construction), and the
             # tracker's rows and points
-            self._swing_columns = (swing_rhc._th, swing_rhc._w, swing_rhc._ut,
-                                   swing_rhc._lengths)  # fmt: skip
+            self._swing_columns = swing_rhc.task_columns
             self._swing_rows = (self._jac, self._jac_dot, self._pair_jacs[0], self._hip_jac_dots,
                                 self._qvel, self._contact_points)  # fmt: skip
             legs = {
@@ -664,7 +663,7 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
         # touchdowns more than 30 ms early with 0.1). The pair's 60 unknowns took 30 plain
         # GMRES iterations (residual median 0.17, p99 2.8; with 20: 0.58, 13); preconditioned
         # by the stages' blocks 8 do as well (the trot's median 0.199, p99 1.84 against 0.202,
-        # 1.91 with 30 plain; 6 too), a quarter of the time
+        # 1.91 with 30 plain), a quarter of the time; with 6 the push scenario fell once
         settings = SwingLegSettings(margin=0.01, torque=0.01, gmres_iterations=8,
                                     preconditioner="block-jacobi")  # fmt: skip
         swing_rhc = SwingLegRhc([geometry, geometry], offsets, dt=period, settings=settings)
