@@ -275,7 +275,8 @@ def test_a_compiled_parameter_provider_updates_as_the_same_provider_called_from_
     np.testing.assert_array_equal(compiled._P[:41], planners[0]._params(_node_times(t, 1.0, 40)))
 
 
-def _biped_line_solver(preconditioner: str, kmax: int, substeps: int = 1):
+def _biped_line_solver(preconditioner: str, kmax: int, substeps: int = 1,
+                      refactor_every: int = 1):  # fmt: skip
     """A biped walk's CoG RHC (3D point mass, the ZMP's equality constraints) and a C/GMRES on
     its problem with the given preconditioner, its parameters from the planner."""
     gait = plan_biped_walk(n_steps=4, step_length=0.25, step_width=0.2, single_support=0.6,
@@ -284,7 +285,7 @@ def _biped_line_solver(preconditioner: str, kmax: int, substeps: int = 1):
     solver = CGMRES(
         planner.ocp, HorizonSchedule(1.0, "fixed"), n_div=20, dt=0.002, zeta=500.0,
         gmres_iterations=kmax, params=lambda times: planner._params(times),
-        preconditioner=preconditioner, substeps=substeps,
+        preconditioner=preconditioner, substeps=substeps, refactor_every=refactor_every,
     )  # fmt: skip
     return planner, solver
 
@@ -329,16 +330,17 @@ def test_block_jacobi_factors_the_stages_saddle_points():
     assert not applied.any()  # nothing across stages
 
 
-def _krylov_error(preconditioner: str, kmax: int) -> float:
+def _krylov_error(preconditioner: str, kmax: int, refactor_every: int = 1) -> float:
     """Relative error of one update's U̇ against F_U U̇ = −ζF − F_x ẋ − F_t solved directly
-    (F_U by central differences of the residual, numpy's solve), from U̇ = 0."""
-    _, solver = _biped_line_solver(preconditioner, kmax)
+    (F_U by central differences of the residual, numpy's solve), from U̇ = 0: the 200th
+    update (with ``refactor_every`` 4 its preconditioner is the 197th's)."""
+    _, solver = _biped_line_solver(preconditioner, kmax, refactor_every=refactor_every)
     x = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
-    for k in range(200):  # into the walk's first steps
+    for k in range(199):  # into the walk's first steps
         x[:3] += 0.002 * x[3:]
         x[3:] += 0.002 * np.array([0.2 * math.sin(3 * k * 0.002), 0.1, 0.0])
         solver.update(0.4 + 0.002 * k, x)
-    t = 0.8
+    t = 0.4 + 0.002 * 199
     U = solver.U.copy()
     solver.Udot[:] = 0.0
     solver.update(t, x)
@@ -372,3 +374,21 @@ def test_block_jacobi_solves_the_zmp_constrained_newton_system_in_fewer_iteratio
     plain, blocks = _krylov_error("none", 10), _krylov_error("block-jacobi", 10)
     assert blocks < 0.25 * plain
     assert blocks < 0.2
+    # a factorisation kept over updates (refactor_every) preconditions nearly as well: here
+    # three updates (6 ms) old
+    kept = _krylov_error("block-jacobi", 10, refactor_every=4)
+    assert kept < 0.2 and kept < 2 * blocks + 0.01
+
+
+def test_refactor_every_keeps_the_factorisation_between_updates():
+    # the kept factor is the last update's that factored: pc changes at updates 0, 4, 8 only
+    _, solver = _biped_line_solver("block-jacobi", 10, refactor_every=4)
+    x = np.array([0.0, 0.0, 0.8, 0.1, 0.0, 0.0])
+    changed = []
+    for k in range(10):
+        before = solver._pc.copy()
+        solver.update(0.4 + 0.002 * k, x)
+        changed.append(not np.array_equal(before, solver._pc))
+    assert changed == [k % 4 == 0 for k in range(10)]
+    with pytest.raises(SolverError, match="refactor_every"):
+        _biped_line_solver("block-jacobi", 10, refactor_every=0)

@@ -98,7 +98,8 @@ class SwingLegSettings:
         gmres_iterations: Krylov size per update.
         preconditioner: GMRES's (:class:`~zmpwalk.solvers.CGMRES`): ``"none"`` (the seed's
             plain C/GMRES) or ``"block-jacobi"`` (the stages' own blocks; the trot's pair: its
-            60 unknowns then need a fifth of the iterations).
+            60 unknowns then need a fifth of the iterations); refactor_every: the updates
+            one factorisation of it serves.
         nonlinear: Joint torques as inputs (eq. 4.15); False: joint accelerations.
         margin: ε [m]: the ankle may go ε below its height over a flat sole on the ground, so
             the slack of a foot on the ground is √ε, never the singular 0.
@@ -119,6 +120,7 @@ class SwingLegSettings:
     zeta: float = 450.0
     gmres_iterations: int = 16  # 20: every biped criterion the same, residual p99 5-8 % lower
     preconditioner: str = "none"
+    refactor_every: int = 1
     nonlinear: bool = False
     margin: float = 0.02
     joints: float = 1e4
@@ -309,7 +311,7 @@ class SwingLegRhc:
         self.solver = CGMRES(
             self.ocp, HorizonSchedule(st.horizon, st.growth), n_div=st.n_div, dt=dt,
             zeta=st.zeta, gmres_iterations=st.gmres_iterations,
-            preconditioner=st.preconditioner,
+            preconditioner=st.preconditioner, refactor_every=st.refactor_every,
             params=CompiledParams(swing_params, self._param_args),
             init_continuation_steps=4,
             init_gmres_iterations=min(30, 2 * st.gmres_iterations),

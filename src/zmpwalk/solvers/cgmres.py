@@ -454,10 +454,11 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     @numba.njit(cache=False)
     def step(
         U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P0, P1, N, X, L, dx, work, u_out,
-        pc, use_pc,
+        pc, use_pc, refactor,
     ):  # fmt: skip
         """One continuation step from U(t): u_out ← first input of U(t), U̇ by FD-GMRES,
-        U ← U + U̇ dt. Returns (‖F(U(t), x, t)‖ as RMS over stages, GMRES iterations)."""
+        U ← U + U̇ dt; the preconditioner factored anew if ``refactor`` (else the one in pc).
+        Returns (‖F(U(t), x, t)‖ as RMS over stages, GMRES iterations)."""
         n = N * nb
         F0, F1 = work[0, :n], work[1, :n]
         T0 = horizon_at(hcode, tmax, hrate, ht0, t)
@@ -473,7 +474,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
         for j in range(n):
             rhs[j] = -zeta * F0[j] - (F1[j] - F0[j]) * inv_h
         # F_U U̇ = −ζF − F_x ẋ − F_t, warm-started from the previous U̇.
-        if use_pc:  # (X, L are residual's at U, x1: F1's)
+        if use_pc and refactor:  # (X, L are residual's at U, x1: F1's)
             factor(U, x1, T1, P1, N, X, L, pc, use_pc)
         iters = fdgmres(U, x1, T1, P1, N, F1, rhs, kmax, h, X, L, dx, work, Udot, pc, use_pc)
         err = rms(F0, N)
@@ -594,7 +595,7 @@ from zmpwalk.solvers.base import _node_time_pair
 @numba.njit(cache=True)
 def provided_step(
     U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, N, X, L, dx, work, u_out, pc,
-    use_pc, P, pargs,
+    use_pc, refactor, P, pargs,
 ):  # fmt: skip
     \"\"\"``step`` with the stage parameters at t's and t + h's nodes from the provider,
     ``provider(times, *pargs)``, into P (2 (N + 1), np). Returns (error, iterations, T(t)).\"\"\"
@@ -603,7 +604,7 @@ def provided_step(
     P[:, :] = provider(_node_time_pair(t, T0, t + h, T1, N), *pargs)
     err, iters = step(
         U, Udot, x, t, dt, zeta, h, kmax, hcode, tmax, hrate, ht0, P[: N + 1], P[N + 1 :], N,
-        X, L, dx, work, u_out, pc, use_pc,
+        X, L, dx, work, u_out, pc, use_pc, refactor,
     )  # fmt: skip
     return err, iters, T0
 """
@@ -657,6 +658,10 @@ class CGMRES(RecedingHorizonSolver):
             (unconstrained problems with second-order kernels only), or ``"block-jacobi"``:
             by the stages' own blocks [H_uu C_uᵀ; C_u 0] (any problem); see the module
             docstring.
+        refactor_every: Updates a preconditioner's factorisation serves (default 1: factored
+            at every update); a (re)initialisation always factors anew. A preconditioner
+            only shapes GMRES's convergence: one factored a few updates earlier, at a nearby
+            U, preconditions nearly as well.
         init_continuation_steps: Horizon continuation of the initialisation: Newton–GMRES on
             T(t0)·k/n for k = 1..n (same N), each from the previous solution (default 1).
         fallback: Fall back when an update's solution is unusable (see the module docstring;
@@ -687,6 +692,7 @@ class CGMRES(RecedingHorizonSolver):
         init_newton_iterations: int = 50,
         init_gmres_iterations: int | None = None,
         preconditioner: str = "none",
+        refactor_every: int = 1,
         init_continuation_steps: int = 1,
         fallback: bool = False,
         max_residual: float = math.inf,
@@ -723,6 +729,10 @@ class CGMRES(RecedingHorizonSolver):
             )
         if init_continuation_steps < 1:
             raise SolverError("init_continuation_steps must be ≥ 1")
+        if refactor_every < 1:
+            raise SolverError(f"refactor_every must be ≥ 1, got {refactor_every}")
+        self.refactor_every = int(refactor_every)
+        self._factor_age = 0  # updates since the factorisation; 0: factor at the next
         self.preconditioner = preconditioner
         self.init_continuation_steps = int(init_continuation_steps)
         self._use_pc = _PRECONDITIONERS[preconditioner]  # the kernels' code of it
@@ -786,6 +796,7 @@ class CGMRES(RecedingHorizonSolver):
     def initialise(self, t: float, x) -> None:
         """Zero-horizon solution, copied to every stage (exact when T(t) = 0)."""
         x = check_state(x, self.ocp.nx)
+        self._factor_age = 0  # the next update factors the preconditioner at the new U
         nb = self.ocp.nu + self.ocp.nc
         p = self._params.at(t, 0.0, 0)[0]
         z = np.zeros(nb)
@@ -827,13 +838,16 @@ class CGMRES(RecedingHorizonSolver):
         if self.fallback:
             self._before[:] = self.U
         N = self.n_div
+        refactor = self._factor_age == 0
+        self._factor_age = (self._factor_age + 1) % self.refactor_every
         try:
             if self._param_args is not None:  # the parameters computed inside the update
                 P0 = self._P[: N + 1]
                 err, iters, T0 = self._provided_step(
                     self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
                     hz.code, hz.t_max, hz.rate, hz.t0, N, self._X, self._L, self._dx,
-                    self._work, self._u, self._pc, self._use_pc, self._P, self._param_args(),
+                    self._work, self._u, self._pc, self._use_pc, refactor, self._P,
+                    self._param_args(),
                 )  # fmt: skip
             else:
                 T0 = hz(t)
@@ -842,6 +856,7 @@ class CGMRES(RecedingHorizonSolver):
                     self.U, self.Udot, x, t, self.dt, self.zeta, self.h, self.kmax,
                     hz.code, hz.t_max, hz.rate, hz.t0, P0, P1, N,
                     self._X, self._L, self._dx, self._work, self._u, self._pc, self._use_pc,
+                    refactor,
                 )  # fmt: skip
         except np.linalg.LinAlgError:  # a non-finite or singular preconditioner factorisation
             err, iters, T0 = math.inf, 0, hz(t)
@@ -866,6 +881,7 @@ class CGMRES(RecedingHorizonSolver):
     def _fall_back(self, t: float, x: np.ndarray, T: float, P: np.ndarray) -> None:
         """This update's U(t) is unusable: the last accepted U shifted, else re-initialise."""
         self.fallbacks += 1
+        self._factor_age = 0  # (the preconditioner was factored at the unusable U)
         N, nb, nu = self.n_div, self.ocp.nu + self.ocp.nc, self.ocp.nu
         self.Udot[:] = 0.0  # the continuation restarts from the fallback solution
         if math.isfinite(self._good_t) and t - self._solved_t < T:
