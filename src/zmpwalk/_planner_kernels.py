@@ -436,20 +436,15 @@ def end_acceleration(x, i, j, a1, a2, l1, l2, c, s):
 
 
 @numba.njit(cache=True)
-def plan_nodes(X, U, substeps, t, horizon, plane, times, states, inputs):
-    """:meth:`zmpwalk.planner.RhcPlanner.plan_states` from the solver's rollout X
-    (N * substeps + 1, 6) and its U (N (nu + nc),): node times (N + 1,) as
-    :func:`~zmpwalk.solvers.base._node_times` makes them, the states at the stage boundaries
-    (N + 1, 6) with ``plane`` added to z, the inputs (N, 5); into the given arrays."""
+def plan_nodes(X, U, substeps, plane, states, inputs):
+    """:meth:`zmpwalk.planner.RhcPlanner.plan_states`' states and inputs from the solver's
+    rollout X (N * substeps + 1, 6) and its U (N (nu + nc),): the states at the stage
+    boundaries (N + 1, 6) with ``plane`` added to z, the inputs (N, 5); into the given
+    arrays."""
     N = inputs.shape[0]
     nu = inputs.shape[1]
     nb = U.shape[0] // N
-    step = horizon / N
     for i in range(N + 1):
-        times[i] = i * step
-    times[N] = horizon
-    for i in range(N + 1):
-        times[i] += t
         for j in range(6):
             states[i, j] = X[i * substeps, j]
         states[i, 2] += plane

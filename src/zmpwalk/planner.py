@@ -31,7 +31,7 @@ from zmpwalk.models.point_mass import GRAVITY, SPATIAL_PARAMS, point_mass_3d
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule
-from zmpwalk.solvers.base import CompiledParams
+from zmpwalk.solvers.base import CompiledParams, node_times_into
 
 __all__ = ["HeightProfile", "Plan", "PreviewPlanner", "RhcPlanner", "RhcWeights", "ZmpTrack"]
 
@@ -262,7 +262,9 @@ class RhcPlanner:
         update; a copy each cost ~2 us a tick)."""
         solver = self.solver
         X, T = solver.rollout(t, self._state)
-        plan_nodes(X, solver.U, solver.substeps, t, T, self._plane, *self._plan)
+        times, states, inputs = self._plan
+        node_times_into(t, T, times)
+        plan_nodes(X, solver.U, solver.substeps, self._plane, states, inputs)
         return self._plan
 
     def warm_up(self, com, com_vel) -> None:

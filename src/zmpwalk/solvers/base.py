@@ -145,7 +145,17 @@ def horizon_rate_at(code: int, t_max: float, rate: float, t0: float, t: float) -
 def _node_times(t: float, horizon: float, n_div: int) -> np.ndarray:
     """(n_div + 1,) t + np.linspace(0, horizon, n_div + 1), as numpy computes it, in one
     compiled call (numpy's costs some microseconds, twice per update)."""
-    out = np.zeros(n_div + 1)
+    out = np.empty(n_div + 1)
+    node_times_into(t, horizon, out)
+    return out
+
+
+@numba.njit(cache=True)
+def node_times_into(t: float, horizon: float, out: np.ndarray) -> None:
+    """:func:`_node_times` into out (n_div + 1,) (no array to return: a caller keeping its
+    own)."""
+    n_div = out.shape[0] - 1
+    out[0] = 0.0
     if n_div > 0:
         step = horizon / n_div
         for i in range(n_div + 1):
@@ -153,7 +163,6 @@ def _node_times(t: float, horizon: float, n_div: int) -> np.ndarray:
         out[n_div] = horizon
     for i in range(n_div + 1):
         out[i] += t
-    return out
 
 
 @numba.njit(cache=True)
