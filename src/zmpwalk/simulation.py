@@ -650,6 +650,8 @@ def run_scenario(
     n_posed = n_ticks if pose_bodies.size else 0
     body_pos = np.zeros((n_posed, pose_bodies.size, 3))
     body_quat = np.zeros((n_posed, pose_bodies.size, 4))
+    body_pos.fill(0.0)  # (their pages committed now, as the other logs' above)
+    body_quat.fill(0.0)
     tick_logs = (log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref, log_cog_ref,
                  saturated, log_feet, log_base_height, trunk_z, data.xpos, data.xquat,
                  pose_bodies, body_pos, body_quat)  # fmt: skip
