@@ -190,14 +190,9 @@ def leg_paths(spec, times):
         pos, blend = swing_path(row[0:3], row[3:6], row[6], row[7], times, row[8])
         yaw0, yaw1, back, up, depth = row[9], row[10], row[11], row[12], row[13]
         for k in range(K):
-            if back != 0.0:
-                yaw = yaw0 + blend[k] * (yaw1 - yaw0)
-                out[k, j, 0] = pos[k, 0] - back * math.cos(yaw)
-                out[k, j, 1] = pos[k, 1] - back * math.sin(yaw)
-            else:  # a point foot: the same values without the two functions (a third of the
-                # swing-leg RHC's parameter time; the sign of a zero position aside)
-                out[k, j, 0] = pos[k, 0]
-                out[k, j, 1] = pos[k, 1]
+            yaw = yaw0 + blend[k] * (yaw1 - yaw0)
+            out[k, j, 0] = pos[k, 0] - back * math.cos(yaw)
+            out[k, j, 1] = pos[k, 1] - back * math.sin(yaw)
             out[k, j, 2] = (pos[k, 2] + up) - depth * blend[k]
     return out
 

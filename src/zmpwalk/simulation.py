@@ -587,7 +587,17 @@ def run_scenario(
     # logged per tick, turned into the trunk_tilt and saturation columns after the loop
     trunk_z = np.zeros(n_ticks)  # vertical component of the trunk's z axis
     saturated = np.zeros((n_ticks, nu), dtype=bool)
-    for log in (*ts.values(), trunk_z, saturated):  # each is uniform: refill with its value
+    # the robot's body poses for the recording, from the kinematics mj_step1 computes of each
+    # tick's state (the same numbers as forward kinematics of the logged qpos after the loop,
+    # at a tenth of its cost); none without a recording
+    pose_bodies = np.asarray(
+        [] if isinstance(recorder, NullRecorder) else idx.robot_bodies, dtype=np.int64
+    )
+    n_posed = n_ticks if pose_bodies.size else 0
+    body_pos = np.zeros((n_posed, pose_bodies.size, 3))
+    body_quat = np.zeros((n_posed, pose_bodies.size, 4))
+    # each log is uniform: refill it with its value
+    for log in (*ts.values(), trunk_z, saturated, body_pos, body_quat):
         if log.size:  # commits np.zeros' lazily mapped pages: the loop's memory stays flat
             log.fill(log.flat[0])
     upright = math.cos(FALL_TILT) + 1e-9  # a trunk z above this is tilted < 45° for certain
@@ -641,17 +651,6 @@ def run_scenario(
     geom_xpos, geom_xmat = data.geom_xpos, data.geom_xmat
     foot_geoms, foot_depth, sole = robot.foot_points
     level_height = meter.level_height
-    # the robot's body poses for the recording, from the kinematics mj_step1 computes of each
-    # tick's state (the same numbers as forward kinematics of the logged qpos after the loop,
-    # at a tenth of its cost); none without a recording
-    pose_bodies = np.asarray(
-        [] if isinstance(recorder, NullRecorder) else idx.robot_bodies, dtype=np.int64
-    )
-    n_posed = n_ticks if pose_bodies.size else 0
-    body_pos = np.zeros((n_posed, pose_bodies.size, 3))
-    body_quat = np.zeros((n_posed, pose_bodies.size, 4))
-    body_pos.fill(0.0)  # (their pages committed now, as the other logs' above)
-    body_quat.fill(0.0)
     tick_logs = (log_ctrl, log_cog, log_com_velocity, log_momentum, log_zmp_ref, log_cog_ref,
                  saturated, log_feet, log_base_height, trunk_z, data.xpos, data.xquat,
                  pose_bodies, body_pos, body_quat)  # fmt: skip
