@@ -50,8 +50,17 @@ def _edit(old: str, new: str) -> str:
 # name: (file text, a fragment the one-line error must contain)
 HOSTILE = {
     "bad_xml": (BIPED[: len(BIPED) // 2], "not well-formed XML"),
-    "no_torso": (_edit('name="torso"', 'name="trunk_"'), "trunk body named 'torso'"),
-    "no_feet": (_edit('name="left_foot"', 'name="foot_l"'), "no foot bodies found"),
+    "two_floors": (
+        _edit(
+            '<body name="torso"',
+            '<geom name="floor2" type="plane" size="1 1 0.1"/><body name="torso"',
+        ),
+        "several plane geoms in the worldbody",
+    ),
+    "no_feet": (
+        _edit('<geom contype="2"', '<geom contype="4"'),
+        "no robot geom collides with the floor",
+    ),
     "huge_geom": (_edit('size="0.1 0.15 0.2"', 'size="1e30 0.15 0.2"'), "geom 'chest' has size"),
     "negative_mass": (_edit('mass="18"', 'mass="-18"'), "mass, inertia or density are negative"),
     "zero_mass": (_edit('size="0.04" mass="2.5"', 'size="0.04" mass="0"'), "mass and inertia"),

@@ -63,8 +63,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, help="output directory (default: runs/<case>)")
     rep.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
 
-    check = sub.add_parser("check", help="validate scenario files")
+    check = sub.add_parser("check", help="validate scenario, robot (.toml) or MJCF (.xml) files")
     check.add_argument("files", nargs="+", metavar="FILE", help="scenario files or names")
+    _add_robot_parser(sub)
 
     sub.add_parser("list", help="list bundled scenarios and reproduction cases")
 
@@ -205,6 +206,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     written = ["summary.json", "timeseries.npz", "scenario.toml"]
     if result.model is not None:
         written.append("model.mjb")
+    if result.robot is not None:
+        written.append("robot.json")
     if record:
         written.append(RECORDING_FILE)
     _print_run_summary(result.summary, out_dir, written)
@@ -257,6 +260,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     ok = True
     for file in args.files:
+        if _is_robot_input(file):
+            ok = _check_robot(file) and ok
+            continue
         try:
             if is_sweep_file(file):  # a study (sweep file): its variants are checked too
                 spec = load_sweep(file)
@@ -371,6 +377,99 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return subprocess.call([command, str(path)])
 
 
+# --------------------------------------------------------------------------------------------
+# Robot descriptions: `zmpwalk robot init` and `zmpwalk check` of robot and MJCF files
+
+
+def _add_robot_parser(sub: Any) -> None:
+    robot = sub.add_parser("robot", help="robot descriptions (robot files)")
+    actions = robot.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
+    init = actions.add_parser("init", help="infer a robot file from an MJCF model")
+    init.add_argument("model", metavar="MODEL.xml", help="the MJCF file (the whole world)")
+    init.add_argument("--out", type=Path, help="robot file to write (default: MODEL.toml)")
+    init.add_argument("--force", action="store_true", help="overwrite an existing robot file")
+
+
+def _is_robot_input(file: str) -> bool:
+    """An MJCF file, or a TOML file with a top-level ``model`` key (a robot file)."""
+    if file.endswith(".xml"):
+        return True
+    if not file.endswith(".toml"):
+        return False
+    from zmpwalk.robot_file import is_robot_file_text
+
+    try:
+        return is_robot_file_text(Path(file).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        return False  # the scenario check reports the unreadable file
+
+
+def _describe_lines(description: Any) -> list[str]:
+    lines = [f"  family  {description.family}", f"  trunk   {description.trunk}",
+             f"  floor   {description.floor}",
+             f"  stance  keyframe {description.stance_key!r}" if description.stance_key
+             else "  stance  qpos0 (no keyframe)"]  # fmt: skip
+    for leg in description.legs:
+        size = ", ".join(f"{v:g}" for v in leg.contact.size)
+        lines.append(
+            f"  leg {leg.name:<5} foot {leg.foot} ({leg.contact.kind.value} {leg.contact.geom}: "
+            f"{size} m), hip pitch {leg.hip_pitch}, knee {leg.knee}, joints "
+            f"{' '.join(leg.joints)}"
+        )
+    if description.posture_joints:
+        lines.append(f"  posture joints {' '.join(description.posture_joints)}")
+    return lines
+
+
+def _check_robot(file: str) -> bool:
+    from zmpwalk.errors import ModelError
+    from zmpwalk.robot import load_robot
+
+    try:
+        robot = load_robot(file)
+    except ModelError as exc:
+        print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
+        return False
+    print(f"ok {file}")
+    print("\n".join(_describe_lines(robot.description)))
+    return True
+
+
+def _cmd_robot(args: argparse.Namespace) -> int:
+    from zmpwalk.errors import ModelError
+    from zmpwalk.robot import load_description
+    from zmpwalk.robot_file import robot_file_text
+
+    model = Path(args.model)
+    if not str(model).endswith(".xml"):
+        raise UsageError(f"{model}: robot init reads an MJCF model (a .xml file)")
+    out: Path = args.out if args.out is not None else model.with_suffix(".toml")
+    if out.suffix != ".toml":
+        raise UsageError(f"--out {out}: a robot file ends in .toml")
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists: use --force to overwrite it")
+    notes: list[str] = []
+    try:
+        description = load_description(model, notes)
+    except ModelError as exc:
+        print(_one_line(f"zmpwalk: error: cannot describe the robot: {exc}"), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(robot_file_text(description, out), encoding="utf-8")
+    # the file must describe the same robot: read it back through the robot-file path
+    again = load_description(out)
+    if again != description:
+        raise ModelError(f"{out}: the written robot file does not read back to the description")
+    print(f"inferred from {model}:")
+    print("\n".join(f"  {note}" for note in notes))
+    print("description:")
+    print("\n".join(_describe_lines(description)))
+    print("not inferred (zmpwalk's defaults apply): torque limits stay the MJCF's; leg roles "
+          "beyond hip pitch and knee are not named")  # fmt: skip
+    print(f"wrote {out}")
+    return EXIT_PASSED
+
+
 _COMMANDS = {
     "run": _cmd_run,
     "reproduce": _cmd_reproduce,
@@ -378,6 +477,7 @@ _COMMANDS = {
     "list": _cmd_list,
     "view": _cmd_view,
     "sweep": _cmd_sweep,
+    "robot": _cmd_robot,
 }
 
 

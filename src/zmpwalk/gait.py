@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zmpwalk.errors import ScenarioError
+from zmpwalk.robot_description import QUADRUPED_LEGS
 
 __all__ = [
     "BipedGait", "Footstep", "Phase", "Side", "SupportPhase", "TrotGait", "TrotPhase",
@@ -279,7 +280,7 @@ def plan_biped_walk(
 
 # ----------------------------------------------------------------------------- trot (point feet)
 
-QUADRUPED_FEET = ("FL", "FR", "RL", "RR")
+QUADRUPED_FEET = QUADRUPED_LEGS  # the description's leg names: front/rear, left/right
 # Nominal feet of assets/quadruped.xml under the trunk centre: hips at (±0.25, ±0.1) m plus the
 # 0.05 m lateral thigh offset, so the feet stand at (±0.25, ±0.15) m.
 QUADRUPED_HALF_LENGTH = 0.25  # [m]

@@ -263,7 +263,7 @@ class QuadrupedController:
         self._stance_qpos = np.asarray(stance_qpos, dtype=float).copy()
         self.mass = robot.total_mass()
         self.gravity = float(np.linalg.norm(model.opt.gravity))
-        self._foot = {name: robot.foot_names.index(f"{name}_foot") for name in QUADRUPED_FEET}
+        self._foot = {name: robot.description.leg_index(name) for name in QUADRUPED_FEET}
         self._name = {k: name for name, k in self._foot.items()}
         nv, nf = model.nv, idx.nfeet
         self._mass = np.zeros((nv, nv))
@@ -378,10 +378,9 @@ class QuadrupedController:
             self._swing_rows = (self._jac, self._jac_dot, self._pair_jacs[0], self._hip_jac_dots,
                                 self._qvel, self._contact_points)  # fmt: skip
             legs = {
-                name: (model.jnt_bodyid[model.joint(f"{name}_hip_flexion").id],
-                       model.body(f"{name}_foot").id)
-                for name in QUADRUPED_FEET
-            }  # fmt: skip
+                leg.name: (model.jnt_bodyid[model.joint(leg.hip_pitch).id], model.body(leg.foot).id)
+                for leg in robot.description.legs
+            }
             # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
             # and its requests: each hip's J and J̇, then each foot's J, at their origins
             first = 6 * nf + 9  # _pair_jacs' first row, then _hip_jac_dots'
@@ -611,7 +610,7 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
     data = mujoco.MjData(robot.model)
     data.qpos[:] = q0
     mujoco.mj_forward(robot.model, data)
-    feet = {n: robot.foot_pose(data, f"{n}_foot").position for n in QUADRUPED_FEET}
+    feet = {n: robot.foot_pose(data, n).position for n in QUADRUPED_FEET}
     ground = float(np.mean([p[2] for p in feet.values()]))
     centre = np.mean([p[:2] for p in feet.values()], axis=0)
     g = scenario.gait
@@ -692,16 +691,17 @@ def quadruped_leg(robot: Robot, stance_qpos) -> tuple[LegGeometry, list[tuple[fl
     flexion axis → knee axis → foot centre; knees behind) and the
     (forward, up) offsets of a front and a rear hip from the CoM in the stance [m, kg]."""
     model = robot.model
-    lengths, masses, data = lumped_leg(robot, ("FL_hip_flexion", "FL_knee"),
-                                       ("FL_thigh", "FL_calf", "FL_foot"))  # fmt: skip
-    radius = float(model.geom_size[model.geom("FL_foot").id, 0])
+    description = robot.description
+    front, rear = description.groups["left"]  # the legs of one side: a front and a rear one
+    lengths, masses, data = lumped_leg(robot, description.leg(front))
+    radius = description.leg(front).contact.size[0]
     geometry = LegGeometry(lengths=lengths, masses=masses, sole=(0.0, radius), knee=1.0)
     data.qpos[:] = stance_qpos
     mujoco.mj_forward(model, data)
     com = data.subtree_com[robot.index.base_body]
     offsets = []
-    for name in ("FL", "RL"):
-        a = data.xanchor[model.joint(f"{name}_hip_flexion").id] - com
+    for name in (front, rear):
+        a = data.xanchor[model.joint(description.leg(name).hip_pitch).id] - com
         offsets.append((float(a[0]), float(a[2])))
     return geometry, offsets
 

@@ -52,12 +52,15 @@ class RunResult:
         summary: JSON-able summary (see :func:`make_summary`, DESIGN.md §5).
         timeseries: Per-control-tick arrays, keys as in ``timeseries.npz`` (DESIGN.md §5).
         model: The compiled ``mujoco.MjModel`` actually simulated, or None.
+        robot: The resolved robot description as ``robot.json`` stores it
+            (:meth:`~zmpwalk.robot_description.RobotDescription.to_json`), or None.
     """
 
     status: RunStatus
     summary: dict[str, Any]
     timeseries: Mapping[str, np.ndarray] = field(default_factory=lambda: MappingProxyType({}))
     model: object | None = None
+    robot: Mapping[str, Any] | None = None
 
     @property
     def passed(self) -> bool:

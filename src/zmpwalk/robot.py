@@ -1,30 +1,23 @@
-"""Robots: MJCF loading, validation, variants (MjSpec) and a frozen name index.
+"""Robots: MJCF loading, validation, variants (MjSpec) and a frozen id index.
 
-A robot is an MJCF file that describes the whole world (the robot and a plane geom named
-``floor``). :func:`load_robot` reads it with MuJoCo's model-editing API (``mujoco.MjSpec``),
-checks it is something zmpwalk can control (DESIGN.md §5-§6), applies the scenario's robot
-variation and terrain to the spec, compiles it and resolves every name once into a
-:class:`RobotIndex`. Anything malformed or incompatible raises
+A robot is an MJCF file that describes the whole world (the robot and a ground plane in the
+worldbody), optionally with a robot file (:mod:`zmpwalk.robot_file`) that completes its
+description. :func:`load_robot` reads it with MuJoCo's model-editing API (``mujoco.MjSpec``),
+checks it is something zmpwalk can control (DESIGN.md §5-§6), describes it
+(:func:`zmpwalk.robot_inference.describe`: trunk, legs, feet, floor, stance), applies the
+scenario's robot variation and terrain to the spec, compiles it and resolves the description's
+names once into a :class:`RobotIndex`. Anything malformed or incompatible raises
 :class:`~zmpwalk.errors.ModelError` naming the file and what is wrong.
 
-Two families are recognised by their foot body names:
-
-* biped: ``left_foot``, ``right_foot``, trunk ``torso``; each foot carries one box geom (the sole)
-  whose bottom face is the contact area;
-* quadruped: ``FL_foot``, ``FR_foot``, ``RL_foot``, ``RR_foot``, trunk ``trunk``; each foot
-  carries a sphere geom (a point contact).
-
-The floating base is the body with the model's only free joint: the trunk itself or an
-ancestor of it (e.g. a ``pelvis`` with a ``torso`` child). In the bundled biped it is ``torso``.
+Two families are recognised from the description: a biped has two legs with box soles (the
+support polygon is an area), a quadruped four legs with sphere (point) feet.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 import os
-from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -35,33 +28,23 @@ from numpy.typing import NDArray
 
 from zmpwalk import resources
 from zmpwalk.errors import ModelError
+from zmpwalk.robot_description import FootKind, RobotDescription
 
 __all__ = [
-    "BIPED_FEET",
-    "QUADRUPED_FEET",
     "FootKind",
     "FootPoints",
     "FootPose",
     "Robot",
     "RobotIndex",
     "build_model",
+    "is_robot_file",
+    "load_description",
     "load_robot",
     "load_spec",
     "write_foot_positions",
 ]
 
-BIPED_FEET = ("left_foot", "right_foot")
-QUADRUPED_FEET = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
-FLOOR = "floor"
 STEP = "terrain_step"
-STAND_KEY = "stand"
-
-
-class FootKind(enum.Enum):
-    """Contact geometry of the feet."""
-
-    SOLE = "sole"  # flat box sole: an area of support
-    POINT = "point"  # sphere foot: a point of support
 
 
 @dataclass(frozen=True)
@@ -82,12 +65,12 @@ class RobotIndex:
     """Every id zmpwalk needs, resolved once from names on one compiled model.
 
     Attributes:
-        family: ``"biped"`` or ``"quadruped"``.
+        family: ``"biped"`` or ``"quadruped"`` (from the description's legs).
         base_body: Id of the floating-base body (the one with the free joint).
         base_qpos: Address of the free joint in qpos (7 entries: position, quaternion).
         base_dof: Address of the free joint in qvel (6 entries).
-        trunk_body: Id of ``torso`` (biped) or ``trunk`` (quadruped).
-        foot_names: Foot body names, in the family's order.
+        trunk_body: Id of the description's trunk.
+        foot_names: Foot body names, in the description's leg order.
         foot_bodies: (nfeet,) foot body ids.
         foot_geoms: Per foot, the ids of the collidable geoms of the foot's subtree.
         contact_geoms: (nfeet,) the sole box (biped) or foot sphere (quadruped) geom id.
@@ -95,7 +78,7 @@ class RobotIndex:
         robot_bodies: Ids of the robot's bodies (the base's subtree).
         foot_of_body: (nbody,) foot index of each body (subtree of a foot body), −1 otherwise.
         ground_geoms: Ids of the world's collidable geoms (floor, terrain).
-        floor_geom: Id of the ``floor`` plane.
+        floor_geom: Id of the floor plane.
         actuator_names: (nu,) names.
         actuator_joint: (nu,) id of the joint each motor drives.
         actuator_qpos: (nu,) qpos address of that joint.
@@ -133,9 +116,14 @@ class RobotIndex:
 
 def _robot_path(robot: str | os.PathLike) -> Path:
     text = str(robot)
-    if text.endswith(".xml") or os.sep in text or "/" in text:
+    if text.endswith((".xml", ".toml")) or os.sep in text or "/" in text:
         return Path(text).expanduser()
     return resources.bundled_robot(text)
+
+
+def is_robot_file(robot: str | os.PathLike) -> bool:
+    """Whether ``robot`` names a robot file (TOML) rather than a bundled robot or an MJCF."""
+    return str(robot).endswith(".toml")
 
 
 def load_spec(robot: str | os.PathLike) -> tuple[mujoco.MjSpec, Path]:
@@ -284,30 +272,8 @@ def load_spec(robot: str | os.PathLike) -> tuple[mujoco.MjSpec, Path]:
     return spec, path
 
 
-def _family(spec: mujoco.MjSpec, where: str) -> tuple[str, tuple[str, ...], str]:
-    names = {b.name for b in spec.bodies}
-    if all(n in names for n in BIPED_FEET):
-        return "biped", BIPED_FEET, "torso"
-    if all(n in names for n in QUADRUPED_FEET):
-        return "quadruped", QUADRUPED_FEET, "trunk"
-    raise ModelError(
-        f"{where}: no foot bodies found: a biped needs bodies named {', '.join(BIPED_FEET)} "
-        f"(trunk 'torso'), a quadruped {', '.join(QUADRUPED_FEET)} (trunk 'trunk')"
-    )
-
-
 def _validate_spec(spec: mujoco.MjSpec, where: str) -> None:
     """Checks that need only the spec (before compiling)."""
-    family, _, trunk_name = _family(spec, where)
-    names = {b.name for b in spec.bodies}
-    if trunk_name not in names:
-        raise ModelError(f"{where}: a {family} needs its trunk body named {trunk_name!r}")
-    floor = spec.geom(FLOOR)
-    if floor is None or floor.type != mujoco.mjtGeom.mjGEOM_PLANE:
-        raise ModelError(
-            f"{where}: the MJCF must contain the ground as a plane geom named {FLOOR!r} "
-            "in the worldbody (the model is the whole world; terrain variants edit it)"
-        )
     free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
     if len(free) != 1:
         raise ModelError(
@@ -457,20 +423,23 @@ def _collides(model: mujoco.MjModel, g1: int, g2: int) -> bool:
     )
 
 
-def _index(model: mujoco.MjModel, where: str) -> RobotIndex:
+def _index(model: mujoco.MjModel, description: RobotDescription, where: str) -> RobotIndex:
+    """The description's names resolved to ids on ``model``."""
+
     def body_id(name: str) -> int:
         i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
         if i < 0:
             raise ModelError(f"{where}: body {name!r} is missing")
         return i
 
-    names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)}
-    if all(n in names for n in BIPED_FEET):
-        family, feet, trunk_name, kind = "biped", BIPED_FEET, "torso", FootKind.SOLE
-    elif all(n in names for n in QUADRUPED_FEET):
-        family, feet, trunk_name, kind = "quadruped", QUADRUPED_FEET, "trunk", FootKind.POINT
-    else:
-        raise ModelError(f"{where}: no foot bodies found (see docs/robots.md)")
+    family = description.family
+    if family is None:
+        raise ModelError(
+            f"{where}: {len(description.legs)} legs with "
+            f"{', '.join(leg.contact.kind.value for leg in description.legs)} contacts: zmpwalk "
+            "controls bipeds (two legs with box soles) and quadrupeds (four with point feet)"
+        )
+    feet, trunk_name, kind = description.feet, description.trunk, description.foot_kind
     free = int(np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0])
     base = int(model.jnt_bodyid[free])
     trunk = body_id(trunk_name)
@@ -478,7 +447,9 @@ def _index(model: mujoco.MjModel, where: str) -> RobotIndex:
         raise ModelError(
             f"{where}: trunk {trunk_name!r} must be the floating base or one of its descendants"
         )
-    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, description.floor)
+    if floor < 0:
+        raise ModelError(f"{where}: the floor geom {description.floor!r} is missing")
     foot_bodies = tuple(body_id(n) for n in feet)
     foot_of_body = np.full(model.nbody, -1, dtype=int)
     for k, fb in enumerate(foot_bodies):
@@ -506,7 +477,9 @@ def _index(model: mujoco.MjModel, where: str) -> RobotIndex:
                 f"{where}: foot {feet[k]!r} has no geom that collides with the floor "
                 "(check contype/conaffinity)"
             )
-        own = [g for g in geoms if model.geom_bodyid[g] == fb and model.geom_type[g] == want]
+        sole = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, description.legs[k].contact.geom)
+        own = [g for g in geoms if g == sole and model.geom_bodyid[g] == fb
+               and model.geom_type[g] == want]  # fmt: skip
         if not own:
             shape = "a box geom (the sole)" if kind is FootKind.SOLE else "a sphere geom"
             raise ModelError(f"{where}: foot body {feet[k]!r} needs {shape} touching the floor")
@@ -554,35 +527,38 @@ def _attr(obj: Any, name: str, default: Any = None) -> Any:
 
 
 def _apply_variation(
-    spec: mujoco.MjSpec, model: mujoco.MjModel, family: str, variation: Any, where: str
+    spec: mujoco.MjSpec,
+    model: mujoco.MjModel,
+    description: RobotDescription,
+    variation: Any,
+    where: str,
 ) -> None:
     """Edit ``spec`` in place: sole size, masses/inertias (all, the trunk's), trunk CoM,
     friction."""
     sole_length = _attr(variation, "sole_length")
     sole_width = _attr(variation, "sole_width")
-    feet = BIPED_FEET if family == "biped" else QUADRUPED_FEET
+    feet = description.feet
     if sole_length is not None or sole_width is not None:
-        if family != "biped":
+        if description.foot_kind is not FootKind.SOLE:
             raise ModelError(
                 f"{where}: robot_variation.sole_length/sole_width apply to box soles; this "
                 "robot has point feet"
             )
-        for foot in feet:
-            body = spec.body(foot)
-            boxes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_BOX]
-            if not boxes:
-                raise ModelError(f"{where}: foot {foot!r} has no box sole to resize")
-            size = np.array(boxes[0].size, dtype=float)
+        for leg in description.legs:
+            box = spec.geom(leg.contact.geom)
+            if box is None or box.type != mujoco.mjtGeom.mjGEOM_BOX:
+                raise ModelError(f"{where}: foot {leg.foot!r} has no box sole to resize")
+            size = np.array(box.size, dtype=float)
             if sole_length is not None:
                 size[0] = 0.5 * float(sole_length)
             if sole_width is not None:
                 size[1] = 0.5 * float(sole_width)
-            boxes[0].size = size
+            box.size = size
     mass_scale = float(_attr(variation, "mass_scale", 1.0))
     trunk_scale = float(_attr(variation, "trunk_mass_scale", 1.0))
     com_offset = np.asarray(_attr(variation, "com_offset", (0.0, 0.0, 0.0)), dtype=float)
     if mass_scale != 1.0 or trunk_scale != 1.0 or np.any(com_offset != 0.0):
-        trunk_name = "torso" if family == "biped" else "trunk"
+        trunk_name = description.trunk
         # Freeze the compiled inertial of every body into the spec, then scale it: mass and
         # inertia scale together (a uniform density error), the trunk's by trunk_mass_scale
         # on top (a payload at its CoM); the trunk's CoM moves by com_offset.
@@ -614,7 +590,7 @@ def _apply_variation(
             g.friction = [float(friction), g.friction[1], g.friction[2]]
 
 
-def _apply_terrain(spec: mujoco.MjSpec, terrain: Any) -> None:
+def _apply_terrain(spec: mujoco.MjSpec, terrain: Any, floor_name: str) -> None:
     """Tilt the floor (slope, uphill along +x) and add a step (a box, edge at step_x)."""
     slope = math.radians(float(_attr(terrain, "slope", 0.0)))
     height = float(_attr(terrain, "step_height", 0.0))
@@ -624,7 +600,7 @@ def _apply_terrain(spec: mujoco.MjSpec, terrain: Any) -> None:
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, quat)
     rot = rot.reshape(3, 3)
-    floor = spec.geom(FLOOR)
+    floor = spec.geom(floor_name)
     if slope != 0.0:
         floor.quat = quat
     if height == 0.0:
@@ -654,7 +630,8 @@ def build_model(
     """Compile a robot with a robot variation and terrain applied through ``MjSpec``.
 
     Args:
-        robot: Bundled robot name (``"biped"``, ``"quadruped"``) or an MJCF path.
+        robot: Bundled robot name (``"biped"``, ``"quadruped"``), an MJCF path, or a robot
+            file (``.toml``, :mod:`zmpwalk.robot_file`).
         variation: Object with the ``robot_variation`` fields (``sole_length``, ``sole_width``,
             ``mass_scale``, ``com_offset``, ``friction``); None keeps the model as authored.
         terrain: Object with ``slope`` [deg], ``step_height`` [m], ``step_x`` [m]; None: flat.
@@ -666,21 +643,55 @@ def build_model(
 
 
 def load_robot(robot: str | os.PathLike, variation: Any = None, terrain: Any = None) -> Robot:
-    """Load, validate, vary and compile a robot; see :func:`build_model` for the arguments."""
-    spec, path = load_spec(robot)
-    where = str(path)
-    _validate_spec(spec, where)
-    family, _, _ = _family(spec, where)
-    nominal = _compile(spec, where)
-    _validate_model(nominal, where)
-    _index(nominal, where)  # fail on names before editing
+    """Load, validate, describe, vary and compile a robot; see :func:`build_model` for the
+    arguments."""
+    description, spec, nominal, _ = _described(robot)
+    where = description.model
     if variation is not None or terrain is not None:
-        _apply_variation(spec, nominal, family, variation, where)
-        _apply_terrain(spec, terrain)
+        _apply_variation(spec, nominal, description, variation, where)
+        _apply_terrain(spec, terrain, description.floor)
         model = _compile(spec, where)
     else:
         model = nominal
-    return Robot(model, source=where)
+    return Robot(model, source=where, description=description)
+
+
+def load_description(
+    robot: str | os.PathLike, notes: list[str] | None = None
+) -> RobotDescription:
+    """The robot description of a bundled robot, an MJCF file or a robot file (``.toml``),
+    after validating the model.
+
+    Args:
+        robot: As :func:`build_model`'s.
+        notes: If given, receives what was inferred (``zmpwalk robot init`` prints it).
+
+    Raises:
+        ModelError: The model is malformed or cannot be described.
+        RobotFileError: The robot file is invalid (a ModelError too).
+    """
+    description, _, _, inferred = _described(robot)
+    if notes is not None:
+        notes.extend(inferred)
+    return description
+
+
+def _described(
+    robot: str | os.PathLike,
+) -> tuple[RobotDescription, mujoco.MjSpec, mujoco.MjModel, list[str]]:
+    """The description, the validated spec, its compiled model, and the inference's notes."""
+    from zmpwalk.robot_file import load_robot_file
+    from zmpwalk.robot_inference import describe
+
+    robot_file = load_robot_file(robot) if is_robot_file(robot) else None
+    spec, path = load_spec(robot_file.model if robot_file else robot)
+    where = str(path)
+    _validate_spec(spec, where)
+    model = _compile(spec, where)
+    _validate_model(model, where)
+    description, notes = describe(model, where, robot_file)
+    _index(model, description, where)  # fail on the description's names before any edit
+    return description, spec, model, notes
 
 
 class Robot:
@@ -690,12 +701,24 @@ class Robot:
     ``mj_kinematics`` + ``mj_comPos``).
     """
 
-    def __init__(self, model: mujoco.MjModel, source: str = "<model>"):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        source: str = "<model>",
+        description: RobotDescription | None = None,
+    ):
+        if description is None:  # a compiled model alone (a run's model.mjb): infer it
+            from zmpwalk.robot_inference import describe
+
+            description, _ = describe(model, source)
+        else:  # the contact sizes of this model (a sole_length/sole_width variant's)
+            description = _contact_sizes(description, model)
         self.model = model
         self.source = source
-        self.index = _index(model, source)
-        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, STAND_KEY)
-        self._stand_key = int(key)
+        self.description = description
+        self.index = _index(model, description, source)
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, description.stance_key)
+        self._stand_key = int(key) if description.stance_key else -1
         # foot_positions' inputs
         geoms = np.array(self.index.contact_geoms, dtype=np.int64)
         sole = self.index.foot_kind is FootKind.SOLE
@@ -794,20 +817,38 @@ class Robot:
         return data.qvel[self.index.actuator_dof].copy()
 
     def stand_qpos(self) -> NDArray[np.float64]:
-        """(nq,) the ``stand`` keyframe (or qpos0 without one)."""
+        """(nq,) the description's stance keyframe (or qpos0 without one)."""
         if self._stand_key >= 0:
             return self.model.key_qpos[self._stand_key].copy()
         return self.model.qpos0.copy()
 
     def _foot(self, foot: int | str) -> int:
+        """A foot's index from its index, its leg's name or its body's name."""
         if isinstance(foot, str):
+            if foot in self.description.leg_names:
+                return self.description.leg_names.index(foot)
             try:
                 return self.index.foot_names.index(foot)
             except ValueError:
                 raise KeyError(
-                    f"unknown foot {foot!r}: expected one of {', '.join(self.foot_names)}"
+                    f"unknown foot {foot!r}: expected a leg ("
+                    f"{', '.join(self.description.leg_names)}) or a foot body "
+                    f"({', '.join(self.foot_names)})"
                 ) from None
         return int(foot)
+
+
+def _contact_sizes(description: RobotDescription, model: mujoco.MjModel) -> RobotDescription:
+    """``description`` with each foot's contact size read from ``model``."""
+    legs = []
+    for leg in description.legs:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, leg.contact.geom)
+        if g < 0:
+            raise ModelError(f"{description.model}: contact geom {leg.contact.geom!r} is missing")
+        size = model.geom_size[g] if leg.contact.kind is FootKind.SOLE else model.geom_size[g, :1]
+        contact = replace(leg.contact, size=tuple(float(v) for v in size))
+        legs.append(replace(leg, contact=contact))
+    return replace(description, legs=tuple(legs))
 
 
 class FootPoints(NamedTuple):
@@ -837,7 +878,3 @@ def write_foot_positions(geom_xpos, geom_xmat, geoms, depth, sole, out):
             out[k, 1] = geom_xpos[g, 1] - 0.0
             out[k, 2] = geom_xpos[g, 2] - h
 
-
-def foot_names(family: str) -> Sequence[str]:
-    """Foot body names of a robot family."""
-    return BIPED_FEET if family == "biped" else QUADRUPED_FEET

@@ -1,7 +1,8 @@
 """Run directories: what ``zmpwalk run`` and ``zmpwalk reproduce`` leave on disk.
 
 ``run``: ``summary.json``, ``timeseries.npz``, ``model.mjb``, ``scenario.toml`` (the resolved
-scenario, overrides applied) and ``recording.rrd`` (written by the recorder). ``reproduce``:
+scenario, overrides applied), ``robot.json`` (the resolved robot description, docs/robots.md)
+and ``recording.rrd`` (written by the recorder). ``reproduce``:
 ``summary.json``, ``timeseries.npz``, plus the figure and recording written by their producers.
 Every file is written to a temporary name in the same directory and renamed into place, so a
 crash never leaves a half-written file under the final name.
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MODEL_FILE",
+    "ROBOT_FILE",
     "SCENARIO_FILE",
     "SUMMARY_FILE",
     "TIMESERIES_FILE",
@@ -37,6 +39,7 @@ SUMMARY_FILE = "summary.json"
 TIMESERIES_FILE = "timeseries.npz"
 MODEL_FILE = "model.mjb"
 SCENARIO_FILE = "scenario.toml"
+ROBOT_FILE = "robot.json"
 RECORDING_FILE = "recording.rrd"
 
 
@@ -69,8 +72,9 @@ def write_run_dir(out_dir: str | os.PathLike, result: RunResult, scenario: Scena
     """Write a closed-loop run's files into ``out_dir`` (created if needed).
 
     Writes ``summary.json`` (indent 2, no NaN), ``timeseries.npz`` (compressed),
-    ``model.mjb`` (when ``result.model`` is not None) and ``scenario.toml`` (the resolved
-    scenario; ``load_scenario`` reads it back to an equal one).
+    ``model.mjb`` (when ``result.model`` is not None), ``scenario.toml`` (the resolved
+    scenario; ``load_scenario`` reads it back to an equal one) and ``robot.json`` (when
+    ``result.robot`` is not None).
 
     Returns:
         The run directory.
@@ -90,6 +94,9 @@ def write_run_dir(out_dir: str | os.PathLike, result: RunResult, scenario: Scena
         _atomic_write(out / MODEL_FILE, save_model)
     toml_text = scenario_to_toml(scenario).encode()
     _atomic_write(out / SCENARIO_FILE, lambda fh, _: fh.write(toml_text))
+    if result.robot is not None:
+        robot_text = json.dumps(json_safe(result.robot), indent=2, allow_nan=False) + "\n"
+        _atomic_write(out / ROBOT_FILE, lambda fh, _: fh.write(robot_text.encode()))
     return out
 
 

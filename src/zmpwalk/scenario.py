@@ -335,7 +335,8 @@ class RobotVariation:
     )
     trunk_mass_scale: float = _key(
         "float",
-        "plant-only factor on the trunk's (torso, trunk) mass and inertia, on top of mass_scale",
+        "plant-only factor on the trunk's (the robot description's) mass and inertia, on top "
+        "of mass_scale",
         1.0,
         low=0.5,
         high=2.0,
@@ -370,7 +371,11 @@ class RobotVariation:
 class Disturbance:
     """One ``[[disturbances]]`` entry: a constant external force on a body for a while."""
 
-    body: str = _key("str", "MuJoCo body the force acts on (e.g. torso, trunk)", nonempty=True)
+    body: str = _key(
+        "str",
+        "body the force acts on: trunk (the robot description's trunk) or a MuJoCo body name",
+        nonempty=True,
+    )
     force: tuple[float, float, float] = _key(
         "vector",
         "force at the body's CoM, world frame",
@@ -419,8 +424,8 @@ class Scenario:
     description: str = _key("str", "one-line description shown by `zmpwalk list`", "")
     robot: str = _key(
         "str",
-        "bundled robot (biped, quadruped) or path to an MJCF .xml file, relative to the "
-        "scenario file",
+        "bundled robot (biped, quadruped), or path to an MJCF .xml file or a robot .toml file "
+        "(docs/robots.md), relative to the scenario file",
     )
     duration: float = _key("float", "simulated time", unit="s", low=0.0, high=3600.0, low_open=True)
     seed: int = _key(
@@ -613,19 +618,25 @@ def _bundled_robot_names() -> tuple[str, ...]:
 
 
 def _resolve_robot(robot: str, checker: _Checker) -> str:
-    """A bundled robot's name as is, or an MJCF path made absolute (relative to the file)."""
-    looks_like_path = robot.endswith(".xml") or "/" in robot or os.sep in robot
+    """A bundled robot's name as is, or an MJCF or robot-file path made absolute (relative to
+    the scenario file)."""
+    looks_like_path = robot.endswith((".xml", ".toml")) or "/" in robot or os.sep in robot
     if not looks_like_path:
         names = _bundled_robot_names()
         if robot not in names:
             raise checker.fail(
                 "robot",
                 f"unknown bundled robot {robot!r}: expected one of "
-                f"{', '.join(names) or '(none installed)'} or a path to an MJCF .xml file",
+                f"{', '.join(names) or '(none installed)'}, a path to an MJCF .xml file or to "
+                "a robot .toml file",
             )
         return robot
-    if not robot.endswith(".xml"):
-        raise checker.fail("robot", f"robot file {robot!r} must be an MJCF file ending in .xml")
+    if not robot.endswith((".xml", ".toml")):
+        raise checker.fail(
+            "robot",
+            f"robot file {robot!r} must be an MJCF file ending in .xml or a robot file ending "
+            "in .toml",
+        )
     path = Path(robot).expanduser()
     if not path.is_absolute():
         base = Path(checker.path).parent if checker.path else Path.cwd()

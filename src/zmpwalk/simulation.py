@@ -57,13 +57,15 @@ from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
-from zmpwalk.robot import BIPED_FEET, FootKind, Robot, load_robot, write_foot_positions
+from zmpwalk.robot import FootKind, Robot, load_robot, write_foot_positions
+from zmpwalk.robot_description import BIPED_LEGS, TRUNK
 from zmpwalk.scenario import Scenario
 from zmpwalk.solvers import CGMRES, SolverStatus
 from zmpwalk.solvers.base import all_finite
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureController, SwayProfile
 from zmpwalk.walking import (
+    MODEL_LEG,
     StepAdjustment,
     WalkingController,
     leg_geometry,
@@ -163,8 +165,7 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     data = mujoco.MjData(robot.model)
     data.qpos[:] = q0
     mujoco.mj_forward(robot.model, data)
-    left = robot.foot_pose(data, "left_foot")
-    right = robot.foot_pose(data, "right_foot")
+    left, right = (robot.foot_pose(data, side) for side in BIPED_LEGS)
     mid = 0.5 * (left.position + right.position)
     d = left.position - right.position
     # the walk heads along the world's +x (the initial heading of every scenario): a
@@ -241,7 +242,8 @@ def biped_hip_offset(robot: Robot) -> tuple[float, float]:
     data.qpos[:] = robot.stand_qpos()
     mujoco.mj_kinematics(robot.model, data)
     mujoco.mj_comPos(robot.model, data)
-    hip = data.xanchor[robot.model.joint("left_hip_pitch").id] - robot.com_position(data)
+    leg = robot.description.leg(MODEL_LEG)
+    hip = data.xanchor[robot.model.joint(leg.hip_pitch).id] - robot.com_position(data)
     return float(hip[0]), float(hip[2])
 
 
@@ -329,7 +331,7 @@ def _step_after(ts: dict[str, np.ndarray], start: float) -> dict[str, Any] | Non
     k, foot = int(rows[0]) + 1, int(feet[0])
     pos = ts["foot_position"][k]
     rel = pos[foot, :2] - pos[1 - foot, :2]
-    return {"time": float(ts["t"][k]), "foot": BIPED_FEET[foot].removesuffix("_foot"),
+    return {"time": float(ts["t"][k]), "foot": BIPED_LEGS[foot],
             "relative_position": [float(rel[0]), float(rel[1])]}  # fmt: skip
 
 
@@ -370,17 +372,23 @@ def _check_sway(scenario: Scenario, robot: Robot, controller: PostureController)
         )
 
 
-def _disturbance_bodies(scenario: Scenario, model: mujoco.MjModel) -> list[int]:
+def _disturbance_bodies(scenario: Scenario, robot: Robot) -> list[int]:
+    """Each disturbance's body id: ``"trunk"`` is the description's trunk, any other name a
+    body of the model."""
+    model = robot.model
     ids = []
     for i, d in enumerate(scenario.disturbances):
+        if d.body == TRUNK:
+            ids.append(robot.index.trunk_body)
+            continue
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, d.body)
         if b < 0:
             names = [
                 mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, j) for j in range(model.nbody)
             ]
             raise ScenarioError(
-                f"unknown body {d.body!r}: expected one of the model's bodies "
-                f"({', '.join(n for n in names if n and n != 'world')})",
+                f"unknown body {d.body!r}: expected {TRUNK!r} (the robot's trunk) or one of the "
+                f"model's bodies ({', '.join(n for n in names if n and n != 'world')})",
                 path=scenario.source,
                 key=f"disturbances.{i}.body",
             )
@@ -545,7 +553,7 @@ def run_scenario(
     data.qpos[:] = controller.stance_qpos
     _place_on_ground(robot, data)
     mujoco.mj_forward(model, data)
-    dist_bodies = _disturbance_bodies(scenario, model)
+    dist_bodies = _disturbance_bodies(scenario, robot)
     plane = ground_plane(model, data, idx.floor_geom)
 
     period = scenario.sim.control_period
@@ -878,7 +886,8 @@ def run_scenario(
         "measurement": measurement_total,
         "recording": clock() - c_rec,
     }
-    return RunResult(status=status, summary=summary, timeseries=ts, model=model)
+    return RunResult(status=status, summary=summary, timeseries=ts, model=model,
+                     robot=robot.description.to_json())  # fmt: skip
 
 
 def _wbd_zmp(

@@ -59,6 +59,7 @@ from zmpwalk._walking_kernels import (
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase, phase_span
 from zmpwalk.leg_planner import LegGeometry, LocalPlan, SwingLegRhc, ankle_path_spec
 from zmpwalk.robot import Robot
+from zmpwalk.robot_description import Leg
 from zmpwalk.terrain import Terrain
 from zmpwalk.tracking import PostureReference, TrackingOutput
 
@@ -240,44 +241,47 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
     return pos, vel, acc, yaw0 + b * (target.yaw - yaw0)
 
 
-LEG_JOINTS = ("hip_pitch", "knee")  # each leg's joints the RHC's 2-link leg stands for
+MODEL_LEG = "left"  # the biped leg whose geometry the RHC's 2-link leg takes (both are alike)
 
 
-def lumped_leg(robot: Robot, joints: tuple[str, str], links: tuple[str, str, str]):
-    """A leg as the seed's 2-link leg (Fig. 13, l_c = l) at the zero pose: (l1, l2), hip axis
-    → knee axis → end (the last link's body origin), and (m1, m2), the first link's mass at
-    the knee and the second's and the end body's at the end, each lumped so that its gravity
-    moment about the joint above is the robot's [m, kg]; and the model's data at that pose.
+def lumped_leg(robot: Robot, leg: Leg):
+    """A leg as the seed's 2-link leg (Fig. 13, l_c = l) at the zero pose: (l1, l2), hip pitch
+    axis → knee axis → end (the foot body's origin), and (m1, m2), the first link's mass at
+    the knee and the second's at the end, each lumped so that its gravity moment about the
+    joint above is the robot's [m, kg]; and the model's data at that pose. The first link is
+    the leg's bodies from the hip pitch joint's down to the knee's (exclusive), the second the
+    bodies from the knee's to the foot.
 
     Args:
-        joints: The hip's and the knee's joint names. links: The thigh's, the shank's and the
-            foot's body names.
+        leg: The leg, from the robot's description.
     """
     model = robot.model
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
-    hip, knee = (data.xanchor[model.joint(j).id] for j in joints)
-    thigh, shank, foot = (model.body(b).id for b in links)
+    hip, knee = (data.xanchor[model.joint(j).id] for j in (leg.hip_pitch, leg.knee))
+    bodies = [model.body(b).id for b in leg.bodies]
+    split = bodies.index(model.jnt_bodyid[model.joint(leg.knee).id])
+    start = bodies.index(model.jnt_bodyid[model.joint(leg.hip_pitch).id])
+    foot = model.body(leg.foot).id
     end = data.xpos[foot]
     l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
 
     def moment(body, joint):  # the body's mass × its CoM's distance from the joint
         return model.body_mass[body] * float(np.linalg.norm(data.xipos[body] - joint))
 
-    m1 = moment(thigh, hip) / l1
-    m2 = (moment(shank, knee) + moment(foot, knee)) / l2
+    m1 = sum(moment(b, hip) for b in bodies[start:split]) / l1
+    m2 = sum(moment(b, knee) for b in bodies[split:]) / l2
     return (l1, l2), (float(m1), float(m2)), data
 
 
 def leg_geometry(robot: Robot) -> LegGeometry:
     """The biped's leg as the seed's 2-link leg (:func:`lumped_leg`: hip pitch axis → knee
     axis → ankle, the foot body's origin) with the sole's centre under the ankle [m, kg]."""
-    lengths, masses, data = lumped_leg(
-        robot, tuple(f"left_{j}" for j in LEG_JOINTS), ("left_thigh", "left_shank", "left_foot")
-    )
-    ankle = data.xpos[robot.model.body("left_foot").id]
-    sole = robot.foot_pose(data, "left_foot").position - ankle
+    leg = robot.description.leg(MODEL_LEG)
+    lengths, masses, data = lumped_leg(robot, leg)
+    ankle = data.xpos[robot.model.body(leg.foot).id]
+    sole = robot.foot_pose(data, leg.name).position - ankle
     return LegGeometry(lengths=lengths, masses=masses, sole=(float(sole[0]), float(-sole[2])))
 
 
@@ -291,13 +295,14 @@ def walking_height(robot: Robot, stance_qpos, step_length: float, *, extension: 
     """
     model = robot.model
     data = mujoco.MjData(model)
-    hip = model.joint("left_hip_pitch").id
+    leg = robot.description.leg(MODEL_LEG)
+    hip = model.joint(leg.hip_pitch).id
     data.qpos[:] = stance_qpos
     mujoco.mj_kinematics(model, data)
-    standing = float(data.xanchor[hip][2] - robot.foot_pose(data, "left_foot").position[2])
+    standing = float(data.xanchor[hip][2] - robot.foot_pose(data, leg.name).position[2])
     data.qpos[robot.index.actuator_qpos] = 0.0
     mujoco.mj_kinematics(model, data)
-    length = float(np.linalg.norm(data.xanchor[hip] - robot.foot_pose(data, "left_foot").position))
+    length = float(np.linalg.norm(data.xanchor[hip] - robot.foot_pose(data, leg.name).position))
     reach = (extension * length) ** 2 - (0.5 * step_length) ** 2
     if reach <= 0:
         return standing
@@ -360,8 +365,7 @@ def multibody_zmp_offset(
             coms.append(pattern.state[:, 0].copy())
         pattern.step(track(t + offsets))
     times = np.array(times)
-    side = {"left": robot.foot_names.index("left_foot"),
-            "right": robot.foot_names.index("right_foot")}  # fmt: skip
+    side = {s.value: robot.description.leg_index(s.value) for s in Side}
     q = np.asarray(stance_qpos, dtype=float).copy()
     qs = []
     for t, c in zip(times, coms, strict=True):
@@ -490,8 +494,7 @@ class WalkingController:
         q_nom = np.asarray(stance_qpos, dtype=float)[idx.actuator_qpos].copy()
         self.mass = robot.total_mass()
         self.gravity = float(np.linalg.norm(model.opt.gravity))
-        self._side = {Side.LEFT: robot.foot_names.index("left_foot"),
-                      Side.RIGHT: robot.foot_names.index("right_foot")}  # fmt: skip
+        self._side = {s: robot.description.leg_index(s.value) for s in Side}
         nv, nf = model.nv, idx.nfeet
         self._half = 0.5 * robot.sole_size(0) - gains.cop_margin  # (2,) the CoP's box
         # the tracker's constants as the kernel takes them (see control): the actuated joints'
@@ -617,10 +620,11 @@ class WalkingController:
         # through their Jacobians) and gives the swing foot's sagittal acceleration
         self.swing_rhc = swing_rhc
         if swing_rhc is not None:
+            legs = {side: robot.description.leg(side.value) for side in Side}
             self._leg_bodies = {
-                self._side[side]: (model.jnt_bodyid[model.joint(f"{side.value}_hip_pitch").id],
-                                   model.body(f"{side.value}_foot").id)
-                for side in Side
+                self._side[side]: (model.jnt_bodyid[model.joint(leg.hip_pitch).id],
+                                   model.body(leg.foot).id)
+                for side, leg in legs.items()
             }  # fmt: skip
             # hip, ankle (the last requests'): the points and Jacobians the RHC measures
             self._leg_points = self._request_points[-2:]
