@@ -177,8 +177,13 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("edit", "message"),
     [
         (lambda x: x.replace("</mujoco>", ""), "cannot parse"),
-        (lambda x: x.replace('name="left_foot"', 'name="l_foot"'), "no foot bodies"),
-        (lambda x: x.replace('name="floor"', 'name="ground"'), "plane geom named 'floor'"),
+        (
+            lambda x: x.replace(
+                'name="left_sole" class="sole"', 'name="left_sole" class="sole" contype="0"'
+            ),
+            "found 1 feet",
+        ),
+        (lambda x: x.replace('type="plane"', 'type="box"'), "no plane geom in the worldbody"),
         (
             lambda x: x.replace(
                 '<motor name="left_hip_yaw" joint="left_hip_yaw" ctrlrange="-100 100"/>',

@@ -36,7 +36,7 @@ def renamed_copy(src: Path, dst: Path) -> dict[str, str]:
     attributes change: the numbers are the original's text."""
     tree = ET.parse(src)
     mapping: dict[str, str] = {}
-    for i, element in enumerate(tree.iter()):
+    for element in tree.iter():
         name = element.get("name")
         if name is None or element.tag in ("key", "mujoco") or name in KEEP:
             continue
@@ -251,7 +251,7 @@ def test_robot_file_legs_must_list_the_whole_chain(tmp_path):
         joints = list(leg.joints[:-1]) if leg.name == "left" else list(leg.joints)
         legs += (f"[[legs]]\nname = '{leg.name}'\njoints = {joints}\nfoot = '{leg.foot}'\n"
                  "contact = 'sole'\n")  # fmt: skip
-    with pytest.raises(RobotFileError, match="legs.0.joints: expected every joint from the"):
+    with pytest.raises(RobotFileError, match=r"legs\.0\.joints: expected every joint from the"):
         load_description(_robot_file(tmp_path, legs))
 
 
@@ -287,8 +287,10 @@ def test_check_validates_robot_and_model_files(renamed, tmp_path, capsys):
     bad = _robot_file(tmp_path, "[trunk]\nbody = 'pelvis'\n")
     assert main(["check", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert err == f"zmpwalk: error: {bad}: trunk.body: 'pelvis' is not a body of the floating " \
+    assert (
+        err == f"zmpwalk: error: {bad}: trunk.body: 'pelvis' is not a body of the floating "
         "robot (the free joint's body 'torso' or below it)\n"
+    )
 
 
 def test_a_scenario_takes_a_robot_file(renamed):
@@ -297,7 +299,7 @@ def test_a_scenario_takes_a_robot_file(renamed):
 
     robot_file, _ = renamed["biped"]
     assert load_scenario("biped_walk", [f'robot="{robot_file}"']).robot == str(robot_file)
-    with pytest.raises(ScenarioError, match="must be an MJCF file ending in .xml or a robot"):
+    with pytest.raises(ScenarioError, match=r"must be an MJCF file ending in \.xml or a robot"):
         load_scenario("biped_walk", ['robot="robots/biped.json"'])
 
 
