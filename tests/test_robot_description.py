@@ -341,3 +341,34 @@ def test_a_model_with_two_legs_of_point_feet_is_refused(tmp_path):
     model.write_text(text)
     with pytest.raises(ModelError, match="a biped needs box soles on both feet"):
         load_description(model)
+
+
+def test_legs_hang_from_a_waist_and_arms_are_posture_joints(tmp_path):
+    """Legs below a waist joint shared by both (the waist and an arm are posture joints)."""
+    text = (ASSETS / "biped.xml").read_text()
+    text = text.replace(
+        '      <body name="left_thigh" pos="0 0.1 -0.05">',
+        '      <body name="arm" pos="0 0.2 0.4">\n'
+        '        <joint name="shoulder" axis="0 1 0" range="-1 1"/>\n'
+        '        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="1"/>\n'
+        "      </body>\n"
+        '      <body name="waist" pos="0 0 0">\n'
+        '      <joint name="waist_yaw" axis="0 0 1" range="-1 1"/>\n'
+        '      <geom type="sphere" size="0.05" mass="1"/>\n'
+        '      <body name="left_thigh" pos="0 0.1 -0.05">',
+    )
+    text = text.replace("    </body>\n  </worldbody>", "    </body>\n    </body>\n  </worldbody>")
+    text = text.replace(
+        "  </actuator>",
+        '    <motor name="waist_yaw" joint="waist_yaw" ctrlrange="-50 50"/>\n'
+        '    <motor name="shoulder" joint="shoulder" ctrlrange="-50 50"/>\n  </actuator>',
+    )
+    # the keyframe: the shoulder and the waist come before the legs in qpos
+    text = text.replace('qpos="0 0 1.0902 1 0 0 0', 'qpos="0 0 1.0902 1 0 0 0 0 0')
+    model = tmp_path / "waist.xml"
+    model.write_text(text)
+    desc = load_description(model)
+    assert desc.posture_joints == ("shoulder", "waist_yaw")
+    assert desc.leg("left").bodies == ("left_thigh", "left_shank", "left_foot")
+    assert desc.leg("right").joints[0] == "right_hip_yaw"
+    assert desc.torque_limits["waist_yaw"] == (-50.0, 50.0)

@@ -278,6 +278,7 @@ def robot_file_text(description: RobotDescription, out: str | os.PathLike) -> st
         for j, (lo, hi) in description.torque_limits.items()
         if math.isfinite(lo) and math.isfinite(hi)
     ]
-    if limits:
-        lines += ["# torque limits [N·m] (the MJCF's ctrlrange × gear): " + ", ".join(limits)]
+    if limits:  # a comment: the limits are the MJCF's, the file does not change them
+        lines += ["", "# torque limits [N·m] (the MJCF's ctrlrange × gear):"]
+        lines += [f"#   {limit}" for limit in limits]
     return "\n".join(lines) + "\n"

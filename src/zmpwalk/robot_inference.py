@@ -202,11 +202,20 @@ def describe(
             or (model.geom_contype[floor] & model.geom_conaffinity[g])
         )
 
-    def chain(foot: int) -> list[int]:
-        """The bodies from the trunk (exclusive) down to ``foot``."""
+    def ancestors(body: int) -> list[int]:
+        out = []
+        while body > 0:
+            body = int(model.body_parentid[body])
+            out.append(body)
+        return out
+
+    def chain(foot: int, feet: list[int]) -> list[int]:
+        """The bodies of ``foot``'s leg, hip to foot: up from the foot to the trunk, or to a
+        body above other ``feet`` too (a waist or pelvis that the legs hang from), exclusive."""
+        shared = {b for f in feet if f != foot for b in ancestors(f)}
         out = [foot]
         b = int(model.body_parentid[foot])
-        while b not in (trunk, base, 0):
+        while b not in (trunk, base, 0) and b not in shared:
             out.append(b)
             b = int(model.body_parentid[b])
         return out[::-1]
@@ -339,12 +348,17 @@ def describe(
 
     legs: list[Leg] = []
     if rf is not None and rf.legs is not None:
+        file_feet = []
         for i, spec in enumerate(rf.legs):
-            key = f"legs.{i}"
             foot = mujoco.mj_name2id(model, _BODY, spec.foot)
             if foot < 0 or foot not in robot_bodies or foot in (trunk, base):
-                raise fail_file(f"{key}.foot", f"{spec.foot!r} is not a body of the robot's legs")
-            bodies = chain(foot)
+                raise fail_file(
+                    f"legs.{i}.foot", f"{spec.foot!r} is not a body of the robot's legs"
+                )
+            file_feet.append(foot)
+        for i, (spec, foot) in enumerate(zip(rf.legs, file_feet, strict=True)):
+            key = f"legs.{i}"
+            bodies = chain(foot, file_feet)
             own = chain_joints(bodies)
             joints = []
             for k, jn in enumerate(spec.joints):
@@ -395,13 +409,7 @@ def describe(
                 for g in robot_geoms
             )
         ]
-        chains = [chain(f) for f in feet]
-        shared = {b for c in chains for b in c if sum(b in other for other in chains) > 1}
-        if shared:
-            raise ModelError(
-                f"{where}: feet {', '.join(_name(model, _BODY, f) for f in feet)} "
-                "share bodies: describe the legs in a robot file ([[legs]])"
-            )
+        chains = [chain(f, feet) for f in feet]
         hips = [hip_position(c) for c in chains]
         shown = ", ".join(_name(model, _BODY, f) or "(unnamed)" for f in feet) or "none"
         if len(feet) == 2:
