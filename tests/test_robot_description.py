@@ -372,3 +372,18 @@ def test_legs_hang_from_a_waist_and_arms_are_posture_joints(tmp_path):
     assert desc.leg("left").bodies == ("left_thigh", "left_shank", "left_foot")
     assert desc.leg("right").joints[0] == "right_hip_yaw"
     assert desc.torque_limits["waist_yaw"] == (-50.0, 50.0)
+
+
+def test_an_unnamed_sole_is_found_by_its_place_on_the_foot(tmp_path):
+    from types import SimpleNamespace
+
+    text = (ASSETS / "biped.xml").read_text()
+    text = text.replace('name="left_sole" ', "").replace('name="right_sole" ', "")
+    model = tmp_path / "unnamed.xml"
+    model.write_text(text)
+    desc = load_description(model)
+    assert [(leg.contact.geom, leg.contact.index) for leg in desc.legs] == [("", 0), ("", 0)]
+    robot = load_robot(model, SimpleNamespace(sole_length=0.3, sole_width=None))
+    assert robot.sole_size(1) == pytest.approx([0.3, 0.12])  # the variation found it too
+    bundled = load_robot("biped")
+    assert robot.index.contact_geoms == bundled.index.contact_geoms

@@ -411,8 +411,9 @@ def _describe_lines(description: Any) -> list[str]:
              else "  stance  qpos0 (no keyframe)"]  # fmt: skip
     for leg in description.legs:
         size = ", ".join(f"{v:g}" for v in leg.contact.size)
+        geom = leg.contact.geom or f"#{leg.contact.index}"
         lines.append(
-            f"  leg {leg.name:<5} foot {leg.foot} ({leg.contact.kind.value} {leg.contact.geom}: "
+            f"  leg {leg.name:<5} foot {leg.foot} ({leg.contact.kind.value} {geom}: "
             f"{size} m), hip pitch {leg.hip_pitch}, knee {leg.knee}, joints "
             f"{' '.join(leg.joints)}"
         )

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from zmpwalk import resources
 from zmpwalk.errors import ModelError
-from zmpwalk.robot_description import FootKind, RobotDescription
+from zmpwalk.robot_description import FootKind, Leg, RobotDescription
 
 __all__ = [
     "FootKind",
@@ -37,6 +37,7 @@ __all__ = [
     "Robot",
     "RobotIndex",
     "build_model",
+    "contact_geom",
     "is_robot_file",
     "load_description",
     "load_robot",
@@ -477,7 +478,7 @@ def _index(model: mujoco.MjModel, description: RobotDescription, where: str) -> 
                 f"{where}: foot {feet[k]!r} has no geom that collides with the floor "
                 "(check contype/conaffinity)"
             )
-        sole = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, description.legs[k].contact.geom)
+        sole = contact_geom(model, description.legs[k])
         own = [g for g in geoms if g == sole and model.geom_bodyid[g] == fb
                and model.geom_type[g] == want]  # fmt: skip
         if not own:
@@ -545,7 +546,8 @@ def _apply_variation(
                 "robot has point feet"
             )
         for leg in description.legs:
-            box = spec.geom(leg.contact.geom)
+            geoms = spec.body(leg.foot).geoms
+            box = spec.geom(leg.contact.geom) if leg.contact.geom else geoms[leg.contact.index]
             if box is None or box.type != mujoco.mjtGeom.mjGEOM_BOX:
                 raise ModelError(f"{where}: foot {leg.foot!r} has no box sole to resize")
             size = np.array(box.size, dtype=float)
@@ -838,13 +840,31 @@ class Robot:
         return int(foot)
 
 
+def contact_geom(model: mujoco.MjModel, leg: Leg) -> int:
+    """The id of a leg's contact geom on ``model`` (by name, or by its position on the foot
+    body when unnamed).
+
+    Raises:
+        ModelError: The model has no such geom.
+    """
+    contact = leg.contact
+    if contact.geom:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, contact.geom)
+    else:
+        foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, leg.foot)
+        ok = foot >= 0 and contact.index < model.body_geomnum[foot]
+        g = int(model.body_geomadr[foot]) + contact.index if ok else -1
+    if g < 0:
+        shown = contact.geom or f"#{contact.index} of {leg.foot!r}"
+        raise ModelError(f"leg {leg.name!r}: the model has no contact geom {shown}")
+    return g
+
+
 def _contact_sizes(description: RobotDescription, model: mujoco.MjModel) -> RobotDescription:
     """``description`` with each foot's contact size read from ``model``."""
     legs = []
     for leg in description.legs:
-        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, leg.contact.geom)
-        if g < 0:
-            raise ModelError(f"{description.model}: contact geom {leg.contact.geom!r} is missing")
+        g = contact_geom(model, leg)
         size = model.geom_size[g] if leg.contact.kind is FootKind.SOLE else model.geom_size[g, :1]
         contact = replace(leg.contact, size=tuple(float(v) for v in size))
         legs.append(replace(leg, contact=contact))

@@ -62,13 +62,15 @@ class Contact:
 
     Attributes:
         kind: A box sole or a sphere point.
-        geom: Name of the box (sole) or sphere geom on the foot body.
+        geom: Name of the box (sole) or sphere geom on the foot body ("": unnamed).
         size: [m] the box's half sizes (x, y, z), or the sphere's radius as a 1-tuple.
+        index: The geom's position among the foot body's geoms (what finds an unnamed one).
     """
 
     kind: FootKind
     geom: str
     size: tuple[float, ...]
+    index: int = 0
 
 
 @dataclass(frozen=True)
@@ -171,7 +173,11 @@ class RobotDescription:
         """The description as ``robot.json`` stores it (docs/robots.md, "robot.json")."""
 
         def contact(c: Contact) -> dict[str, Any]:
-            out: dict[str, Any] = {"contact": c.kind.value, "geom": c.geom}
+            out: dict[str, Any] = {
+                "contact": c.kind.value,
+                "geom": c.geom or None,
+                "geom_index": c.index,
+            }
             if c.kind is FootKind.SOLE:
                 out["half_size"] = list(c.size)
             else:

@@ -267,7 +267,9 @@ def robot_file_text(description: RobotDescription, out: str | os.PathLike) -> st
             f"joints = [{joints}]",
             f"foot = {q(leg.foot)}",
             f"contact = {q(leg.contact.kind.value)}",
-            f"geom = {q(leg.contact.geom)}",
+            f"geom = {q(leg.contact.geom)}"
+            if leg.contact.geom
+            else f"# geom: unnamed, the foot body's geom #{leg.contact.index}",
             f"hip_pitch = {q(leg.hip_pitch)}",
             f"knee = {q(leg.knee)}",
         ]

@@ -279,11 +279,10 @@ def describe(
             )
         if not collides(g):
             raise fail_file(f"{key}.geom", f"geom {gname!r} does not collide with the floor")
-        if not gname:
-            raise ModelError(f"{where}: the contact geom of foot {foot_name!r} has no name")
         size = model.geom_size[g]
         dims = tuple(float(s) for s in (size if found is FootKind.SOLE else size[:1]))
-        return Contact(kind=found, geom=gname, size=dims)
+        index = int(g - model.body_geomadr[foot])
+        return Contact(kind=found, geom=gname, size=dims, index=index)
 
     def hip_position(bodies: list[int]) -> np.ndarray:
         return trunk_rot.T @ (data.xpos[bodies[0]] - data.xpos[trunk])
