@@ -27,6 +27,7 @@ ASSETS = REPO / "assets"
 # attributes that refer to another element by name (MJCF), renamed with their target
 REFERENCES = ("joint", "body", "geom", "site", "target", "targetbody", "objname", "body1",
               "body2", "geom1", "geom2", "joint1", "joint2", "tendon")  # fmt: skip
+WALL_CLOCK = ("solver_time", "swing_solve_time")  # [s] per tick, measured, never repeatable
 KEEP = ("floor",)  # the world's ground keeps its name; keyframes are not renamed either
 
 
@@ -137,8 +138,12 @@ def test_the_renamed_robot_passes_and_gives_the_originals_arrays(
         original = run_scenario(load_scenario(scenario))
     with np.load(out / "timeseries.npz") as ts:
         assert set(ts.files) == set(original.timeseries)
-        different = [k for k in ts.files if not np.array_equal(ts[k], original.timeseries[k],
-                                                               equal_nan=True)]  # fmt: skip
+        # the solve times are wall-clock measurements: they differ between any two runs
+        physics = [k for k in ts.files if k not in WALL_CLOCK]
+        different = [
+            k for k in physics if not np.array_equal(ts[k], original.timeseries[k], equal_nan=True)
+        ]
+        assert len(physics) > 20 and "qpos" in physics and "ctrl" in physics
     assert different == []  # names do not change physics: the same arrays, bit for bit
     robot_json = json.loads((out / "robot.json").read_text())
     expected = load_description(name)

@@ -697,7 +697,11 @@ def _described(
 
 
 class Robot:
-    """A compiled robot model with its name index and physical quantities.
+    """A compiled robot model with its description, its id index and physical quantities.
+
+    ``description`` (:class:`~zmpwalk.robot_description.RobotDescription`) names the trunk,
+    legs and feet; ``index`` has their ids on ``model``. Feet are addressed by index, leg name
+    (``"left"``, ``"FL"``) or foot body name.
 
     The methods read an ``MjData`` whose kinematics are current (after ``mj_forward`` or
     ``mj_kinematics`` + ``mj_comPos``).
