@@ -392,3 +392,21 @@ def test_an_unnamed_sole_is_found_by_its_place_on_the_foot(tmp_path):
     assert robot.sole_size(1) == pytest.approx([0.3, 0.12])  # the variation found it too
     bundled = load_robot("biped")
     assert robot.index.contact_geoms == bundled.index.contact_geoms
+
+
+def test_robot_json_in_the_run_directory(tmp_path):
+    from zmpwalk.results import RunResult, RunStatus
+    from zmpwalk.rundir import ROBOT_FILE, write_run_dir
+    from zmpwalk.scenario import load_scenario
+
+    robot = load_robot("quadruped")
+    result = RunResult(RunStatus.OK, {"passed": True}, {"t": np.zeros(1)},
+                       robot=robot.description.to_json())  # fmt: skip
+    out = write_run_dir(tmp_path / "run", result, load_scenario("quadruped_trot"))
+    written = json.loads((out / ROBOT_FILE).read_text())
+    assert written["trunk"] == "trunk" and written["family"] == "quadruped"
+    assert written["feet"][0] == {"leg": "FL", "body": "FL_foot", "contact": "point",
+                                  "geom": "FL_foot", "geom_index": 0, "radius": 0.025}  # fmt: skip
+    assert written["torque_limits"]["FL_knee"] == [-60.0, 60.0]
+    assert written["joints"][:3] == ["FL_hip_abduction", "FL_hip_flexion", "FL_knee"]
+    assert written["groups"]["diagonal_FR_RL"] == ["FR", "RL"]
