@@ -377,6 +377,9 @@ def test_legs_hang_from_a_waist_and_arms_are_posture_joints(tmp_path):
     assert desc.leg("left").bodies == ("left_thigh", "left_shank", "left_foot")
     assert desc.leg("right").joints[0] == "right_hip_yaw"
     assert desc.torque_limits["waist_yaw"] == (-50.0, 50.0)
+    # robot init writes it out and reads it back to the same description (it checks that)
+    assert main(["robot", "init", str(model)]) == 0
+    assert load_description(tmp_path / "waist.toml") == desc
 
 
 def test_an_unnamed_sole_is_found_by_its_place_on_the_foot(tmp_path):
