@@ -57,6 +57,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "e.g. gait.step_length=0.25 or disturbances.0.force=[0,80,0]",
     )
     run.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
+    run.add_argument("--video", action="store_true",
+                     help="also write video.mp4 (headless rendering, as 'render')")  # fmt: skip
 
     rep = sub.add_parser("reproduce", help="model-only reproduction of a seed example")
     rep.add_argument("case", metavar="CASE", help="case name (see 'zmpwalk list')")
@@ -79,6 +81,18 @@ def _build_parser() -> argparse.ArgumentParser:
 
     view = sub.add_parser("view", help="open a run's or reproduction's recording in Rerun")
     view.add_argument("target", metavar="RUN_DIR|FILE.rrd", help="a run directory or .rrd file")
+
+    plot = sub.add_parser("plot", help="draw a run directory's summary figure (summary.png)")
+    plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a `zmpwalk run` directory")
+    plot.add_argument("--out", type=Path, help="PNG to write (default RUN_DIR/summary.png)")
+
+    render = sub.add_parser("render", help="render a run directory to an MP4 (headless)")
+    render.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a `zmpwalk run` directory")
+    render.add_argument("--out", type=Path, help="MP4 to write (default RUN_DIR/video.mp4)")
+    render.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+    render.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
+    render.add_argument("--height", type=int, default=480,
+                        help="frame height [px] (default 480)")  # fmt: skip
     return parser
 
 
@@ -207,8 +221,68 @@ def _cmd_run(args: argparse.Namespace) -> int:
         written.append("model.mjb")
     if record:
         written.append(RECORDING_FILE)
+    written += _run_dir_pictures(out_dir, video=args.video)
     _print_run_summary(result.summary, out_dir, written)
     return EXIT_PASSED if result.passed else EXIT_FAILED
+
+
+def _run_dir_pictures(out_dir: Path, *, video: bool) -> list[str]:
+    """The summary figure (and with ``video`` the MP4) of a written run directory; the names
+    written. A figure that cannot be drawn is reported and skipped: the run's data stand."""
+    from zmpwalk.figures import FIGURE_FILE, write_summary_figure
+
+    written = []
+    try:
+        write_summary_figure(out_dir)
+        written.append(FIGURE_FILE)
+    except ZmpwalkError as exc:
+        print(_one_line(f"zmpwalk: warning: no {FIGURE_FILE}: {exc}"), file=sys.stderr)
+    if video:
+        from zmpwalk.video import VIDEO_FILE, render_run
+
+        render_run(out_dir, progress=_render_progress())
+        written.append(VIDEO_FILE)
+    return written
+
+
+def _render_progress() -> Any:
+    """A frame counter for long renders on a TTY (tqdm if installed), else None."""
+    if not sys.stderr.isatty():
+        return None
+    try:
+        from tqdm import tqdm
+    except ModuleNotFoundError:
+        return None
+    bar: Any = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, unit="frame", desc="video", leave=False)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return progress
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from zmpwalk.figures import write_summary_figure
+
+    path = write_summary_figure(args.run_dir, args.out)
+    print(f"wrote {path}")
+    return EXIT_PASSED
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from zmpwalk.video import render_run
+
+    stats = render_run(args.run_dir, args.out, fps=args.fps, width=args.width,
+                       height=args.height, progress=_render_progress())  # fmt: skip
+    print(f"wrote {stats.path} ({stats.frames} frames at {args.fps} fps, "
+          f"{args.width}×{args.height}; rendered {stats.frames_per_second:.0f} frames/s "
+          f"with {stats.backend})")  # fmt: skip
+    return EXIT_PASSED
 
 
 def _import_optional(module: str, what: str) -> Any:
@@ -378,6 +452,8 @@ _COMMANDS = {
     "list": _cmd_list,
     "view": _cmd_view,
     "sweep": _cmd_sweep,
+    "plot": _cmd_plot,
+    "render": _cmd_render,
 }
 
 
