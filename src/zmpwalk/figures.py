@@ -270,6 +270,11 @@ def _mark_events(ax, pushes, stop: float | None) -> None:
         ax.axvline(stop, color=_STOP, lw=1.2, ls=(0, (4, 2)))
 
 
+def _no_data(ax, text: str) -> None:
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
+    ax.set_yticks([])
+
+
 def _support_extent(polygons: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     coord = polygons[:, :, axis]  # (K, P), NaN-padded
     empty = ~np.isfinite(coord).any(axis=1)
@@ -395,7 +400,8 @@ def summary_figure(run: RunData) -> Figure:
     if com_has_ref:
         com.plot(t, cog_ref[:, 1], color=_COM, lw=1.0, ls="--", label="CoM reference")
     plan_t, plan_com = ts.get("horizon_t"), ts.get("horizon_com")
-    if run.plan_horizon is not None and plan_t is not None and plan_com is not None:
+    has_plan = run.plan_horizon is not None and plan_t is not None and plan_com is not None
+    if has_plan:
         n_div = plan_com.shape[1] - 1
         nodes = np.linspace(0.0, run.plan_horizon, n_div + 1)
         ahead = nodes <= 0.3 + 1e-9  # the first 0.3 s of each plan
@@ -407,7 +413,8 @@ def summary_figure(run: RunData) -> Figure:
                  label="RHC plan (from every 0.1 s, its first 0.3 s)")  # fmt: skip
     _mark_events(com, pushes, stop)
     com.set_ylabel("CoM y [m]")
-    com.set_title("lateral CoM: measured vs the RHC's planned CoM", fontsize=10)
+    against = "the RHC's planned CoM" if has_plan else "its reference"
+    com.set_title(f"lateral CoM: measured vs {against}", fontsize=10)
     com.legend(loc="upper left", fontsize=8, ncols=2)
 
     # joint torques against their limits -----------------------------------------------------
@@ -454,11 +461,14 @@ def summary_figure(run: RunData) -> Figure:
                           label=f"{label} {1e3 * value:.3g} ms")  # fmt: skip
     if ok.any():
         solve.set_yscale("log")
+    else:
+        _no_data(solve, "no receding-horizon solver in this run")
     _mark_events(solve, pushes, stop)
     solve.set_ylabel("solve time [ms]")
     solve.set_xlabel("t [s]")
     solve.set_title("RHC solve time per control tick (log)", fontsize=10)
-    solve.legend(loc="upper right", fontsize=8, ncols=2)
+    if solve.get_yscale() == "log":
+        solve.legend(loc="upper right", fontsize=8, ncols=2)
 
     residual = np.asarray(ts["opt_error"], dtype=float)
     ok = np.isfinite(residual) & (residual > 0)
@@ -475,11 +485,14 @@ def summary_figure(run: RunData) -> Figure:
                        label="swing-leg RHC, per update")  # fmt: skip
     if ok.any():
         resid.set_yscale("log")
+    else:
+        _no_data(resid, "no receding-horizon solver in this run")
     _mark_events(resid, pushes, stop)
     resid.set_ylabel("optimality residual ‖F‖ [–]")
     resid.set_xlabel("t [s]")
     resid.set_title("optimality residual of the RHC after each update (log)", fontsize=10)
-    resid.legend(loc="lower left", fontsize=8, ncols=2)
+    if resid.get_yscale() == "log":
+        resid.legend(loc="lower left", fontsize=8, ncols=2)
 
     if len(t):
         zx.set_xlim(t[0], t[-1])
