@@ -167,50 +167,98 @@ def _record(recorder: Recorder, ocp: CompiledOcp, runs: list[MethodRun], case: s
         recorder.series(f"{case}/{run.method}/horizon", t, np.nan_to_num(run.horizon[ok]))
 
 
-def _figure(path: Path, ocp: CompiledOcp, runs: list[MethodRun], title: str) -> None:
+METHOD_NAMES = {
+    "rhgm": "RHGM",
+    "cgmres": "C/GMRES",
+    "sweep": "backward sweep",
+    "gradient": "gradient method (offline, Fletcher–Reeves)",
+}
+"""Legend names of the solver methods in the reproductions' figures."""
+
+
+def clip_diverged(y: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``y`` with the samples outside [lo, hi] widened by half its span set to NaN: a
+    diverged trace is cut where it leaves the axes instead of squashing the others."""
+    span = hi - lo if hi > lo else max(abs(hi), 1.0)
+    out = np.array(y, dtype=float)
+    out[(out < lo - 0.5 * span) | (out > hi + 0.5 * span)] = np.nan
+    return out
+
+
+def _figure(
+    path: Path,
+    ocp: CompiledOcp,
+    runs: list[MethodRun],
+    title: str,
+    labels: Mapping[str, str] | None = None,
+) -> None:
+    """States, inputs and residuals of every method against time.
+
+    Args:
+        labels: Axis label with its unit per state or input name (e.g. ``"θ1 [rad]"``); the
+            bare name otherwise.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     d = ocp.definition
-    panels = [*(("x", i, n) for i, n in enumerate(d.state_names))]
-    panels += [*(("u", i, n) for i, n in enumerate(d.input_names))]
-    panels += [("opt_error", 0, "residual / transversality error")]
+    labels = labels or {}
+    panels = [*(("x", i, labels.get(n, n)) for i, n in enumerate(d.state_names))]
+    panels += [*(("u", i, labels.get(n, n)) for i, n in enumerate(d.input_names))]
+    panels += [("opt_error", 0, "optimality residual [–] (log)")]
     cols = 3
     rows = math.ceil(len(panels) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.6 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 2.7 * rows), squeeze=False)
     styles = {"gradient": "--", "rhgm": "-", "cgmres": "-", "sweep": "-."}
-    # Axes are scaled to the runs that did not diverge, so a blow-up does not hide the rest.
+    # Axes are scaled to the runs that did not diverge, and a diverged trace is cut where it
+    # leaves them (an x marks the cut), so a blow-up does not hide the rest.
     steady = [r for r in runs if r.diverged_at is None] or runs
     for ax, (key, i, label) in zip(axes.flat, panels, strict=False):
-        for run in runs:
+
+        def series(run: MethodRun, key=key, i=i) -> np.ndarray:
             data = getattr(run, key)
-            y = data[:, i] if data.ndim == 2 else data
-            name = run.method
+            return data[:, i] if data.ndim == 2 else data
+
+        values = np.concatenate([series(r) for r in steady])
+        values = values[np.isfinite(values) & ((values > 0) | (key != "opt_error"))]
+        lo, hi = (values.min(), values.max()) if values.size else (np.nan, np.nan)
+        for run in runs:
+            y = series(run)
+            name = METHOD_NAMES.get(run.method, run.method)
             if run.diverged_at is not None:
-                name += f" (diverged at {run.diverged_at:.3f} s)"
-            ax.plot(run.t, y, styles.get(run.method, "-"), label=name, lw=1.3)
+                name += f" (diverged at t = {run.diverged_at:.3f} s)"
+                if values.size and key != "opt_error":
+                    y = clip_diverged(y, lo, hi)
+                elif values.size:  # residuals: cut three decades above the steady runs'
+                    y = np.where(y > hi * 1e3, np.nan, y)
+            (line,) = ax.plot(run.t, y, styles.get(run.method, "-"), label=name, lw=1.3)
+            if run.diverged_at is not None:
+                kept = np.flatnonzero(np.isfinite(y))
+                if kept.size:
+                    ax.plot(run.t[kept[-1]], y[kept[-1]], "x", color=line.get_color(), ms=8,
+                            mew=2)  # fmt: skip
         if key == "opt_error":
             ax.set_yscale("log")
-        else:
-            values = np.concatenate(
-                [
-                    (getattr(r, key)[:, i] if getattr(r, key).ndim == 2 else getattr(r, key))
-                    for r in steady
-                ]
-            )
-            values = values[np.isfinite(values)]
-            if values.size:
-                lo, hi = values.min(), values.max()
-                pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
-                ax.set_ylim(lo - pad, hi + pad)
-        ax.set_title(label, fontsize=10)
+            if values.size:  # room above for the cut traces of diverged runs
+                ax.set_ylim(lo / 3, hi * (1e3 if len(steady) < len(runs) else 3))
+        elif values.size:
+            pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(label, fontsize=9)
         ax.set_xlabel("t [s]", fontsize=8)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(panels) :]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    if any(r.diverged_at is not None for r in runs):
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="k", marker="x", ls="none", ms=8, mew=2))
+        names.append("diverged trace: cut where it leaves the axes")
+    fig.legend(handles, names, loc="lower right", fontsize=9, frameon=False,
+               bbox_to_anchor=(0.98, 0.04))  # fmt: skip
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -324,7 +372,10 @@ def reproduce_vdp(out_dir: Path, recorder: Recorder) -> dict:
         "gradient_iterations": grad.iterations,
         "methods": methods,
     }
-    _write(out_dir, recorder, ocp, runs, "vdp", summary, "Seed Fig. 3: eq. 2.3 system, Table 1")
+    title = ("van der Pol oscillator (seed eq. 2.3-2.5, Table 1, Fig. 3): RHGM vs C/GMRES vs "
+             "backward sweep vs the gradient method")  # fmt: skip
+    labels = {"x1": "x1 [–]", "x2": "x2 [–]", "u": "u [–]"}
+    _write(out_dir, recorder, ocp, runs, "vdp", summary, title, labels=labels)
     return summary
 
 
@@ -337,7 +388,7 @@ def _settings_of(method: str, s: Mapping) -> dict:
     }
 
 
-def _write(out_dir, recorder, ocp, runs, case, summary, title, figure=None) -> None:
+def _write(out_dir, recorder, ocp, runs, case, summary, title, figure=None, labels=None) -> None:
     """Recording, PNG and run directory of one case; ``figure(path)`` replaces the generic
     state/input/residual figure when a case draws its own."""
     out_dir = Path(out_dir)
@@ -346,7 +397,7 @@ def _write(out_dir, recorder, ocp, runs, case, summary, title, figure=None) -> N
     recorder.text(f"{case}/summary", summary["headline"])
     path = out_dir / f"{case}.png"
     if figure is None:
-        _figure(path, ocp, runs, title)
+        _figure(path, ocp, runs, title, labels)
     else:
         figure(path)
     summary["figure"] = path.name
@@ -355,6 +406,18 @@ def _write(out_dir, recorder, ocp, runs, case, summary, title, figure=None) -> N
 
 # ----------------------------------------------------------------------------- three-link
 
+
+THREE_LINK_LABELS = {
+    "theta1": "θ1 [rad] (from the upward vertical)",
+    "theta2": "θ2 [rad] (relative to link 1)",
+    "theta3": "θ3 [rad] (relative to link 2)",
+    "dtheta1": "dθ1/dt [rad/s]",
+    "dtheta2": "dθ2/dt [rad/s]",
+    "dtheta3": "dθ3/dt [rad/s]",
+    "u1": "u1: joint 1 torque [N·m]",
+    "u2": "u2: joint 2 torque [N·m]",
+    "u3": "u3: joint 3 torque [N·m]",
+}
 
 THREE_LINK_SETTINGS = {
     "t_final": 2.5,  # Table 2
@@ -559,7 +622,10 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         runs,
         case,
         summary,
-        "Seed Fig. 5: 3-link arm, Table 2" + (f" (S_f × {terminal_scale:g})" if tuned else ""),
+        "vertical 3-link arm swinging up (seed §2.1 A, Table 2"
+        + (f" with S_f × {terminal_scale:g})" if tuned else " as printed)")
+        + ": RHGM vs C/GMRES vs backward sweep",
+        labels=THREE_LINK_LABELS,
     )
     return summary
 
