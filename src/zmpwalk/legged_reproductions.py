@@ -43,7 +43,15 @@ from zmpwalk.models.swing_leg import (
 )
 from zmpwalk.ocp import CompiledOcp, compile_ocp
 from zmpwalk.recording import Recorder
-from zmpwalk.reproductions import MethodRun, _record, _timeseries, _write, closed_loop
+from zmpwalk.reproductions import (
+    METHOD_NAMES,
+    MethodRun,
+    _record,
+    _timeseries,
+    _write,
+    clip_diverged,
+    closed_loop,
+)
 from zmpwalk.rundir import write_reproduction_dir
 from zmpwalk.solvers import CGMRES, HorizonSchedule
 from zmpwalk.solvers.rhgm import RHGM
@@ -315,6 +323,68 @@ SWING_LEG_TUNED_SETTINGS = SWING_LEG_SETTINGS | {
 }
 
 
+# ----------------------------------------------------------------------------- figure helpers
+
+COLOURS = {"cgmres": "tab:blue", "sweep": "tab:orange", "rhgm": "tab:green",
+           "preview": "tab:red"}  # fmt: skip
+"""One colour per method in every legged reproduction figure."""
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _method_name(run: MethodRun) -> str:
+    name = METHOD_NAMES.get(run.method, run.method)
+    if run.diverged_at is not None:
+        name += f" (diverged at t = {run.diverged_at:.3f} s)"
+    return name
+
+
+def _legend(ax, runs: Sequence[MethodRun], styles: Mapping[str, str] = {},
+            extra: Sequence = (), **kwargs) -> None:  # fmt: skip
+    """A legend of one entry per method (its colour) and one per line style (the quantity
+    it draws), so that every entry means one thing; ``extra`` handles are appended."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=COLOURS.get(r.method, "0.3"), lw=1.5,
+                      label=_method_name(r)) for r in runs]  # fmt: skip
+    handles += [Line2D([], [], color="k", ls=ls, lw=1.1, label=name) for name, ls in styles.items()]
+    ax.legend(handles=[*handles, *extra], **{"fontsize": 8, **kwargs})
+
+
+def _plot_steady(ax, runs: Sequence[MethodRun], get: Callable, ls: str = "-",
+                 lw: float = 1.1) -> None:  # fmt: skip
+    """``get(run)`` against time for each run, the axis scaled to the runs that did not
+    diverge and a diverged run cut where it leaves that range."""
+    steady = [r for r in runs if r.diverged_at is None] or list(runs)
+    values = np.concatenate([np.ravel(get(r)) for r in steady])
+    values = values[np.isfinite(values)]
+    for r in runs:
+        y = np.asarray(get(r), dtype=float)
+        if r.diverged_at is not None and values.size:
+            y = clip_diverged(y, values.min(), values.max())
+        ax.plot(r.t, y, ls, color=COLOURS.get(r.method, "0.3"), lw=lw)
+    if values.size and len(steady) < len(runs):
+        lo, hi = values.min(), values.max()
+        pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+        ax.set_ylim(lo - pad, hi + pad)
+
+
+def _residual_panel(ax, runs: Sequence[MethodRun]) -> None:
+    for r in runs:
+        ok = np.isfinite(r.opt_error) & (r.opt_error > 0)
+        ax.semilogy(r.t[ok], r.opt_error[ok], color=COLOURS.get(r.method, "0.3"), lw=0.9)
+    ax.set_ylabel("optimality residual [–] (log)")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+
+
 def _leg_figure(path: Path, cases: Mapping[str, list[MethodRun]], title: str) -> None:
     import matplotlib
 
@@ -348,7 +418,7 @@ def _leg_figure(path: Path, cases: Mapping[str, list[MethodRun]], title: str) ->
     axes.flat[0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)
 
 
@@ -531,33 +601,42 @@ def reproduce_point_mass(out_dir: Path, recorder: Recorder) -> dict:
 
 
 def _point_mass_figure(path: Path, runs: list[MethodRun], s: Mapping) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.2, 1, 1]})
     ax = axes[0]
     lx, ly = SOLE
     ax.add_patch(plt.Rectangle((-lx / 2, -ly / 2), lx, ly, fill=False, color="k", lw=1.5))
     for r in runs:
-        ax.plot(r.u[:, 3], r.u[:, 4], label=f"ZMP {r.method}")
-        ax.plot(r.x[:, 0], r.x[:, 1], ":", label=f"CoG {r.method}")
-    ax.plot(*s["zmp_start"], "go", label="initial point")
-    ax.plot(*s["zmp_end"], "rs", label="terminal point")
+        colour = COLOURS.get(r.method, "0.3")
+        ax.plot(r.u[:, 3], r.u[:, 4], "-", color=colour, lw=1.2)
+        ax.plot(r.x[:, 0], r.x[:, 1], ":", color=colour, lw=1.2)
+    start, = ax.plot(*s["zmp_start"], "o", color="k", ms=7, ls="none", label="initial ZMP")
+    end, = ax.plot(*s["zmp_end"], "s", color="k", mfc="none", ms=8, ls="none",
+                   label="terminal ZMP")  # fmt: skip
+    from matplotlib.patches import Patch
+
+    sole = Patch(fill=False, edgecolor="k", lw=1.5, label=f"sole {lx:g} × {ly:g} m")
     ax.set_aspect("equal")
-    ax.set_title("sole 0.22 × 0.12 m: ZMP and CoG ground track (seed Fig. 9)", fontsize=9)
-    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
-    for r in runs:
-        axes[1].plot(r.t, r.u[:, 3], label=f"zmp x {r.method}")
-        axes[1].plot(r.t, r.x[:, 0], ":", label=f"CoG x {r.method}")
-        axes[2].semilogy(r.t, r.opt_error, label=r.method)
-    axes[1].set_title("x over time [m]", fontsize=9)
-    axes[1].legend(fontsize=6)
-    axes[2].set_title("residual", fontsize=9)
-    axes[2].legend(fontsize=7)
+    ax.set_xlim(-lx / 2 - 0.02, lx / 2 + 0.02)
+    ax.set_ylim(-ly / 2 - 0.02, ly / 2 + 0.02)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("plan view: ZMP and CoG on the ground", fontsize=10)
+    ax.grid(alpha=0.3)
+    _legend(ax, runs, {"ZMP": "-", "CoG": ":"}, extra=(sole, start, end), fontsize=7,
+            loc="upper center", bbox_to_anchor=(0.5, -0.18), ncols=3)  # fmt: skip
+    _plot_steady(axes[1], runs, lambda r: r.u[:, 3], "-")
+    _plot_steady(axes[1], runs, lambda r: r.x[:, 0], ":")
+    axes[1].set_ylabel("x [m]")
+    axes[1].set_xlabel("t [s]")
+    axes[1].set_title("ZMP x (—) and CoG x (···) against time", fontsize=10)
+    axes[1].grid(alpha=0.3)
+    _residual_panel(axes[2], runs)
+    axes[2].set_title("optimality residual of each update", fontsize=10)
+    fig.suptitle("3D point mass, the ZMP crossing one sole (seed §3.3-3.4.1, Fig. 9): "
+                 + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs))  # fmt: skip
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)
 
 
@@ -680,7 +759,7 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
     axes[0].legend(fontsize=7)
     fig.suptitle("Seed eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)
 
 
@@ -948,54 +1027,67 @@ def reproduce_biped_zmp(out_dir: Path, recorder: Recorder) -> dict:
 
 
 def _biped_zmp_figure(path: Path, runs: list[MethodRun], gait, methods: Mapping) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     from zmpwalk.gait import SupportPhase
 
-    fig, axes = plt.subplots(2, 2, figsize=(14, 8), gridspec_kw={"height_ratios": [1.2, 1]})
-    ax = axes[0, 0]
+    plt = _pyplot()
+    fig = plt.figure(figsize=(15, 9))
+    grid = fig.add_gridspec(2, 3, height_ratios=(1.1, 1))
+    plan = fig.add_subplot(grid[0, :])
     lx, ly = SOLE
     soles = {(f.side, f.position) for p in gait.phases for f in (p.left, p.right)}
+    side_colour = {"left": "tab:purple", "right": "tab:brown"}
     for side, (x, y) in soles:
-        colour = "tab:blue" if side.value == "left" else "tab:red"
-        ax.add_patch(plt.Rectangle((x - lx / 2, y - ly / 2), lx, ly, fill=False, color=colour))
+        plan.add_patch(plt.Rectangle((x - lx / 2, y - ly / 2), lx, ly, fill=False,
+                                     color=side_colour[side.value], lw=1.0))  # fmt: skip
     t_plan = np.linspace(0, gait.duration, 800)
-    ax.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8, label="planned ZMP target")
+    plan.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8)
     for r in runs:
-        ax.plot(r.u[:, 3], r.u[:, 4], lw=1.1, label=f"ZMP {r.method}")
-        ax.plot(r.x[:, 0], r.x[:, 1], ":", lw=1.0, label=f"CoG {r.method}")
+        colour = COLOURS.get(r.method, "0.3")
+        plan.plot(r.u[:, 3], r.u[:, 4], "-", color=colour, lw=1.1)
+        plan.plot(r.x[:, 0], r.x[:, 1], ":", color=colour, lw=1.1)
     xs = [x for _, (x, _) in soles]
-    ax.set_xlim(min(xs) - 0.2, max(xs) + 0.2)  # a run-away CoG would hide the soles
-    ax.set_ylim(-0.25, 0.25)
-    ax.set_aspect("equal")
-    ax.set_title("soles 0.22 × 0.12 m (blue left, red right): ZMP and CoG ground track", fontsize=9)
-    ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
-    for r in runs:
-        axes[0, 1].plot(r.t, r.u[:, 4], label=f"ZMP y {r.method}")
-        axes[1, 0].plot(r.t, [_margin_at(gait, t, z) for t, z in zip(r.t, r.u[:, 3:5],
-                                                                     strict=True)],
-                        label=r.method)  # fmt: skip
-        axes[1, 1].semilogy(r.t, r.opt_error, label=r.method)
-    axes[0, 1].plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8, label="target")
+    plan.set_xlim(min(xs) - 0.2, max(xs) + 0.2)  # a run-away CoG would hide the soles
+    plan.set_ylim(-0.25, 0.25)
+    plan.set_aspect("equal")
+    plan.set_xlabel("x [m]")
+    plan.set_ylabel("y [m]")
+    plan.set_title(f"plan view: soles {lx:g} × {ly:g} m, the ZMP and the CoG", fontsize=10)
+    plan.grid(alpha=0.3)
+    extra = (Line2D([], [], color="k", ls="--", lw=0.8, label="planned ZMP target"),
+             Patch(fill=False, edgecolor=side_colour["left"], label="left sole"),
+             Patch(fill=False, edgecolor=side_colour["right"], label="right sole"))  # fmt: skip
+    _legend(plan, runs, {"ZMP": "-", "CoG": ":"}, extra=extra, loc="upper left",
+            bbox_to_anchor=(1.01, 1.0))  # fmt: skip
+    zy, margin, resid = (fig.add_subplot(grid[1, i]) for i in range(3))
     for p in gait.phases:
         if p.kind is not SupportPhase.DOUBLE:
-            axes[0, 1].axvspan(p.start, p.end, color="0.9", lw=0)
-    axes[0, 1].set_title("ZMP y [m] (grey: single support)", fontsize=9)
-    axes[0, 1].legend(fontsize=7)
-    axes[1, 0].axhline(BIPED_MARGIN_TOL, color="k", ls="--", lw=0.8, label="1 cm")
-    axes[1, 0].set_title("ZMP margin in the planned support [m]", fontsize=9)
-    axes[1, 0].legend(fontsize=7)
-    axes[1, 1].set_title("residual", fontsize=9)
-    axes[1, 1].legend(fontsize=7)
-    sway = "; ".join(f"{m}: {v['smallest_sole'][0]:.3f} × {v['smallest_sole'][1]:.3f} m"
-                     for m, v in methods.items())  # fmt: skip
-    fig.suptitle(f"Seed §3.4.1: biped ZMP over 6 steps; smallest sole for the sway: {sway}",
-                 fontsize=10)  # fmt: skip
+            zy.axvspan(p.start, p.end, color="0.92", lw=0)
+    _plot_steady(zy, runs, lambda r: r.u[:, 4])
+    zy.plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8)
+    zy.set_ylabel("ZMP y [m]")
+    zy.set_xlabel("t [s] (grey: single support)")
+    zy.set_title("lateral ZMP against its target (- -)", fontsize=10)
+    zy.grid(alpha=0.3)
+    _plot_steady(margin, runs, lambda r: 1e3 * np.array(
+        [_margin_at(gait, t, z) for t, z in zip(r.t, r.u[:, 3:5], strict=True)]))  # fmt: skip
+    margin.axhline(1e3 * BIPED_MARGIN_TOL, color="k", ls="--", lw=0.8)
+    margin.set_ylabel("ZMP margin [mm]")
+    margin.set_xlabel("t [s]")
+    margin.set_title(f"margin in the planned support (- -: {1e3 * BIPED_MARGIN_TOL:g} mm)",
+                     fontsize=10)  # fmt: skip
+    margin.grid(alpha=0.3)
+    _residual_panel(resid, runs)
+    resid.set_title("optimality residual of each update", fontsize=10)
+    sway = "; ".join(f"{METHOD_NAMES.get(m, m)} {v['smallest_sole'][0]:.3f} × "
+                     f"{v['smallest_sole'][1]:.3f} m" for m, v in methods.items())  # fmt: skip
+    fig.suptitle("Biped ZMP over 6 steps, sole to sole (seed §3.4.1): "
+                 + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs)
+                 + f"\nsmallest sole holding the ZMP sway: {sway}", fontsize=11)  # fmt: skip
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)
 
 
@@ -1063,43 +1155,64 @@ def reproduce_trot_zmp(out_dir: Path, recorder: Recorder) -> dict:
 
 
 def _trot_zmp_figure(path: Path, runs: list[MethodRun], gait) -> None:
-    import matplotlib
+    from matplotlib.lines import Line2D
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(14, 8), gridspec_kw={"height_ratios": [1.2, 1]})
-    ax = axes[0, 0]
+    plt = _pyplot()
+    fig = plt.figure(figsize=(15, 9))
+    grid = fig.add_gridspec(2, 3, height_ratios=(1.1, 1))
+    plan = fig.add_subplot(grid[0, :])
+    pair_colour = ("tab:purple", "tab:brown")
+    pair_names: dict[int, str] = {}
     for i, p in enumerate(gait.phases):
         if len(p.stance) != 2:
             continue
         a, b = (p.foot(n) for n in p.stance)
-        colour = "tab:blue" if i % 2 else "tab:orange"
-        ax.plot([a[0], b[0]], [a[1], b[1]], "-o", color=colour, lw=0.8, ms=3, alpha=0.7)
+        plan.plot([a[0], b[0]], [a[1], b[1]], "-o", color=pair_colour[i % 2], lw=0.9, ms=3,
+                  alpha=0.7)  # fmt: skip
+        pair_names.setdefault(i % 2, "–".join(str(n) for n in p.stance))
     t_plan = np.linspace(0, gait.duration, 800)
-    ax.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8, label="planned ZMP target")
+    plan.plot(*gait.zmp_target(t_plan).T, "k--", lw=0.8)
     for r in runs:
-        ax.plot(r.u[:, 3], r.u[:, 4], lw=1.1, label=f"ZMP {r.method}")
-        ax.plot(r.x[:, 0], r.x[:, 1], ":", lw=1.0, label=f"CoG {r.method}")
-    ax.set_aspect("equal")
-    ax.set_title("diagonal support segments (orange FL–RR, blue FR–RL), ZMP and CoG", fontsize=9)
-    ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
-    for r in runs:
-        axes[0, 1].plot(r.t, r.u[:, 4], label=f"ZMP y {r.method}")
-        dist = [trot_support_distance(gait, t, z) if np.isfinite(z).all() else math.nan
-                for t, z in zip(r.t, r.u[:, 3:5], strict=True)]  # fmt: skip
-        axes[1, 0].plot(r.t, dist, label=r.method)
-        axes[1, 1].semilogy(r.t, r.opt_error, label=r.method)
-    axes[0, 1].plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8, label="target")
-    axes[0, 1].set_title("ZMP y [m]", fontsize=9)
-    axes[0, 1].legend(fontsize=7)
-    axes[1, 0].axhline(TROT_SEGMENT_TOL, color="k", ls="--", lw=0.8, label="1.5 cm")
-    axes[1, 0].set_title("ZMP distance to the support segment [m]", fontsize=9)
-    axes[1, 0].legend(fontsize=7)
-    axes[1, 1].set_title("residual", fontsize=9)
-    axes[1, 1].legend(fontsize=7)
-    fig.suptitle("Seed §3.4.2, Fig. 11: trot with point feet, the ZMP along the crossing "
-                 "diagonal support segments", fontsize=10)  # fmt: skip
+        colour = COLOURS.get(r.method, "0.3")
+        plan.plot(r.u[:, 3], r.u[:, 4], "-", color=colour, lw=1.1)
+        plan.plot(r.x[:, 0], r.x[:, 1], ":", color=colour, lw=1.1)
+    plan.set_aspect("equal")
+    plan.set_xlabel("x [m]")
+    plan.set_ylabel("y [m]")
+    plan.set_title("plan view: the diagonal support segments (point feet), the ZMP and the CoG",
+                   fontsize=10)  # fmt: skip
+    plan.grid(alpha=0.3)
+    extra = [Line2D([], [], color="k", ls="--", lw=0.8, label="planned ZMP target")]
+    for k, name in sorted(pair_names.items()):
+        extra.append(Line2D([], [], color=pair_colour[k], marker="o", ms=3,
+                            label=f"support segment {name}"))  # fmt: skip
+    _legend(plan, runs, {"ZMP": "-", "CoG": ":"}, extra=extra, loc="upper left",
+            bbox_to_anchor=(1.01, 1.0))  # fmt: skip
+    zy, dist, resid = (fig.add_subplot(grid[1, i]) for i in range(3))
+    _plot_steady(zy, runs, lambda r: r.u[:, 4])
+    zy.plot(t_plan, gait.zmp_target(t_plan)[:, 1], "k--", lw=0.8)
+    zy.set_ylabel("ZMP y [m]")
+    zy.set_xlabel("t [s]")
+    zy.set_title("lateral ZMP against its target (- -)", fontsize=10)
+    zy.grid(alpha=0.3)
+
+    def distance(r: MethodRun) -> np.ndarray:
+        pairs = zip(r.t, r.u[:, 3:5], strict=True)
+        return 1e3 * np.array([trot_support_distance(gait, t, z) if np.isfinite(z).all()
+                               else math.nan for t, z in pairs])  # fmt: skip
+
+    _plot_steady(dist, runs, distance)
+    dist.axhline(1e3 * TROT_SEGMENT_TOL, color="k", ls="--", lw=0.8)
+    dist.set_ylabel("distance [mm]")
+    dist.set_xlabel("t [s]")
+    dist.set_title(f"ZMP to the support segment (- -: {1e3 * TROT_SEGMENT_TOL:g} mm)",
+                   fontsize=10)  # fmt: skip
+    dist.grid(alpha=0.3)
+    _residual_panel(resid, runs)
+    resid.set_title("optimality residual of each update", fontsize=10)
+    fig.suptitle("Quadruped trot, the ZMP along the crossing diagonals (seed §3.4.2, Fig. 11): "
+                 + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs),
+                 fontsize=11)  # fmt: skip
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)
