@@ -237,8 +237,8 @@ def _verdict(summary: Mapping[str, Any]) -> str:
             what += f" ({reason})"
     text = f"{verdict}: {what}"
     if failed:
-        shown = ", ".join(failed[:4]) + (f" +{len(failed) - 4}" if len(failed) > 4 else "")
-        text += f"; failed {shown}"
+        shown = ", ".join(failed[:5]) + (f" and {len(failed) - 5} more" if len(failed) > 5 else "")
+        text += f"\nfailed criteria: {shown}"
     elif not summary.get("criteria"):
         text += "; no criteria set"
     return text

@@ -386,39 +386,44 @@ def _residual_panel(ax, runs: Sequence[MethodRun]) -> None:
 
 
 def _leg_figure(path: Path, cases: Mapping[str, list[MethodRun]], title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
+    input_label = ("u_θ1: hip torque [N·m]" if set(cases) <= {"nonlinear", "tuned"}
+                   else "u_θ1: hip torque [N·m] (—) / θ̈1 [rad/s²] (- -)")  # fmt: skip
     panels = [
         ("CoG x [m]", lambda r: r.x[:, 0]),
-        ("CoG z [m]", lambda r: r.x[:, 1]),
+        ("CoG height z [m]", lambda r: r.x[:, 1]),
         ("ZMP u_zmp [m]", lambda r: r.u[:, 2]),
-        ("θ1 [rad]", lambda r: r.x[:, 2]),
-        ("θ2 [rad]", lambda r: r.x[:, 3]),
+        ("θ1 [rad] (from the horizontal)", lambda r: r.x[:, 2]),
+        ("θ2 [rad] (relative to link 1)", lambda r: r.x[:, 3]),
         ("foot height [m]", lambda r: foot_heights(r.x)[:, 0]),
-        ("slack d [m]", lambda r: r.x[:, 8]),
-        ("u_θ1, u_θ2", lambda r: r.u[:, 3]),
-        ("residual", lambda r: r.opt_error),
+        ("slack d [√m]", lambda r: r.x[:, 8]),
+        (input_label, lambda r: r.u[:, 3]),
     ]
-    fig, axes = plt.subplots(3, 3, figsize=(13, 8.5))
-    colours = {"cgmres": "C0", "sweep": "C1", "rhgm": "C2"}
+    fig, axes = plt.subplots(3, 3, figsize=(14, 9))
     styles = {"nonlinear": "-", "linear": "--", "tuned": "-"}
-    for ax, (label, get) in zip(axes.flat, panels, strict=True):
+    for ax, (label, get) in zip(axes.flat, panels, strict=False):
         for case, runs in cases.items():
-            for r in runs:
-                ax.plot(r.t, get(r), styles.get(case, "-"), color=colours[r.method], lw=1.1,
-                        label=f"{r.method} ({case})")  # fmt: skip
-        if label == "residual":
-            ax.set_yscale("log")
-        ax.set_title(label, fontsize=10)
+            _plot_steady(ax, runs, get, styles.get(case, "-"))
+        ax.set_ylabel(label, fontsize=9)
         ax.set_xlabel("t [s]", fontsize=8)
         ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
+    resid = axes.flat[len(panels)]
+    for case, runs in cases.items():
+        for r in runs:
+            ok = np.isfinite(r.opt_error) & (r.opt_error > 0)
+            resid.semilogy(r.t[ok], r.opt_error[ok], styles.get(case, "-"),
+                           color=COLOURS.get(r.method, "0.3"), lw=0.9)  # fmt: skip
+    resid.set_ylabel("optimality residual [–] (log)", fontsize=9)
+    resid.set_xlabel("t [s]", fontsize=8)
+    resid.grid(alpha=0.3)
+    first = next(iter(cases.values()))
+    case_styles = {f"{case} swing leg": styles.get(case, "-") for case in cases}
+    if len(cases) == 1:
+        case_styles = {}
+    _legend(axes.flat[0], first, case_styles, fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -475,7 +480,9 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         )
         + f" (Table 3 x_f = {list(TABLE_3['xf'][:4])})",
     }
-    title = "Seed Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)"
+    title = ("2-link swing leg on the CoG, foot above the floor by a slack variable (seed §4, "
+             "Table 3 as printed, Fig. 14):\nC/GMRES vs backward sweep vs RHGM, nonlinear (—) "
+             "and linear (- -) leg")  # fmt: skip
     return _write_leg(out_dir, recorder, "swing-leg", cases, summary, title)
 
 
@@ -502,7 +509,9 @@ def reproduce_swing_leg_tuned(out_dir: Path, recorder: Recorder) -> dict:
             f"{m}: final pose error {v['final_pose_error']:.3f}" for m, v in info["methods"].items()
         ),
     }
-    title = "Swing leg, Table 3 tuned (R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T=0.5 s, N=10)"
+    title = ("2-link swing leg with the slack-variable foot constraint, Table 3 tuned "
+             "(R(u_θ2)=1, ẋ_f=0, d_f=√h_f, T=0.5 s, N=10):\n"
+             "C/GMRES vs backward sweep vs RHGM")  # fmt: skip
     return _write_leg(out_dir, recorder, "swing-leg-tuned", {"tuned": runs}, summary, title)
 
 
@@ -736,28 +745,30 @@ def reproduce_pseudo_zmp(out_dir: Path, recorder: Recorder) -> dict:
 
 
 def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.0))
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4.4), gridspec_kw={"width_ratios": [1.3, 1, 1, 1]})
     for r in runs:
+        colour = COLOURS.get(r.method, "0.3")
         style = "--" if r.method == "preview" else "-"
-        label = "conventional (LIPM preview)" if r.method == "preview" else f"RHC {r.method}"
         tau = _ankle_torque(r.u, mass)
-        axes[0].plot(r.x[:, 0], r.x[:, 1], style, label=label)
-        axes[1].plot(r.t, r.x[:, 2], style, label=label)
-        axes[2].plot(r.t, tau[:, 1], style, label=label)
-        axes[3].plot(r.t, tau[:, 0], style, label=label)
-    titles = ("CoG ground path [m]", "CoG height z [m]", "ankle pitch torque [N·m]",
-              "ankle roll torque [N·m]")  # fmt: skip
-    for ax, title in zip(axes, titles, strict=True):
-        ax.set_title(title, fontsize=10)
-        ax.grid(alpha=0.3)
+        axes[0].plot(r.x[:, 0], r.x[:, 1], style, color=colour, lw=1.2)
+        axes[1].plot(r.t, r.x[:, 2], style, color=colour, lw=1.2)
+        axes[2].plot(r.t, tau[:, 1], style, color=colour, lw=1.2)
+        axes[3].plot(r.t, tau[:, 0], style, color=colour, lw=1.2)
+    axes[0].set_xlabel("x [m]")
+    axes[0].set_ylabel("y [m]")
+    axes[0].set_title("plan view: CoG ground path", fontsize=10)
     axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].legend(fontsize=7)
-    fig.suptitle("Seed eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
+    for ax, label in zip(axes[1:], ("CoG height z [m]", "ankle pitch torque [N·m]",
+                                    "ankle roll torque [N·m]"), strict=True):  # fmt: skip
+        ax.set_ylabel(label)
+        ax.set_xlabel("t [s]")
+        ax.set_title(label.split(" [")[0], fontsize=10)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _legend(axes[0], runs, fontsize=7)
+    fig.suptitle("Constant-height ZMP method (seed eq. 3.3-3.4, ankle torque from the LIPM "
+                 f"preview) vs the RHC with the ZMP as an input ({mass:g} kg)")  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
     plt.close(fig)

@@ -172,6 +172,7 @@ METHOD_NAMES = {
     "cgmres": "C/GMRES",
     "sweep": "backward sweep",
     "gradient": "gradient method (offline, Fletcher–Reeves)",
+    "preview": "constant-height method (LIPM preview)",
 }
 """Legend names of the solver methods in the reproductions' figures."""
 
