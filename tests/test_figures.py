@@ -93,3 +93,12 @@ def test_plot_cli_redraws_and_rejects_bad_directories(run_dir, tmp_path):
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and str(missing) in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_reproduction_figures_cut_a_diverged_trace_to_the_steady_range():
+    from zmpwalk.reproductions import clip_diverged
+
+    blow_up = np.array([0.0, 0.5, 1.2, 1.6, 40.0, np.inf, -3.0])
+    cut = clip_diverged(blow_up, 0.0, 1.0)  # steady runs span [0, 1]: keep [-0.5, 1.5]
+    np.testing.assert_array_equal(cut[:3], blow_up[:3])
+    assert np.isnan(cut[3:]).all()

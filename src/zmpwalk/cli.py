@@ -228,7 +228,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _run_dir_pictures(out_dir: Path, *, video: bool) -> list[str]:
     """The summary figure (and with ``video`` the MP4) of a written run directory; the names
-    written. A figure that cannot be drawn is reported and skipped: the run's data stand."""
+    written. A picture that cannot be made is reported and skipped: the run's data stand."""
     from zmpwalk.figures import FIGURE_FILE, write_summary_figure
 
     written = []
@@ -240,8 +240,11 @@ def _run_dir_pictures(out_dir: Path, *, video: bool) -> list[str]:
     if video:
         from zmpwalk.video import VIDEO_FILE, render_run
 
-        render_run(out_dir, progress=_render_progress())
-        written.append(VIDEO_FILE)
+        try:
+            render_run(out_dir, progress=_render_progress())
+            written.append(VIDEO_FILE)
+        except ZmpwalkError as exc:  # the run's verdict stands; `zmpwalk render` can retry
+            print(_one_line(f"zmpwalk: warning: no {VIDEO_FILE}: {exc}"), file=sys.stderr)
     return written
 
 
