@@ -485,6 +485,10 @@ def summary_figure(run: RunData) -> Figure:
                        label="swing-leg RHC, per update")  # fmt: skip
     if ok.any():
         resid.set_yscale("log")
+        # a swing's first update can be converged to rounding (1e-15): a floor two decades
+        # under the main RHC's 1st percentile keeps its typical range readable
+        floor = 1e-2 * np.percentile(residual[ok], 1)
+        resid.set_ylim(bottom=max(floor, resid.get_ylim()[0]))
     else:
         _no_data(resid, "no receding-horizon solver in this run")
     _mark_events(resid, pushes, stop)
