@@ -353,7 +353,8 @@ def _legend(ax, runs: Sequence[MethodRun], styles: Mapping[str, str] = {},
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=COLOURS.get(r.method, "0.3"), lw=1.5,
-                      label=_method_name(r)) for r in runs]  # fmt: skip
+                      ls="--" if r.method == "preview" else "-", label=_method_name(r))
+               for r in runs]  # fmt: skip
     handles += [Line2D([], [], color="k", ls=ls, lw=1.1, label=name) for name, ls in styles.items()]
     ax.legend(handles=[*handles, *extra], **{"fontsize": 8, **kwargs})
 
