@@ -10,7 +10,8 @@ arrows at the pushed body, 2 mm per N).
 Headless OpenGL: ``MUJOCO_GL`` if set to ``egl`` or ``osmesa``, else EGL if it works, else
 OSMesa; each is probed in a child process first, because PyOpenGL binds one platform per
 process at its import and a failed attempt could not be undone. Needed system packages
-(Debian): ``libegl1`` and ``libgl1`` with Mesa's ``libegl-mesa0`` for EGL, or ``libosmesa6``.
+(Debian): ``libegl1``, ``libopengl0`` and Mesa's ``libegl-mesa0`` and ``libgl1-mesa-dri`` (its
+software renderer, for machines without a GPU) for EGL, or ``libosmesa6`` for OSMesa.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ __all__ = ["VIDEO_FILE", "RenderStats", "frame_times", "gl_backend", "render_run
 
 VIDEO_FILE = "video.mp4"
 BACKENDS = ("egl", "osmesa")
-SYSTEM_PACKAGES = "libegl1 libegl-mesa0 libgl1 (EGL) or libosmesa6 (OSMesa)"
+SYSTEM_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 (EGL) or libosmesa6 (OSMesa)"
 PUSH_SCALE = 2e-3  # [m per N] push arrow length
 ZMP_RADIUS = 0.025  # [m] disc drawn at a ZMP
 _PROBE = (
@@ -113,7 +114,8 @@ def gl_backend() -> str:
         reasons.append(f"{backend}: {reason}")
     raise UsageError(
         f"no headless OpenGL for rendering ({'; '.join(reasons)}); install the system "
-        f"packages {SYSTEM_PACKAGES}, e.g. apt-get install libegl1 libegl-mesa0 libgl1"
+        f"packages {SYSTEM_PACKAGES}, e.g. apt-get install -y libegl1 libegl-mesa0 "
+        "libgl1-mesa-dri libopengl0"
     )
 
 
