@@ -1,25 +1,37 @@
 """The ``zmpwalk`` command line: a thin layer over the Python API.
 
 Exit codes: 0 every criterion passed, 1 a criterion failed (or the robot fell, the solver
-diverged, or the run was interrupted: its run directory says ``interrupted``), 2 bad input
-(scenario errors, malformed robot models, unknown case or option), 130 interrupted before a
-run's loop, or an interrupted sweep (it keeps what it computed; ``--resume`` completes it).
-User errors print one line ``zmpwalk: error: <message>`` on stderr, never a traceback.
+diverged, or the run was interrupted in its loop: its run directory says ``interrupted``), 2 bad
+input (scenario errors, malformed robot models, unknown case or option, an ``--out`` that is a
+file or cannot be written), 130 interrupted before a run's loop, or an interrupted sweep (it
+keeps what it computed; ``--resume`` completes it). User errors print one line
+``zmpwalk: error: <message>`` on stderr, never a traceback.
+
+Interrupting ``run`` (Ctrl-C, SIGINT, or SIGTERM): once its control loop has started (its first
+tick done), the signal only sets a flag the loop reads before each tick, so the run stops there
+and its directory is written whole (status ``interrupted``, the ticks done, a valid recording;
+exit 1). Before that (loading the model, compiling kernels, warming up) the process ends at
+once with exit 130, removing what the run had created: no run files at all (a directory it
+created is removed if empty; an earlier run's files in it are left as they were). Further
+signals while an interrupted run writes its directory are ignored.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
-import math
+import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from types import FrameType
 from typing import Any, NoReturn, TextIO
 
+import zmpwalk
 from zmpwalk.errors import UsageError, ZmpwalkError
 
 __all__ = ["main"]
@@ -28,6 +40,12 @@ EXIT_PASSED = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+
+_REUSED_DIR = (
+    "A run directory holds one run: the run files a previous run left there (summary.json, "
+    "timeseries.npz, recording.rrd, model.mjb, scenario.toml, robot.json, summary.png, "
+    "video.mp4) are replaced or removed when the new run writes it; other files are kept."
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -42,11 +60,24 @@ def _build_parser() -> argparse.ArgumentParser:
         prog="zmpwalk",
         description="Receding-horizon ZMP walking in MuJoCo: run scenarios, reproduce the seed.",
     )
+    parser.add_argument("--version", action="version", version=f"zmpwalk {zmpwalk.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run one closed-loop scenario")
+    run = sub.add_parser(
+        "run",
+        help="run one closed-loop scenario",
+        description="Run one closed-loop scenario and write its run directory. " + _REUSED_DIR
+        + " Ctrl-C stops the run at its current tick and still writes the directory (status "
+        "interrupted, exit 1); before the loop starts it ends the run at once and writes "
+        "nothing (exit 130).",
+    )  # fmt: skip
     run.add_argument("scenario", metavar="SCENARIO", help="scenario .toml file or bundled name")
-    run.add_argument("--out", type=Path, help="run directory (default: runs/<scenario name>)")
+    run.add_argument(
+        "--out",
+        type=Path,
+        help="run directory (default: runs/<scenario name>); a previous run's files in it are "
+        "replaced",
+    )
     run.add_argument(
         "--set",
         dest="overrides",
@@ -57,6 +88,13 @@ def _build_parser() -> argparse.ArgumentParser:
         "e.g. gait.step_length=0.25 or disturbances.0.force=[0,80,0]",
     )
     run.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
+    run.add_argument(
+        "--criteria",
+        choices=("on", "off"),
+        default="on",
+        help="off: ignore the scenario's pass criteria (e.g. a walk shortened by --set); the "
+        "run passes when it ends without a fall, divergence or interrupt (default on)",
+    )
 
     rep = sub.add_parser("reproduce", help="model-only reproduction of a seed example")
     rep.add_argument("case", metavar="CASE", help="case name (see 'zmpwalk list')")
@@ -69,7 +107,8 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list bundled scenarios and reproduction cases")
 
     sweep = sub.add_parser("sweep", help="run a parameter sweep (grid, random, bisection)")
-    sweep.add_argument("file", metavar="SWEEP.toml", help="sweep file (docs/sweeps.md)")
+    sweep.add_argument("file", metavar="SWEEP", help="sweep file (docs/sweeps.md) or a bundled "
+                       "study's name (see 'zmpwalk list')")  # fmt: skip
     sweep.add_argument("--workers", type=int, default=1, help="parallel variants (default 1)")
     sweep.add_argument("--backend", choices=("local", "ray"), default="local",
                        help="local process pool (default) or a Ray cluster")  # fmt: skip
@@ -87,33 +126,43 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 class _Progress:
-    """A one-line progress bar on a TTY, redrawn at most 10 times a second."""
+    """The control loop's ``progress(t_sim, duration)``: marks the loop started (the first
+    call comes after its first tick) and, when given a stream, draws a progress line there:
+    simulated time, the realtime factor and the time left (tqdm, redrawn at most 10 times a
+    second)."""
 
-    def __init__(self, stream: TextIO, label: str):
-        self.stream = stream
+    def __init__(self, label: str, stream: TextIO | None, on_start: Callable[[], None]):
         self.label = label
-        self.start = time.monotonic()
-        self.last = -math.inf
-        self.drawn = False
+        self.stream = stream
+        self.on_start = on_start
+        self.started = False
+        self.bar: Any = None
+        self.start = 0.0
 
     def __call__(self, t_sim: float, duration: float) -> None:
-        now = time.monotonic()
-        if now - self.last < 0.1 and t_sim < duration:
+        if not self.started:
+            self.started = True
+            self.start = time.monotonic()
+            self.on_start()
+            if self.stream is not None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(
+                    total=duration, desc=self.label, file=self.stream, mininterval=0.1,
+                    bar_format="{desc} {bar:30} {n:.2f}/{total:.2f} s [{elapsed}<{remaining}"
+                    "{postfix}]",
+                )  # fmt: skip
+        if self.bar is None:
             return
-        self.last = now
-        fraction = min(max(t_sim / duration, 0.0), 1.0) if duration > 0 else 1.0
-        width = 30
-        bar = "#" * round(fraction * width)
-        elapsed = now - self.start
-        rate = f"{t_sim / elapsed:5.2f}x realtime" if elapsed > 0 else ""
-        self.stream.write(f"\r{self.label} [{bar:<{width}}] {t_sim:6.2f}/{duration:.2f} s {rate}")
-        self.stream.flush()
-        self.drawn = True
+        elapsed = time.monotonic() - self.start
+        if elapsed > 0:
+            self.bar.set_postfix_str(f"{t_sim / elapsed:.2f}x realtime", refresh=False)
+        self.bar.update(min(t_sim, duration) - self.bar.n)
 
     def finish(self) -> None:
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _fmt(value: Any, unit: str = "", digits: int = 4) -> str:
@@ -126,41 +175,81 @@ def _fmt(value: Any, unit: str = "", digits: int = 4) -> str:
     return str(value)
 
 
-def _print_run_summary(summary: Mapping[str, Any], out_dir: Path, written: Sequence[str]) -> None:
+def _unit(name: str) -> str:
     from zmpwalk.criteria import CRITERIA
 
+    crit = CRITERIA.get(name)
+    return crit.unit if crit and crit.unit in ("m", "deg", "m/s") else ""
+
+
+def _print_run_summary(summary: Mapping[str, Any], out_dir: Path, thresholds: Mapping[str, float],
+                       criteria_off: bool) -> None:  # fmt: skip
+    """The run's verdict, why it stopped early, its criteria and headline numbers.
+
+    One margin and one tracking RMS are shown: those the scenario's criteria use, by their
+    criterion names (``thresholds``, applied or turned off); a scenario without criteria
+    shows the summary's ``min_zmp_margin`` and ``zmp_tracking_rms``.
+    """
+    from zmpwalk.criteria import CRITERIA
+    from zmpwalk.rundir import RUN_FILES
+
+    status = summary.get("status")
     verdict = "PASSED" if summary.get("passed") else "FAILED"
-    print(f"{summary.get('scenario', '')}: status {summary.get('status')} — {verdict}")
     criteria: Mapping[str, Any] = summary.get("criteria") or {}
+    reason = summary.get("reason") or ""
+    if status == "ok":
+        failed = sum(not c.get("passed") for c in criteria.values())
+        how = "ran to the end"
+        if failed:
+            how += f", {failed} of {len(criteria)} criteria failed"
+    elif status == "fell":
+        at = summary.get("stopped_at_time")
+        how = f"fell: {reason}" + ("" if at is None else f" at {at:.2f} s")
+    elif status == "diverged":
+        how = f"diverged: {reason}"
+    else:
+        how = reason or str(status)  # "interrupted at t = ..."
+    print(f"{summary.get('scenario', '')}: {verdict} — {how}")
     if criteria:
         print("criteria:")
         width = max(len(n) for n in criteria)
         for name, c in criteria.items():
             crit = CRITERIA.get(name)
-            unit = crit.unit if crit and crit.unit in ("m", "deg", "m/s") else ""
+            unit = _unit(name)
             op = "<=" if crit is None or crit.kind == "max" else ">="
             mark = "PASS" if c.get("passed") else "FAIL"
             print(
                 f"  {name:<{width}}  {_fmt(c.get('value'), unit):>14} {op} "
                 f"{_fmt(c.get('threshold'), unit):<12} {mark}"
             )
+    elif criteria_off:
+        print(f"criteria: off ({len(thresholds)} of the scenario's not applied; pass = ran to "
+              "the end)")  # fmt: skip
     else:
         print("criteria: none set (pass = ran to the end)")
+    metrics: Mapping[str, Any] = summary.get("metrics") or {}
+    if thresholds:
+        margin = next((n for n in thresholds if "zmp_margin" in n), None)
+        rms = next((n for n in thresholds if "tracking_rms" in n), None)
+    else:
+        margin, rms = "min_zmp_margin", "zmp_tracking_rms"
     ms = 1e3
     median, p99 = summary.get("solver_time_median"), summary.get("solver_time_p99")
-    rows = (
-        ("distance", _fmt(summary.get("distance"), "m")),
-        ("min ZMP margin", _fmt(summary.get("min_zmp_margin"), "m")),
-        ("ZMP tracking RMS", _fmt(summary.get("zmp_tracking_rms"), "m")),
+    rows = [("distance", _fmt(summary.get("distance"), "m"))]
+    rows += [(name, _fmt(metrics.get(name, summary.get(name)), "m")) for name in (margin, rms)
+             if name is not None]  # fmt: skip
+    rows += [
         ("realtime factor", _fmt(summary.get("realtime_factor"), "x")),
         (
             "solver time",
             f"median {_fmt(None if median is None else median * ms, 'ms')}, "
             f"p99 {_fmt(None if p99 is None else p99 * ms, 'ms')}",
         ),
-    )
+    ]
+    width = max(len(label) for label, _ in rows)
     for label, text in rows:
-        print(f"{label:<17} {text}")
+        print(f"{label:<{width}}  {text}")
+    written = [name for name in RUN_FILES if (out_dir / name).is_file()]
     print(f"wrote {out_dir}/ ({', '.join(written)})")
 
 
@@ -168,46 +257,119 @@ def _print_run_summary(summary: Mapping[str, Any], out_dir: Path, written: Seque
 # Commands
 
 
+class _RunSignals:
+    """SIGINT and SIGTERM during ``zmpwalk run`` (module docstring, "Interrupting").
+
+    Until :meth:`loop_started`, a signal removes what :meth:`created` was told of and ends the
+    process with exit 130 (``os._exit``: an exception raised from here could land inside a
+    compiled kernel, where it ends as a SystemError and a traceback); after, it sets
+    :attr:`stop`, which the loop reads before each tick. The handler writes with ``os.write``:
+    a signal may arrive while ``sys.stderr`` is in the middle of a write.
+    """
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self.in_loop = False
+        self.paths: list[Path] = []  # files set-up created, removed on a set-up interrupt
+        self.directory: Path | None = None  # removed too, if created by the run and empty
+
+    def created(self, *paths: Path, directory: Path | None = None) -> None:
+        self.paths.extend(paths)
+        if directory is not None:
+            self.directory = directory
+
+    def loop_started(self) -> None:
+        self.in_loop = True
+
+    def remove_created(self) -> None:
+        for path in self.paths:
+            try:
+                path.unlink()
+            except OSError:  # not there (yet), or already gone
+                pass
+        if self.directory is not None:
+            try:
+                self.directory.rmdir()
+            except OSError:  # not empty (the user's files) or gone
+                pass
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        if not self.in_loop:
+            self.remove_created()
+            os.write(2, b"\nzmpwalk: interrupted before the run's loop started: nothing written\n")
+            os._exit(EXIT_INTERRUPTED)
+        if self.stop.is_set():
+            return  # the run is already stopping: its directory is being written
+        self.stop.set()
+        os.write(2, b"\nzmpwalk: stopping the run at its current tick; its directory is "
+                    b"written with the ticks done (further interrupts are ignored)\n")  # fmt: skip
+
+    def install(self) -> dict[int, Any]:
+        """Install the handler for SIGINT and SIGTERM (main thread only); the previous ones."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {signum: signal.signal(signum, self) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    from zmpwalk.recording import NullRecorder, Recorder, RerunRecorder
-    from zmpwalk.rundir import RECORDING_FILE, write_run_dir
+    from zmpwalk.rundir import prepare_out_dir
     from zmpwalk.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    signals = _RunSignals()
+    previous = signals.install()
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+        out_dir: Path = args.out if args.out is not None else Path("runs") / scenario.name
+        created = prepare_out_dir(out_dir)
+        signals.created(directory=out_dir if created else None)
+        return _run(args, scenario, out_dir, signals)
+    except BaseException:
+        signals.remove_created()
+        raise
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _run(args: argparse.Namespace, scenario: Any, out_dir: Path, signals: _RunSignals) -> int:
+    """Set up, run and write one scenario (the signals set up by :func:`_cmd_run`)."""
+    from zmpwalk.recording import NullRecorder, Recorder, RerunRecorder
+    from zmpwalk.resources import kernel_cache_is_cold
+    from zmpwalk.rundir import staged_recording, write_run_dir
+
+    thresholds = dict(scenario.criteria)
+    criteria_off = args.criteria == "off"
+    if criteria_off:
+        scenario = dataclasses.replace(scenario, criteria={})
+    tty = sys.stderr.isatty()
+    if kernel_cache_is_cold():
+        print("zmpwalk: compiling the model kernels (first run, a minute or two)",
+              file=sys.stderr, flush=True)  # fmt: skip
+    elif tty:
+        print(f"{scenario.name}: setting up (model, controller, warm-up)", file=sys.stderr)
     simulation = _import_optional("zmpwalk.simulation", "closed-loop simulation")
-    out_dir: Path = args.out if args.out is not None else Path("runs") / scenario.name
+    staged = staged_recording(out_dir)
     record = scenario.record.enabled and not args.no_record
-    progress = _Progress(sys.stderr, scenario.name) if sys.stderr.isatty() else None
     recorder: Recorder
     if record:
-        recorder = RerunRecorder(
-            out_dir / RECORDING_FILE, application_id="zmpwalk", recording_name=scenario.name
-        )
+        signals.created(staged, staged.with_name(staged.name + ".part"))
+        recorder = RerunRecorder(staged, application_id="zmpwalk", recording_name=scenario.name)
     else:
         recorder = NullRecorder()
-    # SIGTERM during the run asks its loop to stop at the next tick: main's handler raises
-    # wherever the signal lands (inside a kernel compiling, a library's lock), and in CI one
-    # run so signalled lost its run directory and another did not end within a minute
-    stop = threading.Event()
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    progress = _Progress(scenario.name, sys.stderr if tty else None, signals.loop_started)
     try:
         with recorder:
             result = simulation.run_scenario(scenario, recorder=recorder, progress=progress,
-                                             stop=stop)  # fmt: skip
+                                             stop=signals.stop)  # fmt: skip
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-        if progress is not None:
-            progress.finish()
-    write_run_dir(out_dir, result, scenario)
-    written = ["summary.json", "timeseries.npz", "scenario.toml"]
-    if result.model is not None:
-        written.append("model.mjb")
-    if record:
-        written.append(RECORDING_FILE)
-    _print_run_summary(result.summary, out_dir, written)
+        progress.finish()
+    if criteria_off:
+        result.summary["criteria_off"] = thresholds
+    write_run_dir(out_dir, result, scenario, recording=staged if record else None)
+    _print_run_summary(result.summary, out_dir, thresholds, criteria_off)
+    if signals.stop.is_set() and result.status.value != "interrupted":
+        print("zmpwalk: the interrupt came after the run's loop had ended: the run is complete",
+              file=sys.stderr)  # fmt: skip
     return EXIT_PASSED if result.passed else EXIT_FAILED
 
 
@@ -222,11 +384,14 @@ def _import_optional(module: str, what: str) -> Any:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from zmpwalk.rundir import prepare_out_dir
+
     reproductions = _import_optional("zmpwalk.reproductions", "reproductions")
     cases: Mapping[str, str] = reproductions.CASES
     if args.case not in cases:
         raise UsageError(f"unknown case {args.case!r}: allowed cases are {', '.join(cases)}")
     out_dir: Path = args.out if args.out is not None else Path("runs") / args.case
+    prepare_out_dir(out_dir)
     summary = reproductions.run_case(args.case, out_dir, record=not args.no_record)
     verdict = "PASSED" if summary.get("passed") else "FAILED"
     print(f"{args.case}: {verdict}")
@@ -252,13 +417,15 @@ def _scalars(mapping: Any) -> str:
 def _cmd_check(args: argparse.Namespace) -> int:
     from zmpwalk.errors import ModelError, ScenarioError
     from zmpwalk.robot import load_robot
-    from zmpwalk.scenario import is_sweep_file, load_scenario
+    from zmpwalk.scenario import is_sweep_file, list_bundled_sweeps, load_scenario
     from zmpwalk.sweep import load_sweep
 
+    studies = {study.stem for study in list_bundled_sweeps()}
     ok = True
     for file in args.files:
         try:
-            if is_sweep_file(file):  # a study (sweep file): its variants are checked too
+            if is_sweep_file(file) or (file in studies and not Path(file).exists()):
+                # a study (sweep file, or a bundled one's name): its variants are checked too
                 spec = load_sweep(file)
                 scenario = load_scenario(spec.base, list(spec.common))
             else:
@@ -291,12 +458,12 @@ def _cmd_list(_args: argparse.Namespace) -> int:
 
     sweeps = list_bundled_sweeps()
     if sweeps:
-        print("studies (zmpwalk sweep FILE):")
+        print("studies (zmpwalk sweep NAME):")
         for path in sweeps:
             import tomllib
 
             description = tomllib.loads(path.read_text()).get("description", "")
-            print(f"  {path.name:<{width}}  {description}")
+            print(f"  {path.stem:<{width}}  {description}")
     try:
         reproductions = importlib.import_module("zmpwalk.reproductions")
     except ModuleNotFoundError as exc:
@@ -311,12 +478,14 @@ def _cmd_list(_args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from zmpwalk.rundir import prepare_out_dir
     from zmpwalk.sweep import load_sweep, print_progress, run_sweep
 
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: expected an integer ≥ 1")
     spec = load_sweep(args.file)
     out = args.out if args.out is not None else Path("sweeps") / Path(args.file).stem
+    prepare_out_dir(out)
     progress = print_progress if sys.stderr.isatty() else None
     summary = run_sweep(
         spec, out, workers=args.workers, backend=args.backend, address=args.address,

@@ -43,6 +43,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from zmpwalk import resources
 from zmpwalk.errors import SolverError
 
 __all__ = ["CompiledOcp", "OcpDefinition", "compile_ocp"]
@@ -237,9 +238,8 @@ _GENERATOR_VERSION = "2"  # bump when the emitted code changes, to invalidate ca
 
 
 def cache_dir() -> Path:
-    """Where generated kernels are cached: ``$ZMPWALK_CACHE_DIR`` or ``~/.cache/zmpwalk``."""
-    root = os.environ.get("ZMPWALK_CACHE_DIR") or Path.home() / ".cache" / "zmpwalk"
-    return Path(root) / "ocp"
+    """Where generated kernels are cached (:func:`zmpwalk.resources.kernel_cache_dir`)."""
+    return resources.kernel_cache_dir()
 
 
 def compile_ocp(definition: OcpDefinition, *, second_order: bool = True) -> CompiledOcp:

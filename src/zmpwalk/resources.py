@@ -1,7 +1,9 @@
-"""Where the bundled robots and scenarios live, installed or in a checkout."""
+"""Where the bundled robots and scenarios live, installed or in a checkout, and where the
+compiled kernels are cached."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -29,3 +31,23 @@ def bundled_robot(name: str) -> Path:
 def bundled_scenario(name: str) -> Path:
     """Path of a bundled scenario file (``biped_walk`` -> ``scenarios/biped_walk.toml``)."""
     return data_dir("scenarios") / f"{name}.toml"
+
+
+def kernel_cache_dir() -> Path:
+    """Where generated kernels are cached: ``$ZMPWALK_CACHE_DIR/ocp``, by default
+    ``~/.cache/zmpwalk/ocp``."""
+    root = os.environ.get("ZMPWALK_CACHE_DIR") or Path.home() / ".cache" / "zmpwalk"
+    return Path(root) / "ocp"
+
+
+def kernel_cache_is_cold() -> bool:
+    """Whether no problem was ever compiled into the kernel cache (a machine's first run, or
+    a new ``$ZMPWALK_CACHE_DIR``): a run then spends a minute or two compiling its kernels.
+
+    ``zmpwalk.ocp.compile_ocp`` writes each problem's generated module ``ocp_*.py`` there,
+    and numba its machine code beside it in ``__pycache__`` (unless ``$NUMBA_CACHE_DIR``
+    moves numba's cache elsewhere: then the modules alone are looked for).
+    """
+    directory = kernel_cache_dir()
+    pattern = "ocp_*.py" if os.environ.get("NUMBA_CACHE_DIR") else "__pycache__/ocp_*.nbi"
+    return not (directory.is_dir() and any(directory.glob(pattern)))

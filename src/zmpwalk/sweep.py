@@ -113,15 +113,25 @@ def _toml(value: Any) -> str:
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
     """Read and validate a sweep file; every variant is checked against the scenario schema.
 
+    Args:
+        path: A sweep file, or a bundled study's name (``sole_sweep``: the file of that name
+            among the bundled scenarios, whose ``base`` resolves beside it).
+
     Raises:
         ScenarioError: The file, a key or a value is invalid (message names file and key).
     """
-    from zmpwalk.scenario import load_scenario
+    from zmpwalk.scenario import list_bundled_sweeps, load_scenario
 
     p = Path(path)
+    text = os.fspath(path)
+    studies = {study.stem: study for study in list_bundled_sweeps()}
+    if not p.is_file() and text in studies:
+        p = studies[text]
     where = str(p)
     if not p.is_file():
-        raise ScenarioError("no such sweep file", path=where)
+        shown = f" (bundled studies: {', '.join(studies)})" if studies else ""
+        raise ScenarioError(f"no such sweep file, nor a bundled study of that name{shown}",
+                            path=where)  # fmt: skip
     try:
         raw = tomllib.loads(p.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -229,7 +239,7 @@ def _is_number(x: Any) -> bool:
 def run_variant(base: str, overrides: list[str], out_dir: str, record: bool) -> dict[str, Any]:
     """Run one variant into ``out_dir``; never raises (an error becomes the row's ``error``)."""
     from zmpwalk.recording import NullRecorder, RerunRecorder
-    from zmpwalk.rundir import RECORDING_FILE, write_run_dir
+    from zmpwalk.rundir import staged_recording, write_run_dir
     from zmpwalk.scenario import load_scenario
     from zmpwalk.simulation import run_scenario
 
@@ -241,10 +251,11 @@ def run_variant(base: str, overrides: list[str], out_dir: str, record: bool) -> 
     _in_variant = True
     try:
         scenario = load_scenario(base, overrides)
-        recorder = RerunRecorder(Path(out_dir) / RECORDING_FILE) if record else NullRecorder()
+        staged = staged_recording(out_dir) if record else None
+        recorder = RerunRecorder(staged) if staged is not None else NullRecorder()
         with recorder:
             result = run_scenario(scenario, recorder=recorder)
-        write_run_dir(out_dir, result, scenario)
+        write_run_dir(out_dir, result, scenario, recording=staged)
         row.update(status=result.status.value, passed=bool(result.passed))
         row.update({k: v for k, v in result.summary.get("metrics", {}).items()
                     if isinstance(v, int | float)})  # fmt: skip
