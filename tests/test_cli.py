@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import types
@@ -143,16 +144,27 @@ def test_every_repo_scenario_passes_check():
 class FakeSimulation(types.ModuleType):
     """Stands in for zmpwalk.simulation: records its call, returns a canned result."""
 
-    def __init__(self, margin: float = 0.01, error: BaseException | None = None):
+    def __init__(
+        self,
+        margin: float = 0.01,
+        error: BaseException | None = None,
+        status: RunStatus = RunStatus.OK,
+        extra: dict | None = None,
+        metrics: dict | None = None,
+    ):
         super().__init__("zmpwalk.simulation")
         self.margin = margin
         self.error = error
+        self.status = status
+        self.extra = extra or {}
+        self.metrics = metrics or {}
         self.calls: list = []
 
     def run_scenario(self, scenario, *, recorder, progress=None, stop=None):
         self.calls.append((scenario, recorder, progress))
         if self.error is not None:
             raise self.error
+        progress(0.0, scenario.duration)  # as the loop does after its first tick
         recorder.series("metrics/zmp_margin", [0.0, 0.002], [self.margin, self.margin])
         metrics = {
             "min_zmp_margin": self.margin,
@@ -160,9 +172,10 @@ class FakeSimulation(types.ModuleType):
             "realtime_factor": 3.2,
             "solver_time_median": 1e-4,
             "solver_time_p99": 3e-4,
+            **self.metrics,
         }
-        summary = make_summary(RunStatus.OK, scenario, metrics, {})
-        return RunResult(RunStatus.OK, summary, {"t": [0.0, 0.002]}, None)
+        summary = make_summary(self.status, scenario, metrics, self.extra)
+        return RunResult(self.status, summary, {"t": [0.0, 0.002]}, None)
 
 
 def test_run_passes_writes_run_dir_and_prints_summary(good_file, tmp_path, monkeypatch, capsys):
@@ -173,7 +186,7 @@ def test_run_passes_writes_run_dir_and_prints_summary(good_file, tmp_path, monke
     assert code == 0
     ((scenario, recorder, progress),) = fake.calls
     assert scenario.gait.kind == "sway"  # the override reached the API
-    assert progress is None  # stderr is not a TTY under pytest
+    assert progress.started and progress.bar is None  # stderr is not a TTY: nothing drawn
     assert type(recorder).__name__ == "RerunRecorder"
     names = sorted(p.name for p in out.iterdir())
     assert names == ["recording.rrd", "scenario.toml", "summary.json", "timeseries.npz"]
@@ -267,18 +280,30 @@ def test_list_shows_scenarios_and_cases(monkeypatch, capsys):
     assert "reproduction cases:" in out and "three-link  Table 2 arm" in out
 
 
-def test_progress_bar_is_rate_limited():
+def test_progress_line_is_rate_limited_and_shows_time_left():
     import io
 
     stream = io.StringIO()
-    progress = cli._Progress(stream, "demo")
+    starts = []
+    progress = cli._Progress("demo", stream, lambda: starts.append(1))
     for k in range(1000):  # a fast loop: far more calls than redraws
         progress(k * 0.001, 1.0)
     progress(1.0, 1.0)  # the final state is always drawn
     progress.finish()
     text = stream.getvalue()
-    assert 2 <= text.count("\r") <= 10
-    assert "1.00/1.00 s" in text and text.endswith("\n")
+    assert starts == [1]  # the loop's start is signalled once
+    assert 2 <= text.count("\r") <= 12  # 10 redraws a second at most, plus first and last
+    assert "1.00/1.00 s" in text and "x realtime" in text and "<00:00]" in text
+    assert text.endswith("\n")
+
+
+def test_progress_without_a_stream_draws_nothing():
+    starts = []
+    progress = cli._Progress("demo", None, lambda: starts.append(1))
+    progress(0.0, 1.0)
+    progress(0.5, 1.0)
+    progress.finish()
+    assert starts == [1] and progress.bar is None
 
 
 def test_view_names_a_missing_recording(tmp_path):
@@ -354,3 +379,146 @@ def test_sigterm_mid_run_keeps_what_was_computed(tmp_path):
     from test_recording import rrd
 
     assert rrd("verify", str(out / "recording.rrd")).returncode == 0
+
+
+# --- --out, reused run directories, --criteria off, --version, studies by name ---------------
+
+
+@pytest.mark.parametrize("command", ["run", "reproduce", "sweep"])
+def test_out_naming_a_file_fails_before_anything_runs(tmp_path, good_file, command):
+    afile = tmp_path / "afile"
+    afile.write_text("mine\n")
+    target = {"run": str(good_file), "reproduce": "vdp", "sweep": "sole_sweep"}[command]
+    for out, fragment in ((afile, "an existing file"), (afile / "sub", "cannot create")):
+        proc = zmpwalk(command, target, "--out", str(out))
+        line = assert_one_line_error(proc)
+        assert f"--out {out}: {fragment}" in line
+    assert afile.read_text() == "mine\n"
+
+
+def test_out_checked_before_the_simulation(good_file, tmp_path, monkeypatch, capsys):
+    fake = FakeSimulation()
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert cli.main(["run", str(good_file), "--out", str(afile)]) == 2
+    assert fake.calls == []
+    assert capsys.readouterr().err.startswith("zmpwalk: error: --out ")
+
+
+def test_a_reused_run_directory_holds_one_run(good_file, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation())
+    out = tmp_path / "run"
+    assert cli.main(["run", str(good_file), "--out", str(out)]) == 0
+    assert (out / "recording.rrd").is_file()
+    (out / "notes.txt").write_text("mine\n")
+    for stale in ("model.mjb", "video.mp4", "summary.png", "robot.json"):
+        (out / stale).write_text("from an earlier run\n")
+    assert cli.main(["run", str(good_file), "--out", str(out), "--no-record"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["notes.txt", "scenario.toml", "summary.json", "timeseries.npz"]
+
+
+def test_help_documents_the_reused_directory():
+    proc = zmpwalk("run", "--help")
+    text = " ".join(proc.stdout.split())
+    assert proc.returncode == 0
+    assert "holds one run" in text and "other files are kept" in text
+    assert "--criteria {on,off}" in text
+
+
+def test_criteria_off_passes_a_run_that_fails_its_criteria(good_file, tmp_path, monkeypatch,
+                                                          capsys):  # fmt: skip
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation(margin=0.001))
+    out = tmp_path / "run"
+    assert cli.main(["run", str(good_file), "--out", str(out)]) == 1  # 1 mm < 5 mm
+    capsys.readouterr()
+    assert cli.main(["run", str(good_file), "--out", str(out), "--criteria", "off"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["passed"] is True and summary["criteria"] == {}
+    assert summary["criteria_off"] == {"min_zmp_margin": 0.005}
+    text = capsys.readouterr().out
+    assert "criteria: off" in text
+    assert re.search(r"\nmin_zmp_margin +0.001 m\n", text)  # shown, by its criterion's name
+
+
+def test_criteria_off_does_not_pass_a_fall(good_file, tmp_path, monkeypatch, capsys):
+    fake = FakeSimulation(
+        status=RunStatus.FELL,
+        extra={"reason": "trunk tilted 46° (> 45°)", "stopped_at_time": 3.668},
+    )
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(good_file), "--out", str(out), "--criteria", "off"]) == 1
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == "good: FAILED — fell: trunk tilted 46° (> 45°) at 3.67 s"
+
+
+def test_summary_shows_the_margin_and_rms_the_criteria_use(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "walk.toml"
+    path.write_text(
+        'robot = "biped"\nduration = 1.0\n[criteria]\nmin_ss_zmp_margin_p1 = 0.005\n'
+        "max_ss_zmp_tracking_rms = 0.025\n"
+    )
+    metrics = {"min_ss_zmp_margin_p1": 0.0206, "max_ss_zmp_tracking_rms": 0.0124,
+               "zmp_tracking_rms": 0.0343}  # fmt: skip
+    fake = FakeSimulation(margin=-0.0027, metrics=metrics)  # the summary's worst-tick margin
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", fake)
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "run")]) == 0
+    text = capsys.readouterr().out
+    assert text.splitlines()[0] == "walk: PASSED — ran to the end"
+    headline = text[text.index("\ndistance") :]
+    assert re.search(r"\nmin_ss_zmp_margin_p1 +0.0206 m\n", headline)
+    assert re.search(r"\nmax_ss_zmp_tracking_rms +0.0124 m\n", headline)
+    # the other margin and RMS, which the criteria do not use, are not shown
+    assert "-0.0027" not in text and "0.0343" not in text and "ZMP margin" not in text
+
+
+def test_cold_kernel_cache_is_announced(good_file, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation())
+    monkeypatch.setenv("ZMPWALK_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert cli.main(["run", str(good_file), "--out", str(tmp_path / "a")]) == 0
+    assert "compiling the model kernels (first run" in capsys.readouterr().err
+    compiled = tmp_path / "cache" / "ocp" / "__pycache__"
+    compiled.mkdir(parents=True)
+    (compiled / "ocp_point_mass_3d_0123.f-1.py311.nbi").write_bytes(b"")
+    assert cli.main(["run", str(good_file), "--out", str(tmp_path / "b")]) == 0
+    assert "compiling" not in capsys.readouterr().err
+
+
+def test_version():
+    import importlib.metadata
+
+    import zmpwalk as package
+
+    proc = zmpwalk("--version")
+    assert proc.returncode == 0 and proc.stdout == f"zmpwalk {package.__version__}\n"
+    assert package.__version__ == "0.1.0"
+    # an installed package reports the same version (pyproject.toml reads it from zmpwalk)
+    assert importlib.metadata.version("zmpwalk") == package.__version__
+
+
+def test_python_api_as_the_readme_documents_it():
+    """A fresh interpreter: ``import zmpwalk`` alone gives zmpwalk.reproductions.run_case."""
+    code = (
+        "import zmpwalk\n"
+        "print(callable(zmpwalk.reproductions.run_case), callable(zmpwalk.load_scenario))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=False)  # fmt: skip
+    assert proc.returncode == 0 and proc.stdout == "True True\n", proc.stderr
+
+
+def test_bundled_studies_by_name_from_anywhere(tmp_path, monkeypatch):
+    from zmpwalk.sweep import load_sweep
+
+    monkeypatch.chdir(tmp_path)  # no scenarios/ here
+    for name, base in (("sole_sweep", "biped_walk.toml"), ("max_push", "biped_push_probe.toml")):
+        spec = load_sweep(name)
+        assert Path(spec.source).name == f"{name}.toml" and Path(spec.base).name == base
+        assert Path(spec.base).is_file()
+    proc = zmpwalk("check", "sole_sweep", "max_push", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stdout == "ok sole_sweep\nok max_push\n", proc.stderr
+    line = assert_one_line_error(zmpwalk("sweep", "no_such_study", cwd=tmp_path))
+    assert "no_such_study" in line and "bundled studies: max_push, sole_sweep" in line

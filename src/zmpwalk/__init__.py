@@ -1,9 +1,10 @@
 """zmpwalk: receding-horizon ZMP walking testbed for legged robots in MuJoCo."""
 
+from zmpwalk import reproductions
 from zmpwalk.errors import ModelError, ScenarioError, SolverError, UsageError, ZmpwalkError
 from zmpwalk.scenario import load_scenario
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the package's version (pyproject.toml reads it from here)
 
 __all__ = [
     "ModelError",
@@ -13,4 +14,5 @@ __all__ = [
     "ZmpwalkError",
     "__version__",
     "load_scenario",
+    "reproductions",
 ]

@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import importlib
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -147,10 +148,14 @@ class _Progress:
             if self.stream is not None:
                 from tqdm import tqdm
 
+                # a terminal that reports no size (0 × 0) gets 80 × 24: tqdm would hide the
+                # line (it draws no bar below the terminal's last row)
+                size = shutil.get_terminal_size()
                 self.bar = tqdm(
                     total=duration, desc=self.label, file=self.stream, mininterval=0.1,
-                    bar_format="{desc} {bar:30} {n:.2f}/{total:.2f} s [{elapsed}<{remaining}"
-                    "{postfix}]",
+                    ncols=size.columns, nrows=size.lines,
+                    bar_format="{desc} {bar:20} {n:.2f}/{total:.2f} s{postfix} "
+                    "[{elapsed}<{remaining}]",
                 )  # fmt: skip
         if self.bar is None:
             return
