@@ -63,7 +63,7 @@ def measure(duration: float, out: Path) -> dict:
     with RerunRecorder(out / "recording.rrd") as rec:
         result = run_scenario(scenario, recorder=rec, progress=progress)
     wall = time.perf_counter() - wall
-    write_run_dir(out, result, scenario)
+    write_run_dir(out, result, scenario, recording=out / "recording.rrd")
     ts = result.timeseries
     robot = load_robot("biped")
     sizes = {}
