@@ -134,3 +134,48 @@ def test_write_reproduction_dir(tmp_path):
     with np.load(out / "timeseries.npz") as npz:
         assert sorted(npz.files) == sorted(series)
         assert npz["rhgm/x"].shape == (3, 2)
+
+
+def test_a_run_replaces_an_earlier_runs_files_and_keeps_the_users(tmp_path, scenario):
+    """A directory holds one run: run files this run does not write go, other files stay."""
+    for name in rundir.RUN_FILES:
+        (tmp_path / name).write_text("from an earlier run\n")
+    (tmp_path / "notes.txt").write_text("mine\n")
+    (tmp_path / ".summary.json.abc123.part").write_text("a killed write's temporary\n")
+    staged = rundir.staged_recording(tmp_path)
+    staged.write_bytes(b"a finished recording")
+    write_run_dir(tmp_path, RunResult(RunStatus.OK, {"passed": True}, timeseries()), scenario,
+                  recording=staged)  # fmt: skip
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["notes.txt", "recording.rrd", "scenario.toml", "summary.json",
+                     "timeseries.npz"]  # fmt: skip
+    assert (tmp_path / "recording.rrd").read_bytes() == b"a finished recording"
+    assert json.loads((tmp_path / "summary.json").read_text()) == {"passed": True}
+    # a run without a recording leaves none of an earlier run's
+    write_run_dir(tmp_path, RunResult(RunStatus.OK, {"passed": True}, timeseries()), scenario)
+    assert not (tmp_path / "recording.rrd").exists() and (tmp_path / "notes.txt").is_file()
+
+
+def test_run_files_are_readable_by_others_as_the_umask_says(tmp_path, scenario):
+    import os
+    import stat
+
+    previous = os.umask(0o022)
+    try:
+        write_run_dir(tmp_path, RunResult(RunStatus.OK, {"passed": True}, timeseries()), scenario)
+    finally:
+        os.umask(previous)
+    for name in ("summary.json", "timeseries.npz", "scenario.toml"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
+
+
+def test_prepare_out_dir(tmp_path):
+    from zmpwalk.errors import UsageError
+
+    assert rundir.prepare_out_dir(tmp_path / "a" / "b") is True  # created, parents too
+    assert rundir.prepare_out_dir(tmp_path / "a" / "b") is False  # already there
+    (tmp_path / "f").write_text("")
+    with pytest.raises(UsageError, match=r"^--out .*/f: an existing file, not a directory$"):
+        rundir.prepare_out_dir(tmp_path / "f")
+    with pytest.raises(UsageError, match=r"^--out .*/f/x: cannot create the directory: "):
+        rundir.prepare_out_dir(tmp_path / "f" / "x")
