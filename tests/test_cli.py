@@ -502,12 +502,15 @@ def test_version():
 def test_python_api_as_the_readme_documents_it():
     """A fresh interpreter: ``import zmpwalk`` alone gives zmpwalk.reproductions.run_case."""
     code = (
-        "import zmpwalk\n"
+        "import sys, zmpwalk\n"
+        "print('numba' in sys.modules)\n"  # imported when first used, not by every command
         "print(callable(zmpwalk.reproductions.run_case), callable(zmpwalk.load_scenario))\n"
+        "print(zmpwalk.simulation.run_scenario.__module__, zmpwalk.rundir.write_run_dir.__name__)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, check=False)  # fmt: skip
-    assert proc.returncode == 0 and proc.stdout == "True True\n", proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == "False\nTrue True\nzmpwalk.simulation write_run_dir\n"
 
 
 def test_bundled_studies_by_name_from_anywhere(tmp_path, monkeypatch):

@@ -1,10 +1,30 @@
 """zmpwalk: receding-horizon ZMP walking testbed for legged robots in MuJoCo."""
 
-from zmpwalk import reproductions
+import importlib
+from types import ModuleType
+from typing import TYPE_CHECKING
+
 from zmpwalk.errors import ModelError, ScenarioError, SolverError, UsageError, ZmpwalkError
 from zmpwalk.scenario import load_scenario
 
+if TYPE_CHECKING:  # (what __getattr__ below gives, for type checkers)
+    from zmpwalk import ocp as ocp
+    from zmpwalk import recording as recording
+    from zmpwalk import reproductions as reproductions
+    from zmpwalk import results as results
+    from zmpwalk import rundir as rundir
+    from zmpwalk import simulation as simulation
+    from zmpwalk import solvers as solvers
+    from zmpwalk import sweep as sweep
+
 __version__ = "0.1.0"  # the package's version (pyproject.toml reads it from here)
+
+# The Python API's modules (README), attributes of the package once it is imported
+# (``zmpwalk.reproductions.run_case``), each imported on its first use (PEP 562): imported here,
+# numba, sympy and MuJoCo would load before every command, ``zmpwalk --help`` included, and a
+# Ctrl-C in those seconds would end in a traceback before the CLI's handlers exist.
+_API_MODULES = ("ocp", "recording", "reproductions", "results", "rundir", "simulation", "solvers",
+                "sweep")  # fmt: skip
 
 __all__ = [
     "ModelError",
@@ -14,5 +34,10 @@ __all__ = [
     "ZmpwalkError",
     "__version__",
     "load_scenario",
-    "reproductions",
 ]
+
+
+def __getattr__(name: str) -> ModuleType:
+    if name in _API_MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
