@@ -1,5 +1,5 @@
 """``python -m zmpwalk``: the same as the ``zmpwalk`` command."""
 
-from zmpwalk.cli import main
+from zmpwalk.cli import console
 
-raise SystemExit(main())
+console()

@@ -35,7 +35,7 @@ from typing import Any, NoReturn, TextIO
 import zmpwalk
 from zmpwalk.errors import UsageError, ZmpwalkError
 
-__all__ = ["main"]
+__all__ = ["console", "main"]
 
 EXIT_PASSED = 0
 EXIT_FAILED = 1
@@ -561,6 +561,20 @@ def _one_line(text: str) -> str:
 
 def _terminate(signum: int, frame: Any) -> NoReturn:
     raise KeyboardInterrupt
+
+
+def console() -> NoReturn:
+    """The ``zmpwalk`` console script: :func:`main`, then exit with its code.
+
+    An interrupt while the interpreter shuts down (its exit handlers, after the command's work
+    is done and written) ends the process at once with that code, instead of a
+    KeyboardInterrupt there.
+    """
+    code = main()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda signum, frame: os._exit(code))
+        signal.signal(signal.SIGTERM, lambda signum, frame: os._exit(code))
+    sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
