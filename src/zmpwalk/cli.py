@@ -317,12 +317,12 @@ class _RunSignals:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from zmpwalk.rundir import prepare_out_dir
-    from zmpwalk.scenario import load_scenario
-
     signals = _RunSignals()
-    previous = signals.install()
+    previous = signals.install()  # first: an interrupt while importing numpy is set-up too
     try:
+        from zmpwalk.rundir import prepare_out_dir
+        from zmpwalk.scenario import load_scenario
+
         scenario = load_scenario(args.scenario, args.overrides)
         out_dir: Path = args.out if args.out is not None else Path("runs") / scenario.name
         created = prepare_out_dir(out_dir)
@@ -559,6 +559,19 @@ def _one_line(text: str) -> str:
     return " ".join(text.split())
 
 
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` comes of a KeyboardInterrupt: Ctrl-C in an extension module's import
+    ends as an ImportError, in a compiled kernel as a SystemError, the interrupt its cause."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False
+
+
 def _terminate(signum: int, frame: Any) -> NoReturn:
     raise KeyboardInterrupt
 
@@ -579,13 +592,26 @@ def console() -> NoReturn:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``zmpwalk`` console script; returns the exit code."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("zmpwalk: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if not _caused_by_interrupt(exc):
+            raise
+        print("zmpwalk: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
-    # SIGTERM ends a run like Ctrl-C: the loop stops at the current tick and the run
-    # directory is still written (status "interrupted"); only the main thread may set it
+    # SIGTERM ends other commands like Ctrl-C (``run`` and ``sweep`` install their own
+    # handlers for their duration); only the main thread may set it
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
@@ -594,9 +620,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ZmpwalkError as exc:
         print(_one_line(f"zmpwalk: error: {exc}"), file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("zmpwalk: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
