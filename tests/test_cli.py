@@ -474,8 +474,12 @@ def test_summary_shows_the_margin_and_rms_the_criteria_use(tmp_path, monkeypatch
     assert "-0.0027" not in text and "0.0343" not in text and "ZMP margin" not in text
 
 
-def test_cold_kernel_cache_is_announced(good_file, tmp_path, monkeypatch, capsys):
+def test_cold_kernel_cache_is_announced_on_a_terminal(good_file, tmp_path, monkeypatch,
+                                                     capsys):  # fmt: skip
     monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation())
+    assert cli.main(["run", str(good_file), "--out", str(tmp_path / "quiet")]) == 0
+    assert capsys.readouterr().err == ""  # stderr not a terminal: errors only
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     monkeypatch.setenv("ZMPWALK_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     assert cli.main(["run", str(good_file), "--out", str(tmp_path / "a")]) == 0
@@ -484,7 +488,9 @@ def test_cold_kernel_cache_is_announced(good_file, tmp_path, monkeypatch, capsys
     compiled.mkdir(parents=True)
     (compiled / "ocp_point_mass_3d_0123.f-1.py311.nbi").write_bytes(b"")
     assert cli.main(["run", str(good_file), "--out", str(tmp_path / "b")]) == 0
-    assert "compiling" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "compiling" not in err and "good: setting up" in err
+    assert "0.00/1.00 s" in err  # the progress line
 
 
 def test_version():

@@ -346,8 +346,8 @@ def _run(args: argparse.Namespace, scenario: Any, out_dir: Path, signals: _RunSi
     criteria_off = args.criteria == "off"
     if criteria_off:
         scenario = dataclasses.replace(scenario, criteria={})
-    tty = sys.stderr.isatty()
-    if kernel_cache_is_cold():
+    tty = sys.stderr.isatty()  # else quiet: stderr holds errors only (one line each)
+    if tty and kernel_cache_is_cold():
         print("zmpwalk: compiling the model kernels (first run, a minute or two)",
               file=sys.stderr, flush=True)  # fmt: skip
     elif tty:
