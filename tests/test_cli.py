@@ -531,3 +531,29 @@ def test_bundled_studies_by_name_from_anywhere(tmp_path, monkeypatch):
     assert proc.returncode == 0 and proc.stdout == "ok sole_sweep\nok max_push\n", proc.stderr
     line = assert_one_line_error(zmpwalk("sweep", "no_such_study", cwd=tmp_path))
     assert "no_such_study" in line and "bundled studies: max_push, sole_sweep" in line
+
+
+def _kernel_error() -> SystemError:
+    """What a Ctrl-C inside a compiled kernel raises: a SystemError, the interrupt its context."""
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set")  # noqa: B904
+    except SystemError as exc:
+        return exc
+
+
+def test_an_interrupt_turned_into_another_error_is_an_interrupt(good_file, tmp_path,
+                                                                 monkeypatch, capsys):  # fmt: skip
+    from zmpwalk.errors import caused_by_interrupt
+
+    assert caused_by_interrupt(_kernel_error()) and not caused_by_interrupt(SystemError("x"))
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation(error=_kernel_error()))
+    out = tmp_path / "o"
+    assert cli.main(["run", str(good_file), "--out", str(out)]) == 130
+    assert capsys.readouterr().err == "zmpwalk: interrupted\n"
+    assert not out.exists()  # created by the run, removed again with its staged recording
+    monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation(error=SystemError("x")))
+    with pytest.raises(SystemError):  # a real fault is not hidden
+        cli.main(["run", str(good_file), "--out", str(out)])

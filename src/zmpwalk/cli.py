@@ -33,7 +33,7 @@ from types import FrameType
 from typing import Any, NoReturn, TextIO
 
 import zmpwalk
-from zmpwalk.errors import UsageError, ZmpwalkError
+from zmpwalk.errors import UsageError, ZmpwalkError, caused_by_interrupt
 
 __all__ = ["console", "main"]
 
@@ -559,19 +559,6 @@ def _one_line(text: str) -> str:
     return " ".join(text.split())
 
 
-def _caused_by_interrupt(exc: BaseException) -> bool:
-    """Whether ``exc`` comes of a KeyboardInterrupt: Ctrl-C in an extension module's import
-    ends as an ImportError, in a compiled kernel as a SystemError, the interrupt its cause."""
-    seen: set[int] = set()
-    cause: BaseException | None = exc
-    while cause is not None and id(cause) not in seen:
-        if isinstance(cause, KeyboardInterrupt):
-            return True
-        seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
-    return False
-
-
 def _terminate(signum: int, frame: Any) -> NoReturn:
     raise KeyboardInterrupt
 
@@ -598,7 +585,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("zmpwalk: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
-        if not _caused_by_interrupt(exc):
+        if not caused_by_interrupt(exc):
             raise
         print("zmpwalk: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -30,3 +30,17 @@ class SolverError(ZmpwalkError):
 
 class UsageError(ZmpwalkError):
     """Bad command-line usage (unknown case, unknown option)."""
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or comes of, a KeyboardInterrupt: a Ctrl-C that lands in an
+    extension module's import ends as an ImportError, in a compiled kernel as a SystemError,
+    the interrupt their cause or context."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False

@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from zmpwalk.errors import ScenarioError
+from zmpwalk.errors import ScenarioError, caused_by_interrupt
 
 __all__ = ["SweepSpec", "load_sweep", "run_sweep"]
 
@@ -262,7 +262,10 @@ def run_variant(base: str, overrides: list[str], out_dir: str, record: bool) -> 
     except KeyboardInterrupt:  # stopped before the loop (or after it): no run directory
         row["status"] = INTERRUPTED
     except Exception as exc:  # a failed variant must not stop the sweep
-        row["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        if caused_by_interrupt(exc):  # the stop landed in a compiled kernel or an import
+            row["status"] = INTERRUPTED
+        else:
+            row["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
     finally:
         _in_variant = False
     row["wall_time"] = time.perf_counter() - start
