@@ -477,6 +477,8 @@ def test_summary_shows_the_margin_and_rms_the_criteria_use(tmp_path, monkeypatch
 def test_cold_kernel_cache_is_announced_on_a_terminal(good_file, tmp_path, monkeypatch,
                                                      capsys):  # fmt: skip
     monkeypatch.setitem(sys.modules, "zmpwalk.simulation", FakeSimulation())
+    # the fake run's series are too few for a summary figure; its warning is not the subject
+    monkeypatch.setattr(cli, "_run_dir_pictures", lambda out_dir, video: [])
     assert cli.main(["run", str(good_file), "--out", str(tmp_path / "quiet")]) == 0
     assert capsys.readouterr().err == ""  # stderr not a terminal: errors only
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
