@@ -69,11 +69,24 @@ def test_summary_costs_agree_with_an_independent_recomputation(vdp_run):
     data = np.load(out / "timeseries.npz")
     assert summary["passed"] is True
     for m in METHODS:
-        cost = ref.closed_loop_cost(data[f"{m}/t"], data[f"{m}/x"], data[f"{m}/u"][:, 0])
-        # Same trapezoid over the same samples: only summation order differs.
-        assert summary["methods"][m]["closed_loop_cost"] == pytest.approx(cost, rel=1e-9)
+        # The inputs as the plant held them: the last row's update is not applied.
+        cost = ref.closed_loop_cost(data[f"{m}/t"], data[f"{m}/x"], data[f"{m}/u"][:-1, 0])
+        # The reference integrates x² by the trapezoid over the logged samples (O(h²): 6e-5
+        # relative on the gradient method's 50 ms holds), the summary along the RK4 sub-steps.
+        assert summary["methods"][m]["closed_loop_cost"] == pytest.approx(cost, rel=2e-4)
         timing = "solver_time_total" if m == "gradient" else "solver_time_median"
         assert summary["methods"][m][timing] > 0
+
+
+def test_no_method_beats_the_full_horizon_optimum(vdp_run):
+    out, _ = vdp_run
+    summary = json.loads((out / "summary.json").read_text())
+    optimum = ref.vdp_full_horizon_optimum()["cost"]
+    for m in METHODS:
+        # The optimum's 1 ms trapezoidal grid is within 1.3e-7 relative of the continuous one.
+        assert summary["methods"][m]["closed_loop_cost"] >= optimum * (1 - 1e-6), m
+    # The offline gradient method optimises the whole 5 s: within 0.1 % of the optimum.
+    assert summary["methods"]["gradient"]["closed_loop_cost"] <= optimum * 1.001
 
 
 def test_recording_verifies(vdp_run):
