@@ -77,6 +77,33 @@ class _Spec:
     def required(self) -> bool:
         return self.default is _REQUIRED and not self.optional
 
+    def type_text(self) -> str:
+        """The value's TOML type, in words (the docs' type column)."""
+        if self.choices is not None:
+            return "string"
+        return {
+            "float": "number",
+            "int": "integer",
+            "str": "string",
+            "bool": "boolean",
+            "vector": f"array of {self.length} numbers",
+        }[self.kind]
+
+    def range_text(self) -> str:
+        """The allowed values beyond the type, in words (the docs' range column; "" for any)."""
+        if self.choices is not None:
+            return ", ".join(f'"{c}"' for c in self.choices)
+        if self.low is None and self.high is None:
+            return "non-empty" if self.nonempty else ""
+        each = "each " if self.kind == "vector" else ""
+        if self.high is None:
+            return f"{each}{'>' if self.low_open else '≥'} {_fmt(self.low)}"
+        if self.low is None:
+            return f"{each}{'<' if self.high_open else '≤'} {_fmt(self.high)}"
+        lo = "(" if self.low_open else "["
+        hi = ")" if self.high_open else "]"
+        return f"{each}{lo}{_fmt(self.low)}, {_fmt(self.high)}{hi}"
+
     def allowed(self) -> str:
         """What values are allowed, in words (used in error messages and the docs)."""
         if self.choices is not None:
@@ -134,7 +161,7 @@ class SimConfig:
     )
     control_period: float = _key(
         "float",
-        "RHC/tracking period (the seed's 2 ms); must be an integer multiple of sim.timestep",
+        "RHC/tracking period (the chapter's 2 ms); must be an integer multiple of sim.timestep",
         0.002,
         unit="s",
         low=0.0,
@@ -244,13 +271,13 @@ class PlannerConfig:
 
     kind: str = _key(
         "str",
-        "planner: RHC of the seed, or a linear preview-control baseline",
+        "planner: the chapter's RHC, or a linear preview-control baseline",
         "rhc",
         choices=("rhc", "preview"),
     )
     solver: str = _key(
         "str",
-        "RHC solver: C/GMRES (Ohtsuka), the seed's backward sweep, or RHGM",
+        "RHC solver: C/GMRES (Ohtsuka), the chapter's backward sweep, or RHGM",
         "cgmres",
         choices=("cgmres", "sweep", "rhgm"),
     )
@@ -278,7 +305,7 @@ class PlannerConfig:
     gmres_iterations: int = _key("int", "GMRES (Krylov) iterations per update", 10, low=1, high=100)
     swing_leg: bool = _key(
         "bool",
-        "RHC: plan each swing with the seed's swing-leg RHC (slack clearance, §4; the biped's "
+        "RHC: plan each swing with the chapter's swing-leg RHC (slack clearance, §4; the biped's "
         "2-link leg, a trot's swinging diagonal pair; not the crawl, not on terrain); false "
         "(and the preview baseline): the swing feet follow their paths",
         False,
@@ -954,8 +981,12 @@ def _cells(row: str) -> str:
 
 
 def schema_markdown() -> str:
-    """The key table of ``docs/scenarios.md``: every key with type, default, range, meaning."""
-    rows = ["| key | allowed | default | unit | meaning |", "|---|---|---|---|---|"]
+    """The key table of ``docs/scenarios.md``: every key's path, type, default, range, unit and
+    description, then the criteria."""
+    rows = [
+        "| key | type | default | allowed | unit | description |",
+        "|---|---|---|---|---|---|",
+    ]
 
     def default_text(spec: _Spec) -> str:
         if spec.optional:
@@ -976,18 +1007,18 @@ def schema_markdown() -> str:
             if "section" in meta:
                 walk(meta["section"], f"{key}.")
             elif "array" in meta:
-                rows.append(f"| `[[{key}]]` | array of tables | `[]` |  | {meta['doc']} |")
+                rows.append(f"| `[[{key}]]` | array of tables | `[]` |  |  | {meta['doc']} |")
                 walk(meta["array"], f"{key}.N.")
             elif "criteria" in meta:
                 rows.append(
-                    f"| `{key}.NAME` | a finite number | none | per criterion | "
+                    f"| `{key}.NAME` | number | none | finite | per criterion | "
                     f"{meta['doc']}; NAME from the criteria table below |"
                 )
             else:
                 spec: _Spec = meta["spec"]
                 rows.append(
-                    f"| `{key}` | {spec.allowed()} | {default_text(spec)} | {spec.unit} "
-                    f"| {spec.doc} |"
+                    f"| `{key}` | {spec.type_text()} | {default_text(spec)} | "
+                    f"{spec.range_text()} | {spec.unit} | {spec.doc} |"
                 )
 
     walk(Scenario, "")
