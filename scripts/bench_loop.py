@@ -12,9 +12,13 @@ not counted.
 ``--repeat N`` runs both N times and keeps the fastest of each: other work on the machine only
 ever slows a run down, so the fastest is the least disturbed.
 
+``--write-docs`` replaces the scenario's section of ``docs/performance.md`` (between its
+``bench_loop:SCENARIO`` markers) with this run's table, naming the command, the date, the CPU
+and the versions.
+
 Usage:
     python scripts/bench_loop.py [SCENARIO] [--set KEY=VALUE ...] [--no-record] [--repeat N]
-        [--json OUT]
+        [--json OUT] [--write-docs]
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from pathlib import Path
 
 import mujoco
 
+from docgen import DOCS, provenance, table, write_section
 from zmpwalk.recording import NullRecorder, RerunRecorder
 from zmpwalk.scenario import load_scenario
 from zmpwalk.simulation import run_scenario
@@ -64,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         help="runs of each (closed loop, physics alone); the fastest is reported",
     )
     ap.add_argument("--json", type=Path)
+    ap.add_argument(
+        "--write-docs", action="store_true", help="write the table into docs/performance.md"
+    )
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
@@ -116,7 +124,40 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  recording     {report['recording_mb_per_sim_s']:8.3f} MB per simulated s")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
+    if args.write_docs:
+        command = " ".join(
+            ["python scripts/bench_loop.py", args.scenario]
+            + [f"--set {s}" for s in args.set]
+            + (["--no-record"] if args.no_record else [])
+            + [f"--repeat {args.repeat}"]
+        )
+        write_section(
+            DOCS / "performance.md",
+            f"bench_loop:{args.scenario}",
+            provenance(command) + _docs(report),
+        )
     return 0
+
+
+def _docs(report: dict) -> str:
+    """The Markdown table and totals of one scenario in docs/performance.md."""
+    rows = [
+        [k, f"{report['stage_ms_per_tick'][k]:.3f}", f"{100 * share:.0f} %"]
+        for k, share in report["stage_share"].items()
+    ]
+    body = table(["stage", "per control tick [ms]", "share of the loop"], rows)
+    body += (
+        f"\n- closed loop: {report['realtime_factor']:.1f}× real time "
+        f"({report['loop_wall_per_sim_s']:.3f} s of wall time per simulated second, "
+        f"{report['simulated_s']:g} s simulated, status {report['status']});\n"
+        f"- physics alone (the same model and steps, the run's torques replayed): "
+        f"{1 / report['physics_wall_per_sim_s']:.0f}× real time; the loop costs "
+        f"{report['loop_over_physics']:.1f}× the physics;\n"
+        f"- set-up before the loop: {report['setup_s']:.2f} s"
+    )
+    if report["recording_mb_per_sim_s"]:
+        body += f"; recording {report['recording_mb_per_sim_s']:.2f} MB per simulated second"
+    return body + ".\n"
 
 
 if __name__ == "__main__":

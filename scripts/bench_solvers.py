@@ -7,8 +7,11 @@ GMRES, same N, same Krylov size) written as a user would in plain numpy: a per-s
 loop over numpy vectors. It runs in the same process, so the ratio does not depend on the
 machine's speed of the day.
 
+``--write-docs`` replaces the table of ``docs/performance.md`` (between its ``bench_solvers``
+markers) with this run's, naming the command, the date, the CPU and the versions.
+
 Usage:
-    python scripts/bench_solvers.py [--json OUT.json] [--updates 2000]
+    python scripts/bench_solvers.py [--json OUT.json] [--updates 2000] [--write-docs]
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import time
 
 import numpy as np
 
+from docgen import DOCS, provenance, table, write_section
 from zmpwalk.models.seed_examples import three_link, vdp
 from zmpwalk.models.swing_leg import TABLE_3, consistent_slack, swing_leg_model
 from zmpwalk.ocp import compile_ocp
@@ -132,7 +136,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", help="also write the results to this JSON file")
     parser.add_argument("--updates", type=int, default=2000, help="timed updates per solver")
+    parser.add_argument(
+        "--write-docs", action="store_true", help="write the table into docs/performance.md"
+    )
     args = parser.parse_args(argv)
+    if args.updates < 1:
+        parser.error(f"--updates must be at least 1, got {args.updates}")
 
     vdp_ocp = compile_ocp(vdp())
     arm = compile_ocp(three_link())
@@ -189,7 +198,7 @@ def main(argv=None) -> int:
         if problem == "three-link":
             n = min(n, 400)  # 2 s of the arm: the horizon has grown to its maximum
         if problem.startswith("swing-leg"):
-            n = 480  # the seed's 1.0 s case: 500 updates at 2 ms (20 of them warm-up)
+            n = min(480, args.updates)  # the seed's 1.0 s case: 500 updates at 2 ms (20 warm-up)
         times, status = time_updates(ocp, make(), start, step, n)
         rows.append(
             {"problem": problem, "method": method, "n_div": n_div, "updates": len(times),
@@ -220,11 +229,51 @@ def main(argv=None) -> int:
                 f"{r['problem']}: the seed's 1.0 s case (500 updates) in "
                 f"{500 * r['median_us'] / 1000:.1f} ms at the median (the seed: 900 ms)"
             )
+    if args.write_docs:
+        command = f"python scripts/bench_solvers.py --updates {args.updates}"
+        write_section(DOCS / "performance.md", "bench_solvers", provenance(command) + _docs(rows))
     result = {"machine": platform.platform(), "python": sys.version.split()[0], "rows": rows}
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)
     return 0
+
+
+_LABELS = {
+    "cgmres": "C/GMRES",
+    "numpy-cgmres": "C/GMRES in plain numpy (baseline)",
+    "sweep": "backward sweep",
+    "rhgm": "RHGM (≤ 40 iterations)",
+    "ms-cgmres": "C/GMRES, multiple shooting",
+    "ms-sweep": "sweep, multiple shooting",
+}
+
+
+def _docs(rows: list[dict]) -> str:
+    """The Markdown table of docs/performance.md, and the swing leg's 1.0 s case."""
+    body = table(
+        ["problem", "method", "N", "updates", "median [µs]", "p99 [µs]", "vs. numpy", "status"],
+        [
+            [
+                r["problem"],
+                _LABELS[r["method"]],
+                r["n_div"],
+                r["updates"],
+                f"{r['median_us']:.1f}",
+                f"{r['p99_us']:.1f}",
+                f"{r['speedup_vs_numpy']:.0f}×" if "speedup_vs_numpy" in r else "",
+                r["final_status"],
+            ]
+            for r in rows
+        ],
+    )
+    legs = [r for r in rows if r["problem"].startswith("swing-leg")]
+    body += "\n" + "".join(
+        f"- {r['problem']}: the chapter's 1.0 s case (500 updates at 2 ms) takes "
+        f"{500 * r['median_us'] / 1000:.1f} ms at the median update.\n"
+        for r in legs
+    )
+    return body
 
 
 if __name__ == "__main__":

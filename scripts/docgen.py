@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
@@ -76,8 +77,13 @@ def provenance(command: str) -> str:
     return f"Written by `{command}` on {when}.\nMachine: {machine_line()}.\n\n"
 
 
-def table(header: list[str], rows: list[list[str]]) -> str:
+def _cell(value: object) -> str:
+    """A table cell, its pipes escaped (those already escaped are kept)."""
+    return re.sub(r"(?<!\\)\|", r"\\|", str(value))
+
+
+def table(header: list[str], rows: list[list[object]]) -> str:
     """A Markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    lines = ["| " + " | ".join(map(_cell, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(_cell, row)) + " |" for row in rows]
     return "\n".join(lines) + "\n"

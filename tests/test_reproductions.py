@@ -98,3 +98,21 @@ def test_recording_verifies(vdp_run):
         timeout=120,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_docs_vdp_table_is_this_runs(vdp_run):
+    """docs/reproductions.md's vdp table is what scripts/gen_reproduction_docs.py writes from
+    this very run (it rounds to 4 digits, far above run-to-run differences of the scalar
+    kernels)."""
+    out, _ = vdp_run
+    repo = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(repo / "scripts"))
+    import docgen
+    import gen_reproduction_docs as gen
+
+    summary = json.loads((out / "summary.json").read_text())
+    doc = (repo / "docs" / "reproductions.md").read_text()
+    table = docgen.section(doc, "reproduce:vdp").split("\n\n", 1)[1]
+    assert table == gen.render_vdp(summary), (
+        "docs/reproductions.md is out of date: run python scripts/gen_reproduction_docs.py vdp"
+    )
