@@ -405,7 +405,7 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         )
         + f" (Table 3 x_f = {list(TABLE_3['xf'][:4])})",
     }
-    title = "Seed Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)"
+    title = "Chapter Fig. 14: swing leg with slack, Table 3 as printed (— nonlinear, -- linear)"
     return _write_leg(out_dir, recorder, "swing-leg", cases, summary, title)
 
 
@@ -678,7 +678,7 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=7)
-    fig.suptitle("Seed eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
+    fig.suptitle("Chapter eq. 3.3-3.4 (constant height, ankle torque) vs RHC with the ZMP input")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -992,7 +992,7 @@ def _biped_zmp_figure(path: Path, runs: list[MethodRun], gait, methods: Mapping)
     axes[1, 1].legend(fontsize=7)
     sway = "; ".join(f"{m}: {v['smallest_sole'][0]:.3f} × {v['smallest_sole'][1]:.3f} m"
                      for m, v in methods.items())  # fmt: skip
-    fig.suptitle(f"Seed §3.4.1: biped ZMP over 6 steps; smallest sole for the sway: {sway}",
+    fig.suptitle(f"Chapter §3.4.1: biped ZMP over 6 steps; smallest sole for the sway: {sway}",
                  fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -1098,7 +1098,7 @@ def _trot_zmp_figure(path: Path, runs: list[MethodRun], gait) -> None:
     axes[1, 0].legend(fontsize=7)
     axes[1, 1].set_title("residual", fontsize=9)
     axes[1, 1].legend(fontsize=7)
-    fig.suptitle("Seed §3.4.2, Fig. 11: trot with point feet, the ZMP along the crossing "
+    fig.suptitle("Chapter §3.4.2, Fig. 11: trot with point feet, the ZMP along the crossing "
                  "diagonal support segments", fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -348,7 +348,7 @@ def reproduce_vdp(out_dir: Path, recorder: Recorder) -> dict:
         "gradient_iterations": grad.iterations,
         "methods": methods,
     }
-    _write(out_dir, recorder, ocp, runs, "vdp", summary, "Seed Fig. 3: eq. 2.3 system, Table 1")
+    _write(out_dir, recorder, ocp, runs, "vdp", summary, "Chapter Fig. 3: eq. 2.3 system, Table 1")
     return summary
 
 
@@ -583,7 +583,7 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         runs,
         case,
         summary,
-        "Seed Fig. 5: 3-link arm, Table 2" + (f" (S_f × {terminal_scale:g})" if tuned else ""),
+        "Chapter Fig. 5: 3-link arm, Table 2" + (f" (S_f × {terminal_scale:g})" if tuned else ""),
     )
     return summary
 
