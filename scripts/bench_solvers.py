@@ -226,8 +226,8 @@ def main(argv=None) -> int:
     for r in rows:
         if r["problem"].startswith("swing-leg"):
             print(
-                f"{r['problem']}: the seed's 1.0 s case (500 updates) in "
-                f"{500 * r['median_us'] / 1000:.1f} ms at the median (the seed: 900 ms)"
+                f"{r['problem']}: the chapter's 1.0 s case (500 updates) in "
+                f"{500 * r['median_us'] / 1000:.1f} ms at the median (the chapter: 900 ms)"
             )
     if args.write_docs:
         command = f"python scripts/bench_solvers.py --updates {args.updates}"
