@@ -68,9 +68,9 @@ def test_readme_fits_on_a_few_screens_and_starts_with_the_set_up():
     assert 'pip install ".[test]" && python -m pytest -q -n 2' in head
 
 
-def test_readme_links_resolve():
-    text = (REPO / "README.md").read_text()
-    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text):
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+def test_relative_links_resolve(path):
+    for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", path.read_text()):
         if "://" in target:
             continue
-        assert (REPO / target).exists(), target
+        assert (path.parent / target).exists(), f"{path.name}: {target}"
