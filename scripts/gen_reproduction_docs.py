@@ -112,7 +112,7 @@ def render_three_link(s: dict) -> str:
 def render_point_mass(s: dict) -> str:
     rows = [
         [_name(m), fixed(v["zmp_final"]), f"{100 * v['zmp_margin_min']:.2f}",
-         f"{1000 * v['zmp_final_error']:.1f}", f"{1000 * v['zmp_fd_error_max']:.3g}",
+         f"{1000 * v['zmp_final_error']:.1f}", f"{1000 * v['zmp_fd_error_max']:.2g}",
          num(v["residual_max"], 2), _passed(v)]
         for m, v in s["methods"].items()
     ]  # fmt: skip
