@@ -39,7 +39,8 @@ def _value(name: str, value: float | None) -> str:
     if unit.startswith("fraction"):
         return f"{100 * value:.2f} %"
     factor, suffix = _SCALE.get(unit, (1.0, ""))
-    return f"{factor * value:.3g}{suffix}"
+    x = factor * value
+    return f"{x:.3g}{suffix}" if abs(x) < 1000 else f"{x:.0f}{suffix}"
 
 
 def row(name: str, summary: dict) -> list[str]:
