@@ -95,7 +95,7 @@ def render_three_link(s: dict) -> str:
             fixed(final[:3]),
             num(max(abs(x) for x in final[3:]), 2),
             "yes" if v["reached_upright"] else "no",
-            num(v["closed_loop_cost"], 4),
+            "diverged" if v["diverged_at"] is not None else num(v["closed_loop_cost"], 4),
             num(v["max_residual_after_0.5s"], 2),
             "—" if v["diverged_at"] is None else f"{v['diverged_at']:.3f} s",
         ])  # fmt: skip
