@@ -450,8 +450,7 @@ def test_docs_key_table_is_generated_from_the_schema():
     assert begin in doc and end in doc
     table = doc.split(begin, 1)[1].split(end, 1)[0]
     assert table == schema_markdown(), (
-        "docs/scenarios.md is out of date: paste zmpwalk.scenario.schema_markdown() "
-        "between its GENERATED KEY TABLE markers"
+        "docs/scenarios.md is out of date: run python scripts/gen_scenario_docs.py"
     )
 
 
