@@ -481,7 +481,7 @@ def reproduce_swing_leg(out_dir: Path, recorder: Recorder) -> dict:
         )
         + f" (Table 3 x_f = {list(TABLE_3['xf'][:4])})",
     }
-    title = ("2-link swing leg on the CoG, foot above the floor by a slack variable (seed §4, "
+    title = ("2-link swing leg on the CoG, foot above the floor by a slack variable (chapter §4, "
              "Table 3 as printed, Fig. 14):\nC/GMRES vs backward sweep vs RHGM, nonlinear (—) "
              "and linear (- -) leg")  # fmt: skip
     return _write_leg(out_dir, recorder, "swing-leg", cases, summary, title)
@@ -643,7 +643,7 @@ def _point_mass_figure(path: Path, runs: list[MethodRun], s: Mapping) -> None:
     axes[1].grid(alpha=0.3)
     _residual_panel(axes[2], runs)
     axes[2].set_title("optimality residual of each update", fontsize=10)
-    fig.suptitle("3D point mass, the ZMP crossing one sole (seed §3.3-3.4.1, Fig. 9): "
+    fig.suptitle("3D point mass, the ZMP crossing one sole (chapter §3.3-3.4.1, Fig. 9): "
                  + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs))  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
@@ -669,7 +669,7 @@ def _ankle_torque(u: np.ndarray, mass: float) -> np.ndarray:
 
 
 def reproduce_pseudo_zmp(out_dir: Path, recorder: Recorder) -> dict:
-    """The conventional method (seed eq. 3.3-3.4) beside the RHC point mass, on one motion.
+    """The conventional method (chapter eq. 3.3-3.4) beside the RHC point mass, on one motion.
 
     The conventional method fixes the CoG height (z = h_ref, eq. 3.3 with k = 0), so the ZMP
     is p = c − (h/g) c̈ and the whole balancing moment is the ankle torque (eq. 3.4); its CoG
@@ -768,7 +768,7 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
     for ax in axes:
         ax.grid(alpha=0.3)
     _legend(axes[0], runs, fontsize=7)
-    fig.suptitle("Constant-height ZMP method (seed eq. 3.3-3.4, ankle torque from the LIPM "
+    fig.suptitle("Constant-height ZMP method (chapter eq. 3.3-3.4, ankle torque from the LIPM "
                  f"preview) vs the RHC with the ZMP as an input ({mass:g} kg)")  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes kept
@@ -1095,7 +1095,7 @@ def _biped_zmp_figure(path: Path, runs: list[MethodRun], gait, methods: Mapping)
     resid.set_title("optimality residual of each update", fontsize=10)
     sway = "; ".join(f"{METHOD_NAMES.get(m, m)} {v['smallest_sole'][0]:.3f} × "
                      f"{v['smallest_sole'][1]:.3f} m" for m, v in methods.items())  # fmt: skip
-    fig.suptitle("Biped ZMP over 6 steps, sole to sole (seed §3.4.1): "
+    fig.suptitle("Biped ZMP over 6 steps, sole to sole (chapter §3.4.1): "
                  + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs)
                  + f"\nsmallest sole holding the ZMP sway: {sway}", fontsize=11)  # fmt: skip
     fig.tight_layout()
@@ -1222,7 +1222,7 @@ def _trot_zmp_figure(path: Path, runs: list[MethodRun], gait) -> None:
     dist.grid(alpha=0.3)
     _residual_panel(resid, runs)
     resid.set_title("optimality residual of each update", fontsize=10)
-    fig.suptitle("Quadruped trot, the ZMP along the crossing diagonals (seed §3.4.2, Fig. 11): "
+    fig.suptitle("Quadruped trot, the ZMP along the crossing diagonals (chapter §3.4.2, Fig. 11): "
                  + " vs ".join(METHOD_NAMES.get(r.method, r.method) for r in runs),
                  fontsize=11)  # fmt: skip
     fig.tight_layout()

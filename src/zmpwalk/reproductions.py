@@ -373,7 +373,7 @@ def reproduce_vdp(out_dir: Path, recorder: Recorder) -> dict:
         "gradient_iterations": grad.iterations,
         "methods": methods,
     }
-    title = ("van der Pol oscillator (seed eq. 2.3-2.5, Table 1, Fig. 3): RHGM vs C/GMRES vs "
+    title = ("van der Pol oscillator (chapter eq. 2.3-2.5, Table 1, Fig. 3): RHGM vs C/GMRES vs "
              "backward sweep vs the gradient method")  # fmt: skip
     labels = {"x1": "x1 [–]", "x2": "x2 [–]", "u": "u [–]"}
     _write(out_dir, recorder, ocp, runs, "vdp", summary, title, labels=labels)
@@ -623,7 +623,7 @@ def reproduce_three_link(out_dir: Path, recorder: Recorder, *, terminal_scale: f
         runs,
         case,
         summary,
-        "vertical 3-link arm swinging up (seed §2.1 A, Table 2"
+        "vertical 3-link arm swinging up (chapter §2.1 A, Table 2"
         + (f" with S_f × {terminal_scale:g})" if tuned else " as printed)")
         + ": RHGM vs C/GMRES vs backward sweep",
         labels=THREE_LINK_LABELS,
