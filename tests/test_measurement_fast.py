@@ -1,10 +1,12 @@
 """The control loop's compiled measurement against naive references kept here or in zmpwalk.
 
-The loop's log must not depend on which path computed it, so every comparison is bit for bit:
-the compiled ZmpMeter against :func:`zmpwalk.zmp.measure` (which calls ``mj_contactForce`` and
+The compiled ZmpMeter against :func:`zmpwalk.zmp.measure` (which calls ``mj_contactForce`` and
 numpy per contact), its contact-force decoding against ``mj_contactForce``, its hull against
 :func:`zmpwalk.geometry.convex_hull`, the compiled foot positions against ``foot_pose``, and the
-split physics step the loop measures after against ``mj_forward``.
+split physics step the loop measures after against ``mj_forward``. Two implementations of the
+same formulas agree up to rounding (their sums, dots and norms are rounded in another order,
+by compiled code or by numpy's BLAS), so floats are compared with tolerances; flags, counts and
+the hull's vertices (points selected, not computed) exactly.
 """
 
 from __future__ import annotations
@@ -22,10 +24,21 @@ from zmpwalk.robot import load_robot
 from zmpwalk.simulation import POLYGON_SIZE, initial_state
 from zmpwalk.zmp import ZmpMeter, ground_plane, measure
 
+# rtol 1e-12, atol 1e-10: the same arithmetic in another order differs by a few ulp of values
+# of order 1 m or 1e3 N (near-zero components by a few ulp of the terms summed into them)
+RTOL, ATOL = 1e-12, 1e-10
+
 
 def _same(a, b) -> bool:
+    """Equal up to rounding (NaNs in the same places)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    return a.shape == b.shape and np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True)
+
+
+def _identical(a, b) -> bool:
+    """Exactly equal: flags, and points copied rather than computed."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
 
 
 def _states(robot, data, n: int, seed: int):
@@ -51,8 +64,8 @@ def _meter_matches_measure(robot, data, meter) -> bool:
     m = measure(robot, data, meter._plane, meter._threshold)
     return (
         _same(zmp, m.zmp[:2]) and _same(force, m.force)
-        and _same(foot_force, [f.force for f in m.feet]) and _same(in_contact, m.in_contact)
-        and _same(polygon, m.support.padded(POLYGON_SIZE)) and _same(margin, m.margin)
+        and _same(foot_force, [f.force for f in m.feet]) and _identical(in_contact, m.in_contact)
+        and _identical(polygon, m.support.padded(POLYGON_SIZE)) and _same(margin, m.margin)
         and other == m.other_contact
     )  # fmt: skip
 
@@ -67,7 +80,7 @@ def _meter_matches_measure(robot, data, meter) -> bool:
         ("biped", None, mujoco.mjtCone.mjCONE_ELLIPTIC),
     ],
 )
-def test_compiled_meter_is_measure_bit_for_bit(name, terrain, cone):
+def test_compiled_meter_is_measure_up_to_rounding(name, terrain, cone):
     robot = load_robot(name, terrain=terrain)
     model = robot.model
     if cone is not None:
@@ -124,7 +137,7 @@ def test_meter_makes_its_contact_views_again_when_the_contacts_move():
 
 @pytest.mark.parametrize("condim", [1, 3, 4, 6])
 @pytest.mark.parametrize("cone", [mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC])
-def test_contact_forces_are_mj_contact_force_bit_for_bit(condim, cone):
+def test_contact_forces_are_mj_contact_force(condim, cone):
     robot = load_robot("biped")
     model = robot.model
     model.opt.cone = cone
@@ -140,17 +153,13 @@ def test_contact_forces_are_mj_contact_force_bit_for_bit(condim, cone):
         want = np.zeros((data.ncon, 6))
         for i in range(data.ncon):
             mujoco.mj_contactForce(model, data, i, want[i])
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL)  # MuJoCo's C: same sums
 
 
-def test_frame_rotation_is_a_fused_multiply_add_chain():
-    """_frame_t_dot, which measure() and the meter rotate with, is frame.T @ f with every
-    component a chain of exactly rounded fused multiply-adds from +0 (what numpy's OpenBLAS
-    gemv computes on FMA hardware), signed zeros included: checked against exact rationals."""
+def test_frame_rotation_is_frame_transpose_times_f():
+    """_frame_t_dot, which measure() and the meter rotate with, is frame.T @ f: each component
+    within the float64 error bound of a three-term dot product of its exact value (rationals)."""
     from fractions import Fraction
-
-    def fma(a, b, c):  # exact a·b + c, rounded once (an exact zero is +0, as from +0 here)
-        return float(Fraction(a) * Fraction(b) + Fraction(c))
 
     rng = np.random.default_rng(13)
     for _ in range(300):
@@ -158,10 +167,16 @@ def test_frame_rotation_is_a_fused_multiply_add_chain():
         f = rng.normal(size=3) * np.exp(rng.normal(0.0, 3.0, 3))
         frame[rng.random(9) < 0.2] = rng.choice([0.0, -0.0, 1.0, -1.0])
         f[rng.random(3) < 0.3] = rng.choice([0.0, -0.0, 1e-300])
-        got = np.array(zmp_mod._frame_t_dot(frame, *f))
-        want = [fma(frame[6 + r], f[2], fma(frame[3 + r], f[1], fma(frame[r], f[0], 0.0)))
-                for r in range(3)]  # fmt: skip
-        assert got.tobytes() == np.array(want).tobytes()
+        got = zmp_mod._frame_t_dot(frame, *f)
+        for r in range(3):
+            terms = [Fraction(frame[3 * i + r]) * Fraction(f[i]) for i in range(3)]
+            exact = float(sum(terms))
+            # |error| ≤ γ_3 Σ|a_i b_i| (γ_3 ≈ 3u, u = 2^-53), plus subnormals' absolute spacing
+            bound = 3.01 * 2.0**-53 * float(sum(abs(t) for t in terms)) + 4 * 2.0**-1074
+            assert abs(got[r] - exact) <= bound, (frame, f, r)
+        # a wrong row or column would be off by the size of the terms, not by rounding
+        np.testing.assert_allclose(got, frame.reshape(3, 3).T @ f, rtol=1e-12,
+                                   atol=1e-12 * np.abs(frame).max() * np.abs(f).max())
 
 
 def _point_sets(rng):
@@ -180,7 +195,7 @@ def _point_sets(rng):
     yield np.vstack([corners, corners * np.array([1.0, 1e-10])])  # a sole and a sliver
 
 
-def test_compiled_hull_is_convex_hull_bit_for_bit():
+def test_compiled_hull_is_convex_hull():
     rng = np.random.default_rng(3)
     decided = total = 0
     for points in _point_sets(rng):
@@ -192,24 +207,24 @@ def test_compiled_hull_is_convex_hull_bit_for_bit():
             continue
         decided += 1
         want = geometry.convex_hull(points)
-        np.testing.assert_array_equal(hull[:m], want)
+        np.testing.assert_array_equal(hull[:m], want)  # input points, selected in the same order
         assert is_polygon == (len(want) >= 3)
         if is_polygon:  # the inside margin of a point inside, as signed_margin gives it
             centre = want.mean(axis=0)
-            np.testing.assert_array_equal(
+            np.testing.assert_allclose(
                 zmp_mod._inside_margin(centre[0], centre[1], hull[:m]),
-                geometry.signed_margin(centre, want),
+                geometry.signed_margin(centre, want), rtol=RTOL, atol=ATOL,
             )
     assert decided >= total - 2  # at most the sliver and a collinear set are borderline
 
 
 @pytest.mark.parametrize("name", ["biped", "quadruped"])
-def test_compiled_foot_positions_are_foot_pose_bit_for_bit(name):
+def test_compiled_foot_positions_are_foot_pose(name):
     robot = load_robot(name)
     data = mujoco.MjData(robot.model)
     for _ in _states(robot, data, 5, 11):
         want = [robot.foot_pose(data, k).position for k in range(robot.index.nfeet)]
-        np.testing.assert_array_equal(robot.foot_positions(data), want)
+        np.testing.assert_allclose(robot.foot_positions(data), want, rtol=RTOL, atol=ATOL)
 
 
 def test_split_step_measures_what_mj_forward_gives():
@@ -234,9 +249,10 @@ def test_split_step_measures_what_mj_forward_gives():
                    np.empty((POLYGON_SIZE, 2)))  # fmt: skip
             outs.append((m(*out), out))
         (margin_ref, other_ref), (margin, other) = outs[0][0], outs[1][0]
-        assert _same(margin, margin_ref) and other == other_ref
+        # the same meter's code on the same contacts: exactly the same numbers
+        assert _identical(margin, margin_ref) and other == other_ref
         for a, b in zip(outs[0][1], outs[1][1], strict=True):
-            assert _same(a, b)
+            assert _identical(a, b)
         for d in (ref, data):
             mujoco.mj_subtreeVel(model, d)
         np.testing.assert_array_equal(data.subtree_com, ref.subtree_com)
@@ -262,7 +278,7 @@ def test_loop_checks_catch_every_non_finite_value():
     assert not _physics_ok(counts, 0, x) and _physics_ok(counts, 1, x)
 
 
-def test_point_and_segment_margins_are_signed_margin_bit_for_bit():
+def test_point_and_segment_margins_are_signed_margin():
     rng = np.random.default_rng(9)
     for m in (0, 1, 2):
         for _ in range(200):
@@ -273,4 +289,6 @@ def test_point_and_segment_margins_are_signed_margin_bit_for_bit():
             if m and rng.random() < 0.1:
                 p = v[-1].copy()  # on the support
             got, want = zmp_mod._point_or_segment_margin(p, v), geometry.signed_margin(p, v)
-            assert np.float64(got).tobytes() == np.float64(want).tobytes()  # zeros' signs too
+            # sqrt(x·x) rounded by compiled code, not by np.linalg.norm: a few ulp of 0.2 m
+            np.testing.assert_allclose(got, want, rtol=RTOL, atol=1e-15)
+            assert got <= 0.0  # minus a distance

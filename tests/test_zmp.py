@@ -199,13 +199,20 @@ def test_support_polygon_of_two_point_feet_is_a_segment_with_nonpositive_margin(
                          "duration=0.3}]"]),
     ],
 )  # fmt: skip
-def test_loop_meter_matches_measure_bit_for_bit(monkeypatch, name, overrides):
-    """The control loop's fast ZmpMeter logs exactly what measure() computes, every tick."""
+def test_loop_meter_matches_measure(monkeypatch, name, overrides):
+    """The control loop's fast ZmpMeter logs what measure() computes, every tick, up to
+    rounding: the same formulas, their sums and norms rounded in another order (compiled code
+    or numpy's BLAS) by a few ulp; flags and the polygon's vertices (contact points selected,
+    not computed) exactly."""
     from zmpwalk import zmp as zmp_module
     from zmpwalk.scenario import load_scenario
     from zmpwalk.simulation import run_scenario
 
-    def same(a, b):
+    def same(a, b):  # rtol 1e-12, atol 1e-10: a few ulp of values of order 1 m or 1e3 N
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        return a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-10, equal_nan=True)
+
+    def identical(a, b):
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
 
@@ -218,8 +225,8 @@ def test_loop_meter_matches_measure_bit_for_bit(monkeypatch, name, overrides):
         ticks.append(
             same(zmp[k], m.zmp[:2]) and same(force[k], m.force)
             and same(foot_force[k], [f.force for f in m.feet])
-            and same(in_contact[k], m.in_contact)
-            and same(polygon[k], m.support.padded(polygon.shape[1]))
+            and identical(in_contact[k], m.in_contact)
+            and identical(polygon[k], m.support.padded(polygon.shape[1]))
             and same(margin[k], m.margin) and other == m.other_contact
         )  # fmt: skip
         return other

@@ -41,7 +41,6 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from copy import deepcopy
 from types import SimpleNamespace
 from typing import Any
 
@@ -455,24 +454,23 @@ WARM_UP_SPAN = 0.8  # [s] of the schedule a copy of the controller runs before t
 WARM_UP_STRIDE = 0.01  # [s] between its updates (a swing's plan is ready 20 ms in)
 
 
-def _warm_up(controller, data: mujoco.MjData, span: float, period: float) -> None:
+def _warm_up(make_controller, data: mujoco.MjData, span: float, period: float) -> None:
     """Compile the controller's kernels (numba, on their first call; or load them from numba's
-    cache) before the loop's clock starts: a copy of the controller updates from the initial
-    state every ``WARM_UP_STRIDE`` over the first ``span`` of its schedule (standing, then the
-    first swings' code). The run's controller and state are untouched. Without it a first run
-    on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time).
+    cache) before the loop's clock starts: a controller made for it (``make_controller()``,
+    as the run's) updates from the initial state every ``WARM_UP_STRIDE`` over the first
+    ``span`` of its schedule (standing, then the first swings' code), so its kernels meet the
+    loop's argument types. The run's controller and state are untouched. Without it a first
+    run on an empty cache compiled some 20 s of kernels inside the loop (0.5x real time).
 
-    The copy only exercises the code: it plans from a frozen state the run never sees, and
-    the controllers' views into their MjData (made once, for speed) come out of the copy as
-    detached arrays, so it computes with stale inputs (zeros). Its solvers may fall back or
-    find the zero-horizon problem singular there (biped_step: at once): whatever it meets
-    ends the warm-up, not the run (the kernels it did not reach compile in the loop)."""
+    The state stays the initial one, so the plans it makes are not the run's: its solvers may
+    fall back or find a problem singular there; whatever it meets ends the warm-up, not the
+    run (the kernels it did not reach compile in the loop)."""
     stride = max(1, round(WARM_UP_STRIDE / period))
     try:
-        twin = deepcopy(controller)
+        twin = make_controller()
         for k in range(0, int(span / period) + 1, stride):
             twin.update(data, k * period)
-    except Exception:  # see the docstring: the copy's failures are not the run's
+    except Exception:  # see the docstring: the twin's failures are not the run's
         return
 
 
@@ -533,12 +531,19 @@ def run_scenario(
     variation = scenario.robot_variation
     known = SimpleNamespace(sole_length=variation.sole_length, sole_width=variation.sole_width)
     nominal = load_robot(scenario.robot, known, scenario.terrain)
-    controller = _controller(scenario, nominal, data.qpos.copy())
+    stance = data.qpos.copy()
+
+    def make_controller():  # the run's, and the warm-up's own
+        made = _controller(scenario, nominal, stance.copy())
+        solver = getattr(getattr(made, "planner", None), "solver", None)
+        if isinstance(solver, CGMRES):
+            solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of the walks
+        return made
+
+    controller = make_controller()
     solver = getattr(getattr(controller, "planner", None), "solver", None)
     swing_rhc = getattr(controller, "swing_rhc", None)
     planned = hasattr(controller, "last_plan")  # (a getattr's default costs a raise a tick)
-    if isinstance(solver, CGMRES):
-        solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of bundled walks
     # start in that stance (the perturbed posture projected onto flat feet and an upright
     # trunk), so the start is consistent with the ground; the perturbation survives in the
     # foot placement, the heading and the posture's CoM
@@ -660,7 +665,7 @@ def run_scenario(
               np.zeros(nu, dtype=bool), geom_xpos, geom_xmat, foot_geoms, foot_depth, sole,
               base_position, level_height, trunk_rotation, *tick_logs)  # fmt: skip
     _physics_ok(warning_counts, warnings0, qacc)
-    _warm_up(controller, data, min(scenario.duration, WARM_UP_SPAN), period)
+    _warm_up(make_controller, data, min(scenario.duration, WARM_UP_SPAN), period)
     wall0 = time.perf_counter()
     k = 0
     # the RHC's prediction over its horizon, kept every HORIZON_EVERY ticks for the recording

@@ -24,8 +24,6 @@ from dataclasses import dataclass
 import mujoco
 import numba
 import numpy as np
-from numba import types
-from numba.extending import intrinsic
 from numpy.typing import ArrayLike, NDArray
 
 from zmpwalk import geometry
@@ -294,28 +292,24 @@ class ZmpMeter:
     """:func:`measure` for the control loop: the logged quantities, written into arrays.
 
     The control loop logs, per tick, the ZMP, its margin, the total and per-foot ground forces,
-    the contact flags and the support polygon. This computes exactly those, with the same
-    numbers as :func:`measure` bit for bit (a run's log must not depend on which path computed
-    it), in one compiled call a tick (on a flat floor) instead of a FootContact,
-    SupportPolygon and ZmpMeasurement and a Python call per contact. Every value goes through
-    the same floating-point operations in the same order as in :func:`measure`:
+    the contact flags and the support polygon. This computes exactly those, the numbers of
+    :func:`measure` up to rounding (the same formulas; sums and dots in another order round
+    differently by a few ulp), in one compiled call a tick (on a flat floor) instead of a
+    FootContact, SupportPolygon and ZmpMeasurement and a Python call per contact:
 
     * ``mj_contactForce`` as MuJoCo computes it (:func:`_contact_forces`: the pyramid's rows
       summed, or the elliptic cone's copied), and ``frame.T @ f`` by the same compiled
       :func:`_frame_t_dot` that :func:`contact_wrench_on_robot` calls;
     * the moments, sums (contact by contact, from 0), ZMP, hull (the same monotone chain) and
-      inside margin (the same edge distances) in :func:`_flat_measurement`, with the IEEE
-      operations of :func:`measure`'s Python and numpy float64 scalars (numba fuses no
-      multiply-add unless asked to);
-    * ``n · v`` with the plane normal ``n = e_z`` read as ``v_z`` (the other BLAS terms are
-      ±0, so the dot is ``v_z`` exactly); any other normal calls the same numpy dot between
-      :func:`_wrench_sums` and :func:`_support`, the two halves of the flat kernel.
+      inside margin (the same edge distances) in :func:`_flat_measurement`;
+    * ``n · v`` with the plane normal ``n = e_z`` read as ``v_z``; any other normal calls
+      numpy's dot between :func:`_wrench_sums` and :func:`_support`, the two halves of the
+      flat kernel.
 
-    The margin to a point or segment support (the trot's diagonal) takes the dot products of
-    ``geometry.signed_margin`` as numpy computes them (:func:`_point_or_segment_margin`),
-    compiled too; whatever else is off the common path (a non-finite wrench, a hull whose area
-    test is borderline, a ZMP not strictly inside its polygon) is handed to :func:`measure` or
-    :mod:`zmpwalk.geometry`.
+    The margin to a point or segment support (the trot's diagonal) is compiled too
+    (:func:`_point_or_segment_margin`); whatever else is off the common path (a non-finite
+    wrench, a hull whose area test is borderline, a ZMP not strictly inside its polygon) is
+    handed to :func:`measure` or :mod:`zmpwalk.geometry`.
 
     Args:
         robot: The robot.
@@ -385,7 +379,7 @@ class ZmpMeter:
         return self._p0_z if self._flat else math.nan
 
     def plane_height(self, point: NDArray[np.float64]) -> float:
-        """n·(point − p0) [m]: the value of ``float(normal @ (point - p0))``, bit for bit."""
+        """n·(point − p0) [m], ``float(normal @ (point - p0))``."""
         if self._flat:
             h = float(point[2]) - self._p0_z  # (point − p0)_z
             if h != 0.0 and math.isfinite(h):  # else the sign of the BLAS dot's zero, or NaN
@@ -558,67 +552,45 @@ _EPS = geometry._EPS
 _ULP = 2.3e-16  # a little more than the float64 unit round-off 2^-53 ≈ 1.1e-16, doubled
 
 
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """a·b + c rounded once (``llvm.fma``) in compiled code: numba has no ``math.fma``."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return sig, codegen
-
-
 @numba.njit(cache=True)
 def _frame_t_dot(frame, x, y, z):
-    """``frame.T @ (x, y, z)`` of a contact frame (9,) (rows: normal, tangent 1, tangent 2).
-
-    Each component is a chain of fused multiply-adds from +0 over the rows in order: what
-    numpy's ``frame.T @ f`` gave with its OpenBLAS gemv on FMA hardware (checked bit for bit,
-    signed zeros included), now computed the same whatever BLAS numpy uses, and from compiled
-    code (the loop's meter rotates its contacts in the kernel that sums them).
+    """``frame.T @ (x, y, z)`` of a contact frame (9,) (rows: normal, tangent 1, tangent 2),
+    compiled: :func:`contact_wrench_on_robot` and the loop's meter rotate their contacts with
+    this one function, so both paths give the same world wrenches.
 
     Returns:
         The world components (3 floats).
     """
-    wx = _fma(frame[6], z, _fma(frame[3], y, _fma(frame[0], x, 0.0)))
-    wy = _fma(frame[7], z, _fma(frame[4], y, _fma(frame[1], x, 0.0)))
-    wz = _fma(frame[8], z, _fma(frame[5], y, _fma(frame[2], x, 0.0)))
+    wx = frame[0] * x + frame[3] * y + frame[6] * z
+    wy = frame[1] * x + frame[4] * y + frame[7] * z
+    wz = frame[2] * x + frame[5] * y + frame[8] * z
     return wx, wy, wz
 
 
 @numba.njit(cache=True)
-def _dot2(ax, ay, bx, by):
-    """numpy's dot of the 2-vectors a and b: OpenBLAS's ddot, fused multiply-adds from +0
-    (``test_point_and_segment_margins_are_signed_margin_bit_for_bit`` checks it against
-    numpy on the machine that runs the tests)."""
-    return _fma(ay, by, _fma(ax, bx, 0.0))
-
-
-@numba.njit(cache=True)
 def _point_or_segment_margin(p, v):
-    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2): its
-    numpy dot products (:func:`_dot2`) and elementwise operations, compiled (the trot's
-    diagonal support, every tick: ~15 µs a tick in numpy)."""
+    """geometry.signed_margin of a finite point p (2,) to M ≤ 2 finite vertices v (M, 2),
+    compiled (the trot's diagonal support, every tick: numpy's calls cost more than the
+    arithmetic); equal to it up to rounding."""
     px, py = p[0], p[1]
     if v.shape[0] == 0:
         return -math.inf
     if v.shape[0] == 1:
         dx, dy = px - v[0, 0], py - v[0, 1]
-        return -math.sqrt(_dot2(dx, dy, dx, dy))  # −np.linalg.norm(p − v[0]): sqrt(x · x)
+        return -math.sqrt(dx * dx + dy * dy)  # −np.linalg.norm(p − v[0])
     # −geometry.point_segment_distance(p, a, b); clipping to [0, 1] rounds nothing
     ax, ay = v[0, 0], v[0, 1]
     abx, aby = v[1, 0] - ax, v[1, 1] - ay
-    denom = _dot2(abx, aby, abx, aby)
+    denom = abx * abx + aby * aby
     s = 0.0
     if denom != 0.0:
-        s = _dot2(px - ax, py - ay, abx, aby) / denom
+        s = ((px - ax) * abx + (py - ay) * aby) / denom
         if 0.0 > s:  # Python's max(s, 0.0) and min(…, 1.0): a −0 stays −0
             s = 0.0
         if 1.0 < s:
             s = 1.0
     dx, dy = px - (ax + s * abx), py - (ay + s * aby)
-    return -math.sqrt(_dot2(dx, dy, dx, dy))
+    return -math.sqrt(dx * dx + dy * dy)
 
 
 @numba.njit(cache=True)
