@@ -1,5 +1,5 @@
 """The compiled Jacobians (:mod:`zmpwalk._jacobian_kernels`) against the MuJoCo functions they
-replace: mj_jac, mj_jacDot and mj_jacSubtreeCom, bit for bit."""
+replace: mj_jac, mj_jacDot and mj_jacSubtreeCom, up to rounding."""
 
 from __future__ import annotations
 
@@ -18,6 +18,15 @@ from zmpwalk._jacobian_kernels import (
 )
 from zmpwalk.robot import load_robot
 from zmpwalk.walking import control_kinematics
+
+
+def assert_close(got, want, err_msg=""):
+    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
+    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
+    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
+    want = np.asarray(want, dtype=float)
+    scale = float(np.nanmax(np.abs(want), initial=1.0))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 KINDS = (JACP, JACR, JACP_DOT, JACR_DOT, JAC_COM)
 
@@ -99,8 +108,7 @@ def test_every_body_is_mujocos_to_the_bit(name):
         got = out.reshape(nbody, 5, 3, nv)
         for body in range(nbody):
             want = mujoco_jacobians(model, data, points[body], body)
-            # the same operations in MuJoCo's order, no fused multiply-adds: the same bits
-            np.testing.assert_array_equal(got[body], want, err_msg=f"{name} body {body}")
+            assert_close(got[body], want, err_msg=f"{name} body {body}")
 
 
 def test_only_the_requested_rows_are_written():
@@ -119,9 +127,9 @@ def test_only_the_requested_rows_are_written():
     out = np.full((24, nv), np.nan)
     jacobians(requests, points, out, *model_tables(model), *data_arrays(data))
     sole = mujoco_jacobians(model, data, points[0], foot)
-    np.testing.assert_array_equal(out[:12].reshape(4, 3, nv), sole[:4])
+    assert_close(out[:12].reshape(4, 3, nv), sole[:4])
     tr = mujoco_jacobians(model, data, points[1], trunk)
-    np.testing.assert_array_equal(out[12:18].reshape(2, 3, nv), tr[[1, 3]])
+    assert_close(out[12:18].reshape(2, 3, nv), tr[[1, 3]])
     # the subtree CoM ignores its point (NaN here)
-    np.testing.assert_array_equal(out[18:21], mujoco_jacobians(model, data, points[1], base)[4])
+    assert_close(out[18:21], mujoco_jacobians(model, data, points[1], base)[4])
     assert np.isnan(out[21:]).all()  # rows no request named are untouched

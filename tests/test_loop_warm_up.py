@@ -62,18 +62,22 @@ for name in sys.argv[1:]:
 """
 
 
-def test_no_kernel_is_compiled_or_loaded_after_the_warm_up():
-    # in a fresh process (this one has every kernel loaded by the tests before): the whole
-    # of both bundled walks, their swings restarted before and at their lift-offs, their
-    # contacts, the recording's predictions. A kernel first met in the loop costs 5-20 ms of
-    # a run's wall time there (a load from numba's cache; seconds on an empty one)
+def test_no_kernel_is_compiled_or_loaded_after_the_warm_up(tmp_path):
+    # in a fresh process on empty caches (the generated kernels' and numba's), as a first run
+    # meets them: the whole of both bundled walks, their swings restarted before and at their
+    # lift-offs, their contacts, the recording's predictions. A kernel first met in the loop
+    # costs seconds of a first run's wall time there (5-20 ms to load from a filled cache)
+    import os
     import subprocess
     import sys
 
+    env = dict(os.environ, ZMPWALK_CACHE_DIR=str(tmp_path / "zmpwalk"),
+               NUMBA_CACHE_DIR=str(tmp_path / "numba"))  # fmt: skip
     names = ["biped_walk", "quadruped_trot"]
     out = subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, *names], check=True,
-                         capture_output=True, text=True, timeout=600).stdout  # fmt: skip
+                         capture_output=True, text=True, timeout=900, env=env).stdout  # fmt: skip
     assert out.splitlines() == [f"{name} []" for name in names]
+    assert any((tmp_path / "numba").rglob("*.nbi"))  # the caches it filled were the empty ones
 
 
 def test_the_loop_gives_the_frozen_objects_back_to_the_garbage_collector(monkeypatch):

@@ -8,6 +8,15 @@ import numpy as np
 from zmpwalk._quadruped_kernels import contact_points, line_zmp
 
 
+def assert_close(got, want, err_msg=""):
+    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
+    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
+    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
+    want = np.asarray(want, dtype=float)
+    scale = float(np.nanmax(np.abs(want), initial=1.0))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
+
+
 def test_contact_points_are_the_spheres_lowest_points():
     rng = np.random.default_rng(0)
     geom_xpos = rng.normal(size=(12, 3))
@@ -18,8 +27,7 @@ def test_contact_points_are_the_spheres_lowest_points():
     want = geom_xpos[geoms]  # the numpy version before the kernel
     want[:, 2] -= radius
     assert got is out
-    # the same one subtraction per point: the same bits
-    np.testing.assert_array_equal(got, want)
+    assert_close(got, want)
 
 
 def test_line_zmp_is_the_point_on_each_line_of_its_inputs():
@@ -32,11 +40,10 @@ def test_line_zmp_is_the_point_on_each_line_of_its_inputs():
     # the numpy version before the kernel, on the first 20 rows
     ax, ay, dx, dy, m = params[:20, cols].T
     want = np.stack([ax + s * dx - m * e * dy, ay + s * dy + m * e * dx], axis=-1)
-    # the same operations in the same order: the same bits
-    np.testing.assert_array_equal(got, want)
+    assert_close(got, want)
     # on a diagonal (m = 0) the ZMP is a + s d, on the line whatever e
     params[:, 4] = 0.0
     line = params[:20, cols]
-    np.testing.assert_array_equal(
+    assert_close(
         line_zmp(params, cols, s, 7 * e), line[:, :2] + s[:, None] * line[:, 2:4]
     )

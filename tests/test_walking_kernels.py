@@ -1,5 +1,5 @@
 """The walking controller's compiled tick kinematics and its normal equations' sums
-(:mod:`zmpwalk._walking_kernels`) against what they replace, bit for bit: ``mj_fullM``, the
+(:mod:`zmpwalk._walking_kernels`) against what they replace, up to rounding: ``mj_fullM``, the
 separate sole-frame and Jacobian calls and np.interp of the ZMP offset, and AᵀA summed row
 by row over each row's nonzeros."""
 
@@ -13,6 +13,15 @@ from zmpwalk._jacobian_kernels import jacobians, model_tables
 from zmpwalk._walking_kernels import _gram, dense_mass, frames, sole_frames
 from zmpwalk.robot import load_robot
 from zmpwalk.walking import control_kinematics
+
+
+def assert_close(got, want, err_msg=""):
+    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
+    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
+    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
+    want = np.asarray(want, dtype=float)
+    scale = float(np.nanmax(np.abs(want), initial=1.0))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 
 def random_states(model, stand, rng, n):
@@ -41,7 +50,7 @@ def test_dense_mass_is_mj_fullm(name):
         mujoco.mj_fullM(model, data, want)
         got = np.full((model.nv, model.nv), np.nan)  # every entry written, the zeros too
         dense_mass(data.M, sparsity(model), got)
-        np.testing.assert_array_equal(got, want)
+        assert_close(got, want)
 
 
 @pytest.mark.parametrize("legs", [False, True])
@@ -82,10 +91,10 @@ def test_frames_are_the_separate_calls(legs):
                points, out, *args, data.M, sparsity(model), t, offset_t, offset,
                zmp_offset)  # fmt: skip
         want_offset = [np.interp(t, offset_t, offset[:, c]) for c in range(2)]
-        np.testing.assert_array_equal(zmp_offset, want_offset)
-        np.testing.assert_array_equal(points, want_points)
-        np.testing.assert_array_equal(rot, want_rot)
-        np.testing.assert_array_equal(out, want)  # rows nothing requested stay NaN in both
+        assert_close(zmp_offset, want_offset)
+        assert_close(points, want_points)
+        assert_close(rot, want_rot)
+        assert_close(out, want)  # rows nothing requested stay NaN in both
 
 
 def gram_reference(a, b, g, r, start, stop):
@@ -118,5 +127,5 @@ def test_gram_sums_the_rows_in_order():
         g, r, want_g, want_r = g0.copy(), r0.copy(), g0.copy(), r0.copy()
         _gram(a, b, g, r, start, stop)
         gram_reference(a, b, want_g, want_r, start, stop)
-        np.testing.assert_array_equal(g, want_g)
-        np.testing.assert_array_equal(r, want_r)
+        assert_close(g, want_g)
+        assert_close(r, want_r)

@@ -101,8 +101,10 @@ def _gmres_givens(hess, g, k, cs, sn):
     g[k] = cs[k] * g[k]
 
 
-def _build_kernels(ocp: CompiledOcp, substeps: int):
-    """numba kernels specialised to one problem (its generated functions are constants).
+def _build_kernels(ocp: CompiledOcp, substeps: int, use_pc: int):
+    """numba kernels specialised to one problem (its generated functions are constants) and
+    one preconditioner (``use_pc``: 0 none, 1 Gauss–Newton, 2 stage blocks; the others'
+    code is left out, not compiled).
 
     Not called as it stands: its body below the preamble is the source of a generated module
     (:func:`_load_kernels`), one per problem and sub-step count, where these closures become
@@ -116,6 +118,7 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
     hxx, phixx = getattr(k, "hxx", None), getattr(k, "phixx", None)
     nx, nu, nc = ocp.nx, ocp.nu, ocp.nc
     preconditionable = nc == 0 and hxx is not None
+    pc_kind = use_pc  # the preconditioner whose code is compiled
     nb = nu + nc  # unknowns per stage
 
     @numba.njit(cache=False)
@@ -249,8 +252,8 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
             o += nu * nx
             row[o : o + nu * nx] = K.ravel()
 
-    if not preconditionable:
-        gn_factor = gn_factor_stub  # refused in CGMRES.__init__
+    if not preconditionable or pc_kind != 1:
+        gn_factor = gn_factor_stub  # (not preconditionable: refused in CGMRES.__init__)
 
     @numba.njit(cache=False)
     def gn_apply(v, dtau, N, pc, out):
@@ -360,6 +363,23 @@ def _build_kernels(ocp: CompiledOcp, substeps: int):
                 for q in range(nb):
                     acc += row[r * nb + q] * v[o + q]
                 out[o + r] = acc
+
+    @numba.njit(cache=False)
+    def apply_stub(v, dtau, N, pc, out):
+        pass
+
+    @numba.njit(cache=False)
+    def block_factor_stub(U, P, N, X, L, pc):
+        pass
+
+    @numba.njit(cache=False)
+    def block_apply_stub(v, N, pc, out):
+        pass
+
+    if pc_kind != 1:
+        gn_apply = apply_stub
+    if pc_kind != 2:
+        block_factor, block_apply = block_factor_stub, block_apply_stub
 
     @numba.njit(cache=False)
     def precondition(v, dtau, N, pc, use_pc, out):
@@ -578,6 +598,7 @@ phixx = _jit(_gen.phixx) if hasattr(_gen, "phixx") else None
 M = {substeps}
 nx, nu, nc = {nx}, {nu}, {nc}
 preconditionable = {preconditionable}
+pc_kind = {pc_kind}
 nb = nu + nc
 """
 
@@ -610,16 +631,17 @@ def provided_step(
 """
 
 
-def _load_kernels(ocp: CompiledOcp, substeps: int, provider: Callable | None = None):
-    """(residual, step, zero_horizon, newton, rollout, provided_step) of one problem and
-    sub-step count, from the generated module of ``_build_kernels``'s body (see
+def _load_kernels(ocp: CompiledOcp, substeps: int, use_pc: int,
+                  provider: Callable | None = None):  # fmt: skip
+    """(residual, step, zero_horizon, newton, rollout, provided_step) of one problem,
+    sub-step count and preconditioner, from the generated module of ``_build_kernels``'s body (see
     ``solvers/_kernel_cache.py``); ``provided_step`` with a compiled parameter ``provider``
     (a :class:`~zmpwalk.solvers.base.CompiledParams` kernel), else None."""
     module = ocp.kernels.f.py_func.__module__  # the problem's generated module (compile_ocp)
     preconditionable = ocp.nc == 0 and hasattr(ocp.kernels, "hxx")
     source = _KERNEL_HEADER.format(
         name=ocp.name, substeps=substeps, module=module, nx=ocp.nx, nu=ocp.nu, nc=ocp.nc,
-        preconditionable=preconditionable,
+        preconditionable=preconditionable, pc_kind=use_pc,
     ) + "\n\n" + kernel_source(_build_kernels, "return residual")  # fmt: skip
     if provider is not None:
         py = provider.py_func
@@ -714,14 +736,15 @@ class CGMRES(RecedingHorizonSolver):
         # a compiled provider's kernel is called from inside the update (CompiledParams)
         kernel = params.kernel if isinstance(params, CompiledParams) else None
         name = None if kernel is None else (kernel.py_func.__module__, kernel.py_func.__name__)
-        (self._residual, self._step, self._zero_horizon, self._newton, self._rollout,
-         self._provided_step) = cached_kernels(
-            ocp, ("cgmres", self.substeps, name),
-            lambda: _load_kernels(ocp, self.substeps, kernel),
-        )  # fmt: skip
         if preconditioner not in _PRECONDITIONERS:
             expected = ", ".join(repr(k) for k in _PRECONDITIONERS)
             raise SolverError(f"preconditioner {preconditioner!r}: expected one of {expected}")
+        use_pc = _PRECONDITIONERS[preconditioner]
+        (self._residual, self._step, self._zero_horizon, self._newton, self._rollout,
+         self._provided_step) = cached_kernels(
+            ocp, ("cgmres", self.substeps, name, use_pc),
+            lambda: _load_kernels(ocp, self.substeps, use_pc, kernel),
+        )  # fmt: skip
         if preconditioner == "gauss-newton" and (ocp.nc or not hasattr(ocp.kernels, "hxx")):
             raise SolverError(
                 f"{ocp.name}: the Gauss–Newton preconditioner needs an unconstrained problem "
