@@ -107,6 +107,48 @@ for name, overrides, out in json.loads(sys.argv[1]):
 """
 
 
+def _read_run(out):
+    """The RunResult of the run directory ``out``, read back as a user's script would."""
+    import json
+
+    import mujoco
+    import numpy as np
+
+    from zmpwalk.results import RunResult, RunStatus
+
+    summary = json.loads((out / "summary.json").read_text())
+    with np.load(out / "timeseries.npz") as npz:
+        timeseries = {k: npz[k] for k in npz.files}
+    model = mujoco.MjModel.from_binary_path(str(out / "model.mjb"))
+    return RunResult(RunStatus(summary["status"]), summary, timeseries, model)
+
+
+class InProcessRuns:
+    """BACKGROUND_RUNS computed in this process when a test first asks for one: in a
+    pytest-xdist worker (``-n 2``), where the workers keep both cores busy and each collects
+    every test (a background process per worker would compute every run twice)."""
+
+    def __init__(self, keys, base):
+        self.outs = {key: base / f"run{i:02d}" for i, key in enumerate(keys)}  # (name, overrides)
+        self._results = {}
+
+    def __call__(self, name: str, overrides=(), timeout: float = 1800):
+        from zmpwalk.rundir import write_run_dir
+        from zmpwalk.scenario import load_scenario
+        from zmpwalk.simulation import run_scenario
+
+        key = (name, tuple(overrides))
+        assert key in self.outs, f"{key!r} is not in BACKGROUND_RUNS for this module"
+        if key not in self._results:
+            scenario = load_scenario(name, list(overrides))
+            write_run_dir(self.outs[key], run_scenario(scenario), scenario)
+            self._results[key] = _read_run(self.outs[key])
+        return self._results[key]
+
+    def stop(self) -> None:
+        pass
+
+
 class BackgroundRuns:
     """The process computing BACKGROUND_RUNS (those the collected tests need)."""
 
@@ -124,13 +166,7 @@ class BackgroundRuns:
 
     def __call__(self, name: str, overrides=(), timeout: float = 1800):
         """The run's RunResult, read from its run directory once the process has written it."""
-        import json
         import time
-
-        import mujoco
-        import numpy as np
-
-        from zmpwalk.results import RunResult, RunStatus
 
         key = (name, tuple(overrides))
         if key in self._results:
@@ -145,13 +181,8 @@ class BackgroundRuns:
                                      f"{self._log.read()[-4000:]}")  # fmt: skip
             assert time.monotonic() < end, f"{key!r} not computed in {timeout} s"
             time.sleep(0.2)
-        summary = json.loads((out / "summary.json").read_text())
-        with np.load(out / "timeseries.npz") as npz:
-            timeseries = {k: npz[k] for k in npz.files}
-        model = mujoco.MjModel.from_binary_path(str(out / "model.mjb"))
-        result = RunResult(RunStatus(summary["status"]), summary, timeseries, model)
-        self._results[key] = result
-        return result
+        self._results[key] = _read_run(out)
+        return self._results[key]
 
     def stop(self) -> None:
         if self._proc.poll() is None:
@@ -163,12 +194,14 @@ class BackgroundRuns:
 @pytest.fixture(scope="session", autouse=True)
 def _background_runs(request, tmp_path_factory):
     """Started with the session, for the modules collected: see BACKGROUND_RUNS."""
+    import os
     from pathlib import Path
 
     modules = {Path(str(item.fspath)).name for item in request.session.items}
     keys = [(name, tuple(o)) for checked_by, name, o in BACKGROUND_RUNS
             if modules.intersection(checked_by.split())]  # fmt: skip
-    runs = BackgroundRuns(keys, tmp_path_factory.mktemp("background")) if keys else None
+    kind = InProcessRuns if os.environ.get("PYTEST_XDIST_WORKER") else BackgroundRuns
+    runs = kind(keys, tmp_path_factory.mktemp("background")) if keys else None
     yield runs
     if runs is not None:
         runs.stop()
