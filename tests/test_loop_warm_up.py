@@ -54,30 +54,45 @@ def warmed(*args):
     warm_up(*args)
     after_warm_up[0] = True
 simulation._warm_up = warmed
-for name in sys.argv[1:]:
+for name, overrides in json.loads(sys.argv[1]):
     after_warm_up[0] = False
-    simulation.run_scenario(load_scenario(name))
+    simulation.run_scenario(load_scenario(name, overrides))
     print(name, json.dumps(events))
     events.clear()
 """
 
 
-def test_no_kernel_is_compiled_or_loaded_after_the_warm_up(tmp_path):
-    # in a fresh process on empty caches (the generated kernels' and numba's), as a first run
-    # meets them: the whole of both bundled walks, their swings restarted before and at their
-    # lift-offs, their contacts, the recording's predictions. A kernel first met in the loop
-    # costs seconds of a first run's wall time there (5-20 ms to load from a filled cache)
-    import os
+def _kernels_met_in_the_loop(runs, env=None) -> list[str]:
+    """Each run's line "name [kernels compiled or loaded after the warm-up]", from a fresh
+    process (this one has every kernel loaded by the tests before)."""
+    import json
     import subprocess
     import sys
 
+    return subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, json.dumps(runs)],
+                          check=True, capture_output=True, text=True, timeout=900,
+                          env=env).stdout.splitlines()  # fmt: skip
+
+
+def test_no_kernel_is_compiled_after_the_warm_up_on_empty_caches(tmp_path):
+    # as a first run meets them: the generated kernels' cache and numba's empty, so every
+    # kernel the loop meets first is compiled there (seconds of a first run's wall time). Past
+    # the warm-up's span and the first lift-offs; the whole walks are the next test's
+    import os
+
     env = dict(os.environ, ZMPWALK_CACHE_DIR=str(tmp_path / "zmpwalk"),
                NUMBA_CACHE_DIR=str(tmp_path / "numba"))  # fmt: skip
-    names = ["biped_walk", "quadruped_trot"]
-    out = subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, *names], check=True,
-                         capture_output=True, text=True, timeout=900, env=env).stdout  # fmt: skip
-    assert out.splitlines() == [f"{name} []" for name in names]
+    runs = [("biped_walk", ["duration=1.5"]), ("quadruped_trot", ["duration=1.5"])]
+    assert _kernels_met_in_the_loop(runs, env) == ["biped_walk []", "quadruped_trot []"]
     assert any((tmp_path / "numba").rglob("*.nbi"))  # the caches it filled were the empty ones
+
+
+def test_no_kernel_is_compiled_or_loaded_after_the_warm_up():
+    # on the filled caches, the whole of both bundled walks, their swings restarted before and
+    # at their lift-offs, their contacts, the recording's predictions: a kernel first met in
+    # the loop costs 5-20 ms of a run's wall time there (a load from numba's cache)
+    runs = [("biped_walk", []), ("quadruped_trot", [])]
+    assert _kernels_met_in_the_loop(runs) == ["biped_walk []", "quadruped_trot []"]
 
 
 def test_the_loop_gives_the_frozen_objects_back_to_the_garbage_collector(monkeypatch):
