@@ -268,11 +268,15 @@ def test_a_compiled_parameter_provider_updates_as_the_same_provider_called_from_
         com = com + 0.002 * vel
         vel = vel + rng.normal(0.0, 0.01, 3)
         u = [p.update(t, com, vel) for p in planners]
-        assert np.array_equal(u[0].com_acc, u[1].com_acc) and np.array_equal(u[0].zmp, u[1].zmp)
-        assert u[0].opt_error == u[1].opt_error
-        assert np.array_equal(compiled.U, plain.U) and np.array_equal(compiled.Udot, plain.Udot)
-    # the parameters the update used are the track's at t's nodes
-    np.testing.assert_array_equal(compiled._P[:41], planners[0]._params(_node_times(t, 1.0, 40)))
+        # rtol 1e-9: the parameters from compiled code or numpy may round differently by an
+        # ulp, which 60 continuation updates carry on (a wrong parameter is off by far more)
+        for a, b in ((u[0].com_acc, u[1].com_acc), (u[0].zmp, u[1].zmp),
+                     (compiled.U, plain.U), (compiled.Udot, plain.Udot)):  # fmt: skip
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(u[0].opt_error, u[1].opt_error, rtol=1e-6, atol=1e-12)
+    # the parameters the update used are the track's at t's nodes (rtol 1e-12: a few ulp)
+    np.testing.assert_allclose(compiled._P[:41], planners[0]._params(_node_times(t, 1.0, 40)),
+                               rtol=1e-12, atol=1e-12)
 
 
 def _biped_line_solver(preconditioner: str, kmax: int, substeps: int = 1,
