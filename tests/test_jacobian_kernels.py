@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tolerances import assert_close
 from zmpwalk._jacobian_kernels import (
     JAC_COM,
     JACP,
@@ -18,15 +19,6 @@ from zmpwalk._jacobian_kernels import (
 )
 from zmpwalk.robot import load_robot
 from zmpwalk.walking import control_kinematics
-
-
-def assert_close(got, want, err_msg=""):
-    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
-    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
-    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
-    want = np.asarray(want, dtype=float)
-    scale = float(np.nanmax(np.abs(want), initial=1.0))
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 KINDS = (JACP, JACR, JACP_DOT, JACR_DOT, JAC_COM)
 

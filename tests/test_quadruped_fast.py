@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tolerances import assert_close
 from zmpwalk._jacobian_kernels import jacobians
 from zmpwalk._quadruped_kernels import contact_points, pair_swing_tasks, swing_rows
 from zmpwalk.gait import phase_span
@@ -21,15 +22,6 @@ from zmpwalk.quadruped import quadruped_controller
 from zmpwalk.robot import load_robot
 from zmpwalk.scenario import load_scenario
 from zmpwalk.walking import control_kinematics
-
-
-def assert_close(got, want, err_msg=""):
-    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
-    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
-    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
-    want = np.asarray(want, dtype=float)
-    scale = float(np.nanmax(np.abs(want), initial=1.0))
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 
 @pytest.fixture(scope="module")

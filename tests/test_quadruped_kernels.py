@@ -5,16 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tolerances import assert_close
 from zmpwalk._quadruped_kernels import contact_points, line_zmp
-
-
-def assert_close(got, want, err_msg=""):
-    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
-    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
-    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
-    want = np.asarray(want, dtype=float)
-    scale = float(np.nanmax(np.abs(want), initial=1.0))
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 
 def test_contact_points_are_the_spheres_lowest_points():

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from tolerances import assert_close
 from zmpwalk._walking_kernels import (
     RIDGE,
     _cholesky_rows,
@@ -27,15 +28,6 @@ from zmpwalk._walking_kernels import (
     step_residual,
 )
 from zmpwalk.geometry import convex_hull, signed_margin
-
-
-def assert_close(got, want, err_msg=""):
-    """Equal up to rounding: rtol 1e-12 and an atol of 1e-12 of the largest entry (the same
-    arithmetic in another order, or fused differently by another compiler or BLAS, differs by
-    a few ulp of the terms it sums, which cancellation leaves in small entries)."""
-    want = np.asarray(want, dtype=float)
-    scale = float(np.nanmax(np.abs(want), initial=1.0))
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * scale, err_msg=err_msg)
 
 
 def _project_reference(point, support):
