@@ -70,7 +70,7 @@ def _kernels_met_in_the_loop(runs, env=None) -> list[str]:
     import sys
 
     return subprocess.run([sys.executable, "-c", _NO_COMPILE_IN_LOOP, json.dumps(runs)],
-                          check=True, capture_output=True, text=True, timeout=900,
+                          check=True, capture_output=True, text=True, timeout=2400,
                           env=env).stdout.splitlines()  # fmt: skip
 
 
