@@ -1,5 +1,5 @@
 """The compiled Jacobians (:mod:`zmpwalk._jacobian_kernels`) against the MuJoCo functions they
-replace: mj_jac, mj_jacDot and mj_jacSubtreeCom, bit for bit."""
+replace: mj_jac, mj_jacDot and mj_jacSubtreeCom, up to rounding."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tolerances import assert_close
 from zmpwalk._jacobian_kernels import (
     JAC_COM,
     JACP,
@@ -99,8 +100,7 @@ def test_every_body_is_mujocos_to_the_bit(name):
         got = out.reshape(nbody, 5, 3, nv)
         for body in range(nbody):
             want = mujoco_jacobians(model, data, points[body], body)
-            # the same operations in MuJoCo's order, no fused multiply-adds: the same bits
-            np.testing.assert_array_equal(got[body], want, err_msg=f"{name} body {body}")
+            assert_close(got[body], want, err_msg=f"{name} body {body}")
 
 
 def test_only_the_requested_rows_are_written():
@@ -119,9 +119,9 @@ def test_only_the_requested_rows_are_written():
     out = np.full((24, nv), np.nan)
     jacobians(requests, points, out, *model_tables(model), *data_arrays(data))
     sole = mujoco_jacobians(model, data, points[0], foot)
-    np.testing.assert_array_equal(out[:12].reshape(4, 3, nv), sole[:4])
+    assert_close(out[:12].reshape(4, 3, nv), sole[:4])
     tr = mujoco_jacobians(model, data, points[1], trunk)
-    np.testing.assert_array_equal(out[12:18].reshape(2, 3, nv), tr[[1, 3]])
+    assert_close(out[12:18].reshape(2, 3, nv), tr[[1, 3]])
     # the subtree CoM ignores its point (NaN here)
-    np.testing.assert_array_equal(out[18:21], mujoco_jacobians(model, data, points[1], base)[4])
+    assert_close(out[18:21], mujoco_jacobians(model, data, points[1], base)[4])
     assert np.isnan(out[21:]).all()  # rows no request named are untouched

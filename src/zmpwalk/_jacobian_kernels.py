@@ -30,6 +30,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
+
 # mjtJoint's values (mujoco.mjtJoint.mjJNT_FREE, mjJNT_BALL)
 _JNT_FREE = 0
 _JNT_BALL = 1

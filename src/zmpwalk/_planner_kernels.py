@@ -25,6 +25,8 @@ import math
 import numba
 import numpy as np
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
+
 
 @numba.njit(cache=True)
 def _height(t, stand, walk, ramp_end):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
 from zmpwalk._jacobian_kernels import jacobians
 from zmpwalk._planner_kernels import end_acceleration, relative_swing_task
 from zmpwalk._walking_kernels import dense_mass

@@ -37,6 +37,8 @@ import math
 import numba
 import numpy as np
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
+
 # MuJoCo's Jacobians (for frames) and the planners' table lookup, np.interp's, each to the bit
 # (numba's cache of a caller here does not follow edits there: clear __pycache__ after
 # changing them)

@@ -43,7 +43,10 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from zmpwalk import resources
+from zmpwalk import (
+    jit_cache,  # noqa: F401 (numba's disk cache, locked for concurrent processes)
+    resources,
+)
 from zmpwalk.errors import SolverError
 
 __all__ = ["CompiledOcp", "OcpDefinition", "compile_ocp"]

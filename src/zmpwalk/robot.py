@@ -26,7 +26,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from zmpwalk import resources
+from zmpwalk import (
+    jit_cache,  # noqa: F401 (numba's disk cache, locked for concurrent processes)
+    resources,
+)
 from zmpwalk.errors import ModelError
 from zmpwalk.robot_description import FootKind, Leg, RobotDescription
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
 from zmpwalk.errors import SolverError
 
 __all__ = [

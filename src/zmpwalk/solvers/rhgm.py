@@ -41,6 +41,7 @@ import math
 import numba
 import numpy as np
 
+from zmpwalk import jit_cache  # noqa: F401 (numba's disk cache, locked for concurrent processes)
 from zmpwalk.errors import SolverError
 from zmpwalk.ocp import CompiledOcp
 from zmpwalk.solvers._kernel_cache import cached_kernels
