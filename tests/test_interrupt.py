@@ -127,8 +127,12 @@ def test_interrupt_during_set_up_writes_nothing(tmp_path, delay):
     run.interrupt(delay)
     code, stdout = run.finish()
     err = run.text()
-    if PROGRESS in run.err:  # set-up was done by the time the signal came: not this case
-        pytest.skip("the loop had started before the signal")
+    if PROGRESS in run.err:  # set-up was done by the time the signal came: a loop interrupt
+        assert code == 1, (code, stdout, err)
+        assert_no_traceback(err)
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "interrupted"
+        return
     assert code == 130, (code, stdout, err)
     assert_no_traceback(err)
     assert "interrupted before the run's loop started" in err

@@ -3,21 +3,21 @@
 
 Schema (every key but ``model`` optional; unknown keys and wrong types are errors)::
 
-    model = "biped_renamed.xml"   # the MJCF, relative to this file
-    stance_key = "stand"          # the standing keyframe (default: "stance", "stand", the first)
-    floor = "floor"               # the ground plane geom (default: the worldbody's only plane)
+    model = "my_biped.xml"        # the MJCF, relative to this file
+    stance_key = "home"           # the standing keyframe (default: "stance", "stand", the first)
+    floor = "ground"              # the ground plane geom (default: the worldbody's only plane)
 
     [trunk]
-    body = "torso"                # default: the body of the free joint
+    body = "pelvis"               # default: the body of the free joint
 
     [[legs]]                      # all legs or none (none: inferred)
     name = "left"                 # left/right (biped); FL/FR/RL/RR (quadruped)
-    joints = ["left_hip_yaw", "left_hip_roll", "left_hip_pitch", "left_knee", ...]
-    foot = "left_foot"            # the chain's last body
+    joints = ["l_hip_z", "l_hip_x", "l_hip_y", "l_knee_y", ...]
+    foot = "l_ankle_link"         # the chain's last body
     contact = "sole"              # "sole" (box geom) or "point" (sphere geom)
-    geom = "left_sole"            # optional: default the foot's box or sphere geom
-    hip_pitch = "left_hip_pitch"  # optional: default inferred from the joint axes
-    knee = "left_knee"            # optional: likewise
+    geom = "l_sole"               # optional: default the foot's box or sphere geom
+    hip_pitch = "l_hip_y"         # optional: default inferred from the joint axes
+    knee = "l_knee_y"             # optional: likewise
 
 Every error is a :class:`RobotFileError` naming the file and the key.
 """
