@@ -22,8 +22,25 @@ def data_dir(kind: str) -> Path:
 
 
 def bundled_robot(name: str) -> Path:
-    """Path of a bundled robot's MJCF file (``biped`` -> ``assets/biped.xml``)."""
-    return data_dir("assets") / f"{name}.xml"
+    """Path of a bundled robot: its MJCF file (``biped`` -> ``assets/biped.xml``) or, for a
+    published model, its robot file (``go2`` -> ``assets/robots/go2.toml``)."""
+    assets = data_dir("assets")
+    robot_file = assets / "robots" / f"{name}.toml"
+    if not (assets / f"{name}.xml").is_file() and robot_file.is_file():
+        return robot_file
+    return assets / f"{name}.xml"
+
+
+def bundled_robot_names() -> tuple[str, ...]:
+    """Names of the bundled robots (MJCF files and published models' robot files)."""
+    try:
+        assets = data_dir("assets")
+    except FileNotFoundError:
+        return ()
+    names = {p.stem for p in assets.glob("*.xml")} | {
+        p.stem for p in (assets / "robots").glob("*.toml")
+    }
+    return tuple(sorted(names))
 
 
 def bundled_scenario(name: str) -> Path:

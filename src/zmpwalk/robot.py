@@ -682,16 +682,22 @@ def _described(
     robot: str | os.PathLike,
 ) -> tuple[RobotDescription, mujoco.MjSpec, mujoco.MjModel, list[str]]:
     """The description, the validated spec, its compiled model, and the inference's notes."""
+    from zmpwalk.robot_conversion import convert
     from zmpwalk.robot_file import load_robot_file
     from zmpwalk.robot_inference import describe
 
-    robot_file = load_robot_file(robot) if is_robot_file(robot) else None
-    spec, path = load_spec(robot_file.model if robot_file else robot)
+    source = _robot_path(robot)  # a bundled name resolves to an MJCF or a robot file
+    robot_file = load_robot_file(source) if is_robot_file(source) else None
+    spec, path = load_spec(robot_file.model if robot_file else source)
     where = str(path)
+    converted = []
+    if robot_file is not None and robot_file.conversion is not None:
+        converted = convert(spec, robot_file.conversion, where)
     _validate_spec(spec, where)
     model = _compile(spec, where)
     _validate_model(model, where)
     description, notes = describe(model, where, robot_file)
+    notes = [*(f"conversion: {line}" for line in converted), *notes]
     _index(model, description, where)  # fail on the description's names before any edit
     return description, spec, model, notes
 

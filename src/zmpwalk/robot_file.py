@@ -19,6 +19,10 @@ Schema (every key but ``model`` optional; unknown keys and wrong types are error
     hip_pitch = "left_hip_pitch"  # optional: default inferred from the joint axes
     knee = "left_knee"            # optional: likewise
 
+    [conversion]                  # optional: load-time edits of a published model (MjSpec)
+    actuators = "torque"          # servos become torque motors within their force range
+    timestep = 0.0005             # [s] physics step, in (0, 0.001]
+
 Every error is a :class:`RobotFileError` naming the file and the key.
 """
 
@@ -33,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from zmpwalk.errors import ModelError
+from zmpwalk.robot_conversion import ACTUATOR_CONVERSIONS, MAX_TIMESTEP, Conversion
 from zmpwalk.robot_description import BIPED_LEGS, QUADRUPED_LEGS, FootKind, RobotDescription
 
 __all__ = [
@@ -79,6 +84,8 @@ class RobotFile:
         model: The MJCF it points at (absolute).
         stance_key, floor, trunk: Overrides (None: inferred).
         legs: Every leg, or None (inferred).
+        conversion: Load-time edits of the model (:mod:`zmpwalk.robot_conversion`); None:
+            the model is simulated as authored.
     """
 
     path: str
@@ -87,12 +94,14 @@ class RobotFile:
     floor: str | None = None
     trunk: str | None = None
     legs: tuple[LegSpec, ...] | None = None
+    conversion: Conversion | None = None
 
     def fail(self, key: str, message: str) -> RobotFileError:
         return RobotFileError(message, path=self.path, key=key)
 
 
-_TOP = ("model", "stance_key", "floor", "trunk", "legs")
+_TOP = ("model", "stance_key", "floor", "trunk", "legs", "conversion")
+_CONVERSION = ("actuators", "timestep")
 _TRUNK = ("body",)
 _LEG = ("name", "joints", "foot", "contact", "geom", "hip_pitch", "knee")
 _LEG_REQUIRED = ("name", "joints", "foot", "contact")
@@ -225,6 +234,33 @@ def load_robot_file(path: str | os.PathLike) -> RobotFile:
             if n in names[:i]:
                 raise fail(f"legs.{i}.name", f"leg {n!r} is given twice")
         legs = tuple(specs)
+    conversion = None
+    if "conversion" in raw:
+        table = raw["conversion"]
+        if not isinstance(table, dict):
+            raise fail("conversion", f"expected a table ([conversion] ...), got {_shown(table)}")
+        keys(table, _CONVERSION, "conversion")
+        actuators = None
+        if "actuators" in table:
+            actuators = text(table["actuators"], "conversion.actuators")
+            if actuators not in ACTUATOR_CONVERSIONS:
+                raise fail(
+                    "conversion.actuators",
+                    f"unknown conversion {actuators!r}: expected \"torque\" (servos become "
+                    "torque motors within their force range)",
+                )
+        timestep = None
+        if "timestep" in table:
+            value = table["timestep"]
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise fail("conversion.timestep", f"expected a number [s], got {_shown(value)}")
+            if not (math.isfinite(value) and 0.0 < value <= MAX_TIMESTEP):
+                raise fail(
+                    "conversion.timestep",
+                    f"{value!r} s: expected a physics step in (0, {MAX_TIMESTEP:g}] s",
+                )
+            timestep = float(value)
+        conversion = Conversion(actuators=actuators, timestep=timestep)
     return RobotFile(
         path=where,
         model=str(model.resolve()),
@@ -232,6 +268,7 @@ def load_robot_file(path: str | os.PathLike) -> RobotFile:
         floor=text(raw["floor"], "floor") if "floor" in raw else None,
         trunk=trunk,
         legs=legs,
+        conversion=conversion,
     )
 
 

@@ -609,20 +609,12 @@ class _Checker:
         return MappingProxyType(out)
 
 
-def _bundled_robot_names() -> tuple[str, ...]:
-    try:
-        assets = resources.data_dir("assets")
-    except FileNotFoundError:
-        return ()
-    return tuple(sorted(p.stem for p in assets.glob("*.xml")))
-
-
 def _resolve_robot(robot: str, checker: _Checker) -> str:
     """A bundled robot's name as is, or an MJCF or robot-file path made absolute (relative to
     the scenario file)."""
     looks_like_path = robot.endswith((".xml", ".toml")) or "/" in robot or os.sep in robot
     if not looks_like_path:
-        names = _bundled_robot_names()
+        names = resources.bundled_robot_names()
         if robot not in names:
             raise checker.fail(
                 "robot",
