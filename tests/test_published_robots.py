@@ -1,0 +1,48 @@
+"""The published models (Unitree Go2, Berkeley Humanoid, Booster T1), converted at load time,
+stand under the posture controller with the criteria of their scenarios; the gaits that meet
+their targets walk as slow tests."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from zmpwalk.results import RunStatus
+from zmpwalk.robot import Robot
+from zmpwalk.scenario import load_scenario
+from zmpwalk.simulation import run_scenario
+
+SETTLE = 0.5  # [s] landing transient excluded, as in the metrics
+STANDS = ("go2_stand", "berkeley_stand", "t1_stand")
+
+
+@pytest.mark.parametrize("name", STANDS)
+def test_published_robot_stands(name):
+    result = run_scenario(load_scenario(name, overrides=["duration=2.0"]))
+    assert result.status is RunStatus.OK
+    assert result.passed, result.summary["criteria"]
+    ts = result.timeseries
+    late = ts["t"] >= SETTLE
+    robot = Robot(result.model)
+    fz = ts["contact_force_total"][late, 2]
+    assert np.max(np.abs(fz - robot.weight())) / robot.weight() < 0.01  # Σf_z = m g within 1 %
+    assert np.all(ts["foot_contact"][late])  # every foot carries > 2 % of the weight
+    # the torques stay within the published range (the converted ctrlrange, gear 1)
+    model = result.model
+    torque = ts["ctrl"] * model.actuator_gear[:, 0]
+    low, high = (model.actuator_ctrlrange * model.actuator_gear[:, :1]).T
+    assert np.all((torque >= low - 1e-9) & (torque <= high + 1e-9))  # float rounding only
+    # only the feet touch the ground (a knee or the trunk on the floor would carry weight)
+    data = mujoco.MjData(model)
+    data.qpos[:] = ts["qpos"][-1]
+    mujoco.mj_forward(model, data)
+    idx = robot.index
+    floor = idx.floor_geom
+    for c in data.contact[: data.ncon]:
+        if floor in (c.geom1, c.geom2):
+            other = c.geom2 if c.geom1 == floor else c.geom1
+            if robot.family == "quadruped":  # the foot sphere, not the calf it is on
+                assert other in idx.contact_geoms
+            else:  # a sole's foot body (its box and any other geom of the foot)
+                assert idx.foot_of_body[model.geom_bodyid[other]] >= 0
