@@ -46,9 +46,10 @@ def point_frames(
     :meth:`zmpwalk.quadruped.QuadrupedController._points`):
 
     - :func:`contact_points` into the first nfeet rows of request_points (K, 3);
-    - a swinging pair's hips' and feet's bodies ``pair_bodies`` (2, 2) (hip/foot, slot; (0, 2):
-      no pair) their origins (xpos (nbody, 3)) into request_points' last four rows, hips
-      first;
+    - a swinging pair's hips and feet ``pair_bodies`` (2, 2) (hip/foot, slot; (0, 2): no
+      pair): the hips' bodies' origins (xpos (nbody, 3)) and the feet's contact geoms'
+      centres (geom_xpos: a sphere on a foot body need not sit at its origin) into
+      request_points' last four rows, hips first;
     - :func:`~zmpwalk._jacobian_kernels.jacobians` of ``requests`` at ``request_points`` into
       ``rows`` (the model tables and MjData arrays after them are that function's);
     - M into mass_matrix (nv, nv) (:func:`~zmpwalk._walking_kernels.dense_mass` of qm and
@@ -64,7 +65,10 @@ def point_frames(
     for a in range(pair_bodies.shape[0]):
         for b in range(2):
             for i in range(3):
-                request_points[top + 2 * a + b, i] = xpos[pair_bodies[a, b], i]
+                if a == 0:
+                    request_points[top + b, i] = xpos[pair_bodies[0, b], i]
+                else:
+                    request_points[top + 2 + b, i] = geom_xpos[pair_bodies[1, b], i]
     jacobians(requests, request_points, rows, body_table, dof_table, body_mass, cdof, cdof_dot,
               cvel, subtree_com, xipos)  # fmt: skip
     dense_mass(qm, sparsity, mass_matrix)

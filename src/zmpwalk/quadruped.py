@@ -54,7 +54,7 @@ from zmpwalk.leg_planner import (
 from zmpwalk.models.point_mass import LINE_PARAMS, SPATIAL_PARAMS, point_mass_3d_line
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.planner import RhcPlanner
-from zmpwalk.robot import Robot
+from zmpwalk.robot import Robot, contact_geom
 from zmpwalk.solvers import CGMRES
 from zmpwalk.solvers.base import CompiledParams, _node_times
 from zmpwalk.tracking import PostureReference, TrackingOutput
@@ -377,12 +377,16 @@ class QuadrupedController:
             self._swing_columns = swing_rhc.task_columns
             self._swing_rows = (self._jac, self._jac_dot, self._pair_jacs[0], self._hip_jac_dots,
                                 self._qvel, self._contact_points)  # fmt: skip
+            # per leg: its hip pitch joint's body, its foot body and the foot's contact geom
+            # (the foot's centre is the sphere's, which need not be the foot body's origin)
             legs = {
-                leg.name: (model.jnt_bodyid[model.joint(leg.hip_pitch).id], model.body(leg.foot).id)
-                for leg in robot.description.legs
-            }
-            # per pair (front, rear): its bodies (hip/foot, slot) to gather the positions,
-            # and its requests: each hip's J and J̇, then each foot's J, at their origins
+                leg.name: (model.jnt_bodyid[model.joint(leg.hip_pitch).id], idx.foot_bodies[k],
+                           idx.contact_geoms[k])
+                for k, leg in enumerate(robot.description.legs)
+            }  # fmt: skip
+            # per pair (front, rear): its hips' bodies and feet's contact geoms (hip/foot,
+            # slot) to gather the positions, and its requests: each hip's J and J̇ at its
+            # body's origin, then each foot's J at its sphere's centre
             first = 6 * nf + 9  # _pair_jacs' first row, then _hip_jac_dots'
             for pair in set(self._pairs) - {None}:
                 hips = [(legs[n][0], first + 3 * k, -1, first + 12 + 3 * k, -1, -1)
@@ -390,7 +394,7 @@ class QuadrupedController:
                 pair_feet = [(legs[n][1], first + 6 + 3 * k, -1, -1, -1, -1)
                              for k, n in enumerate(pair)]  # fmt: skip
                 requests = np.array([*common, *hips, *pair_feet], dtype=np.int64)
-                bodies = np.array([[legs[n][0] for n in pair], [legs[n][1] for n in pair]],
+                bodies = np.array([[legs[n][0] for n in pair], [legs[n][2] for n in pair]],
                                   dtype=np.int64)  # fmt: skip
                 self._frame_requests[pair] = (bodies, requests)
 
@@ -688,12 +692,13 @@ def _swinging_pair(phase: TrotPhase) -> tuple[str, str] | None:
 
 def quadruped_leg(robot: Robot, stance_qpos) -> tuple[LegGeometry, list[tuple[float, float]]]:
     """The quadruped's leg as the seed's 2-link leg (:func:`zmpwalk.walking.lumped_leg`: hip
-    flexion axis → knee axis → foot centre; knees behind) and the
+    flexion axis → knee axis → foot centre, the contact sphere's; knees behind) and the
     (forward, up) offsets of a front and a rear hip from the CoM in the stance [m, kg]."""
     model = robot.model
     description = robot.description
     front, rear = description.groups["left"]  # the legs of one side: a front and a rear one
-    lengths, masses, data = lumped_leg(robot, description.leg(front))
+    leg = description.leg(front)
+    lengths, masses, data = lumped_leg(robot, leg, end_geom=contact_geom(model, leg))
     radius = description.leg(front).contact.size[0]
     geometry = LegGeometry(lengths=lengths, masses=masses, sole=(0.0, radius), knee=1.0)
     data.qpos[:] = stance_qpos

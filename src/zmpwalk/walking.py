@@ -244,9 +244,10 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
 MODEL_LEG = "left"  # the biped leg whose geometry the RHC's 2-link leg takes (both are alike)
 
 
-def lumped_leg(robot: Robot, leg: Leg):
+def lumped_leg(robot: Robot, leg: Leg, end_geom: int | None = None):
     """A leg as the seed's 2-link leg (Fig. 13, l_c = l) at the zero pose: (l1, l2), hip pitch
-    axis → knee axis → end (the foot body's origin), and (m1, m2), the first link's mass at
+    axis → knee axis → end (the foot body's origin, or the centre of the geom ``end_geom``:
+    a point foot's sphere), and (m1, m2), the first link's mass at
     the knee and the second's at the end, each lumped so that its gravity moment about the
     joint above is the robot's [m, kg]; and the model's data at that pose. The first link is
     the leg's bodies from the hip pitch joint's down to the knee's (exclusive), the second the
@@ -254,6 +255,7 @@ def lumped_leg(robot: Robot, leg: Leg):
 
     Args:
         leg: The leg, from the robot's description.
+        end_geom: The geom whose centre is the leg's end (None: the foot body's origin).
     """
     model = robot.model
     data = mujoco.MjData(model)
@@ -264,7 +266,7 @@ def lumped_leg(robot: Robot, leg: Leg):
     split = bodies.index(model.jnt_bodyid[model.joint(leg.knee).id])
     start = bodies.index(model.jnt_bodyid[model.joint(leg.hip_pitch).id])
     foot = model.body(leg.foot).id
-    end = data.xpos[foot]
+    end = data.xpos[foot] if end_geom is None else data.geom_xpos[end_geom]
     l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
 
     def moment(body, joint):  # the body's mass × its CoM's distance from the joint
