@@ -181,7 +181,9 @@ def _stance_residual_and_jacobian(
         rows_r.append(point - pos)
         rows_j.append(jacp.copy())
         if idx.foot_kind is FootKind.SOLE:
-            rows_r.append(_rot_error(data.xmat[idx.foot_bodies[k]].reshape(3, 3), rot))
+            # the sole's frame (the box geom's), not the foot body's: published models often
+            # orient a foot body's axes unlike its sole's
+            rows_r.append(_rot_error(data.geom_xmat[g].reshape(3, 3), rot))
             rows_j.append(jacr.copy())
     mujoco.mj_jacBody(model, data, None, jacr, idx.trunk_body)
     rows_r.append(_rot_error(data.xmat[idx.trunk_body].reshape(3, 3), trunk_rot))
@@ -286,8 +288,8 @@ class PostureController:
         self._foot_targets = []
         for k in range(idx.nfeet):
             pose = robot.foot_pose(data, k)
-            rot = data.xmat[idx.foot_bodies[k]].reshape(3, 3)
-            sole_z = data.geom_xmat[idx.contact_geoms[k]].reshape(3, 3)[:, 2]
+            rot = data.geom_xmat[idx.contact_geoms[k]].reshape(3, 3)  # the sole's frame
+            sole_z = rot[:, 2]
             position = pose.position - up * float(up @ (pose.position - p0))
             target_rot = _align(sole_z, up) @ rot if idx.foot_kind is FootKind.SOLE else rot
             self._foot_targets.append((position, target_rot.copy()))
