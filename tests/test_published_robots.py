@@ -46,3 +46,38 @@ def test_published_robot_stands(name):
                 assert other in idx.contact_geoms
             else:  # a sole's foot body (its box and any other geom of the foot)
                 assert idx.foot_of_body[model.geom_bodyid[other]] >= 0
+
+
+@pytest.mark.slow
+def test_t1_walks_with_its_criteria():
+    """t1_walk as bundled: speed ≥ 0.25 m/s, ≥ 12 touchdowns, measured ZMP ≥ 5 mm inside on
+    99 % of single-support ticks, tracking RMS ≤ 2.5 cm, saturation ≤ 2 % (its criteria)."""
+    result = run_scenario(load_scenario("t1_walk"))
+    assert result.status is RunStatus.OK
+    assert result.passed, result.summary["criteria"]
+    criteria = result.summary["criteria"]
+    assert criteria["min_forward_speed"]["value"] >= 0.25
+    assert criteria["max_ss_zmp_tracking_rms"]["value"] <= 0.025
+    # the posture task holds the joints no leg uses (waist, head, arms) near the stance
+    model = result.model
+    robot = Robot(model)
+    posture = [model.joint(j).qposadr[0] for j in robot.description.posture_joints]
+    drift = np.abs(result.timeseries["qpos"][:, posture] - robot.stand_qpos()[posture])
+    assert drift.max() < 0.2  # [rad] held (the waist yaws 0.14 rad with the steps), not hanging
+
+
+@pytest.mark.slow
+def test_go2_crawls_on_three_feet_or_more():
+    """go2_crawl shortened to 8 swings: it moves forward and at least three feet carry it at
+    every tick after the landing."""
+    result = run_scenario(
+        load_scenario("go2_crawl", overrides=["gait.n_steps=8", "duration=7.5"])
+    )
+    assert result.status is RunStatus.OK
+    ts = result.timeseries
+    late = ts["t"] >= SETTLE
+    assert ts["foot_contact"][late].sum(axis=1).min() >= 3
+    assert ts["cog"][-1, 0] - ts["cog"][0, 0] > 0.15  # [m] 7 swings of 0.05 m, less the start
+    criteria = result.summary["criteria"]
+    assert criteria["min_3foot_zmp_margin_p1"]["passed"]
+    assert criteria["max_saturation_fraction"]["passed"]

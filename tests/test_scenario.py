@@ -494,3 +494,16 @@ def test_bare_name_loads_the_bundled_file(tmp_path, monkeypatch):
     assert (s.name, s.source, s.seed) == ("demo", str(tmp_path / "demo.toml"), 9)
     with pytest.raises(ScenarioError, match="bundled scenarios are demo"):
         load_scenario("demo2")
+
+
+def test_tracking_defaults_are_the_walking_controllers():
+    """[tracking]'s defaults are WalkingGains' own: a scenario without the section walks as
+    before."""
+    import dataclasses
+
+    from zmpwalk.scenario import TrackingConfig
+    from zmpwalk.walking import WalkingGains
+
+    defaults = WalkingGains()
+    for f in dataclasses.fields(TrackingConfig):
+        assert getattr(TrackingConfig(), f.name) == getattr(defaults, f.name), f.name

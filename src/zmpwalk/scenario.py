@@ -286,6 +286,64 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class TrackingConfig:
+    """``[tracking]``: the biped walking controller's task bandwidths and weights (its
+    ``WalkingGains``; the defaults are the bundled biped's). A robot whose trunk is a small
+    part of its mass (the legs a third each) needs a stiffer trunk task: the swing leg's
+    reaction otherwise rolls the trunk."""
+
+    trunk_omega: float = _key(
+        "float",
+        "bandwidth of the trunk orientation's PD; higher holds the trunk stiffer",
+        20.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_trunk: float = _key(
+        "float",
+        "weight of the trunk orientation task against the swing (30) and posture (0.3) tasks",
+        3.0,
+        low=0.0,
+        high=1e4,
+        low_open=True,
+    )
+    swing_omega: float = _key(
+        "float",
+        "bandwidth of the swing foot's PD (critically damped)",
+        40.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_swing: float = _key(
+        "float", "weight of the swing foot task", 30.0, low=0.0, high=1e4, low_open=True
+    )
+    posture_omega: float = _key(
+        "float",
+        "bandwidth of the joint-posture regularisation (holds joints no task uses: waist, arms)",
+        5.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_posture: float = _key(
+        "float", "weight of the joint-posture task", 0.3, low=0.0, high=1e4, low_open=True
+    )
+    cop_margin: float = _key(
+        "float",
+        "each foot's CoP is kept this far inside its sole; larger is safer, leaves less reach",
+        0.01,
+        unit="m",
+        low=0.0,
+        high=0.1,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class TerrainConfig:
     """``[terrain]``: the ground the robot walks on."""
 
@@ -454,6 +512,10 @@ class Scenario:
     planner: PlannerConfig = field(
         default_factory=PlannerConfig,
         metadata={"section": PlannerConfig, "doc": "RHC planner and solver"},
+    )
+    tracking: TrackingConfig = field(
+        default_factory=TrackingConfig,
+        metadata={"section": TrackingConfig, "doc": "biped walking controller's task gains"},
     )
     terrain: TerrainConfig = field(
         default_factory=TerrainConfig, metadata={"section": TerrainConfig, "doc": "ground shape"}

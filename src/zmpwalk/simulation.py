@@ -68,6 +68,7 @@ from zmpwalk.walking import (
     MODEL_LEG,
     StepAdjustment,
     WalkingController,
+    WalkingGains,
     leg_geometry,
     multibody_zmp_offset,
     walking_height,
@@ -227,9 +228,14 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         planner = PreviewPlanner(track, com[:2], height=height, ground=ground, dt=period)
     planner.warm_up(com, np.zeros(3))
     adjustment = StepAdjustment(enabled=g.adjust_steps)
+    tr = scenario.tracking
+    gains = WalkingGains(trunk_omega=tr.trunk_omega, w_trunk=tr.w_trunk,
+                         swing_omega=tr.swing_omega, w_swing=tr.w_swing,
+                         posture_omega=tr.posture_omega, w_posture=tr.w_posture,
+                         cop_margin=tr.cop_margin)  # fmt: skip
     return WalkingController(
-        robot, q0, gait, planner, control_period=period, ground=ground, adjustment=adjustment,
-        terrain=terrain, swing_rhc=swing_rhc,
+        robot, q0, gait, planner, control_period=period, ground=ground, gains=gains,
+        adjustment=adjustment, terrain=terrain, swing_rhc=swing_rhc,
     )  # fmt: skip
 
 
