@@ -81,3 +81,23 @@ def test_go2_crawls_on_three_feet_or_more():
     criteria = result.summary["criteria"]
     assert criteria["min_3foot_zmp_margin_p1"]["passed"]
     assert criteria["max_saturation_fraction"]["passed"]
+
+
+@pytest.mark.slow
+def test_go2_trots_on_its_feet_only():
+    """go2_trot as bundled passes its criteria (≥ 0.3 m/s, ≥ 20 touchdowns, reference ZMP within
+    1 cm of the diagonal, tilt ≤ 5°, saturation ≤ 2 %), and only the foot spheres touch the
+    ground (not a calf or a thigh, which are on the foot's body or above it)."""
+    result = run_scenario(load_scenario("go2_trot"))
+    assert result.status is RunStatus.OK
+    assert result.passed, result.summary["criteria"]
+    model = result.model
+    idx = Robot(model).index
+    data = mujoco.MjData(model)
+    for qpos in result.timeseries["qpos"][::10]:  # every 20 ms
+        data.qpos[:] = qpos
+        mujoco.mj_forward(model, data)
+        for c in data.contact[: data.ncon]:
+            if idx.floor_geom in (c.geom1, c.geom2) and c.dist < 0:
+                other = c.geom2 if c.geom1 == idx.floor_geom else c.geom1
+                assert other in idx.contact_geoms, model.geom(other).name

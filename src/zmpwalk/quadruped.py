@@ -618,8 +618,10 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
     ground = float(np.mean([p[2] for p in feet.values()]))
     centre = np.mean([p[:2] for p in feet.values()], axis=0)
     g = scenario.gait
+    half_length, half_width = nominal_stance(robot)
     common = dict(
         n_steps=g.n_steps, step_length=g.step_length, start_delay=g.start_delay,
+        half_length=half_length, half_width=half_width,
         lateral_step=g.lateral_step, turn_deg=g.turn, swing_height=g.swing_height,
         start=(float(centre[0]), float(centre[1]), 0.0),
         start_feet={n: p[:2] for n, p in feet.items()},
@@ -679,6 +681,20 @@ def quadruped_controller(scenario, robot: Robot, stance: NDArray) -> QuadrupedCo
         swing_rhc.warm_up()
     return QuadrupedController(robot, q0, gait, planner, control_period=period, ground=ground,
                                swing_rhc=swing_rhc)  # fmt: skip
+
+
+def nominal_stance(robot: Robot) -> tuple[float, float]:
+    """Half the length and half the width [m] of the feet's rectangle in the stance keyframe
+    (about its centre, trunk frame = world at the keyframe): where the gait puts the feet
+    about the body at every step, so each robot trots on its own stance."""
+    model = robot.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = robot.stand_qpos()
+    mujoco.mj_kinematics(model, data)
+    feet = np.array([robot.foot_pose(data, n).position[:2] for n in QUADRUPED_FEET])  # (4, 2)
+    offsets = np.abs(feet - feet.mean(axis=0))
+    # to the micrometre: the keyframe's geometry, not the float noise of its kinematics
+    return round(float(offsets[:, 0].mean()), 6), round(float(offsets[:, 1].mean()), 6)
 
 
 def _swinging_pair(phase: TrotPhase) -> tuple[str, str] | None:
