@@ -104,6 +104,10 @@ class WalkingGains:
     cop_margin: float = 0.01
 
 
+FRICTION_VELOCITY = 0.05
+"""[rad/s] joint speed over which the friction-loss feedforward reaches tanh(1) of its size
+(smooth through zero, where the friction holds the joint)."""
+
 STEP_LIFT = 0.25
 """Fraction of a swing over a step's edge the foot rises before it moves (see swing_path)."""
 
@@ -560,6 +564,12 @@ class WalkingController:
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
+        # the joints' dry friction (MJCF frictionloss): a constraint force the QP's dynamics
+        # (M q̈ + h − q_passive) lack; on a light robot with geared joints it holds back every
+        # slow motion (the CoM lags its plan by centimetres), so the motors add it along the
+        # commanded motion. None: no friction loss (the QP's torques as they are)
+        friction = model.dof_frictionloss[idx.actuator_dof] / idx.actuator_gear
+        self._friction = friction.copy() if np.any(friction > 0.0) else None
         # the walking controller needs box soles (CoPs); their centre is half the box's
         # height below the geom's centre, along its z axis
         self._contact_geoms = np.asarray(idx.contact_geoms)
@@ -863,6 +873,12 @@ class WalkingController:
             self._headings[self._phase_index], self._foot_ground, self._foot_pitch,
             self.last_zmp_command,
         )  # fmt: skip
+        if self._friction is not None:
+            dof = idx.actuator_dof
+            motion = np.tanh((qvel[dof] + qacc[dof] * self.period) / FRICTION_VELOCITY)
+            raw = ctrl + self._friction * motion
+            ctrl = np.minimum(np.maximum(raw, idx.ctrl_low), idx.ctrl_high)
+            saturated = saturated | (ctrl != raw)
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com, zmp=zmp_ref
         )
