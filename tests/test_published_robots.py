@@ -101,3 +101,17 @@ def test_go2_trots_on_its_feet_only():
             if idx.floor_geom in (c.geom1, c.geom2) and c.dist < 0:
                 other = c.geom2 if c.geom1 == idx.floor_geom else c.geom1
                 assert other in idx.contact_geoms, model.geom(other).name
+
+
+@pytest.mark.slow
+def test_berkeley_humanoid_walks_with_its_criteria():
+    """berkeley_walk as bundled: speed ≥ 0.2 m/s, ≥ 12 touchdowns, measured ZMP ≥ 5 mm inside on
+    99 % of single-support ticks, tracking RMS ≤ 2 cm, saturation ≤ 2 % (its criteria)."""
+    result = run_scenario(load_scenario("berkeley_walk"))
+    assert result.status is RunStatus.OK
+    assert result.passed, result.summary["criteria"]
+    criteria = result.summary["criteria"]
+    assert criteria["min_forward_speed"]["value"] >= 0.2
+    assert criteria["min_ss_zmp_margin_p1"]["value"] >= 0.005
+    assert criteria["max_ss_zmp_tracking_rms"]["value"] <= 0.02
+
