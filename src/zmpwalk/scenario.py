@@ -482,8 +482,9 @@ class Scenario:
     description: str = _key("str", "one-line description shown by `zmpwalk list`", "")
     robot: str = _key(
         "str",
-        "bundled robot (biped, quadruped), or path to an MJCF .xml file or a robot .toml file "
-        "(docs/robots.md), relative to the scenario file",
+        "bundled robot (biped, quadruped; the published go2, berkeley_humanoid, booster_t1), "
+        "or path to an MJCF .xml file or a robot .toml file (docs/robots.md), relative to the "
+        "scenario file",
     )
     duration: float = _key("float", "simulated time", unit="s", low=0.0, high=3600.0, low_open=True)
     seed: int = _key(
