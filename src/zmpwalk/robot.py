@@ -316,7 +316,8 @@ def _validate_model(model: mujoco.MjModel, where: str) -> None:
         ):
             raise ModelError(
                 f"{where}: actuator {name!r} is not a torque motor: zmpwalk computes joint "
-                "torques, so use <motor> (no position/velocity servos, no activation dynamics)"
+                "torques, so use <motor> (no position/velocity servos, no activation dynamics), "
+                'or convert the servos in a robot file: [conversion] actuators = "torque"'
             )
         low, high = model.actuator_ctrlrange[i]
         if not model.actuator_ctrllimited[i] or not (np.isfinite(low) and np.isfinite(high)):
