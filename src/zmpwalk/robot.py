@@ -319,7 +319,8 @@ def _validate_model(model: mujoco.MjModel, where: str) -> None:
         ):
             raise ModelError(
                 f"{where}: actuator {name!r} is not a torque motor: zmpwalk computes joint "
-                "torques, so use <motor> (no position/velocity servos, no activation dynamics)"
+                "torques, so use <motor> (no position/velocity servos, no activation dynamics), "
+                'or convert the servos in a robot file: [conversion] actuators = "torque"'
             )
         low, high = model.actuator_ctrlrange[i]
         if not model.actuator_ctrllimited[i] or not (np.isfinite(low) and np.isfinite(high)):
@@ -685,16 +686,22 @@ def _described(
     robot: str | os.PathLike,
 ) -> tuple[RobotDescription, mujoco.MjSpec, mujoco.MjModel, list[str]]:
     """The description, the validated spec, its compiled model, and the inference's notes."""
+    from zmpwalk.robot_conversion import convert
     from zmpwalk.robot_file import load_robot_file
     from zmpwalk.robot_inference import describe
 
-    robot_file = load_robot_file(robot) if is_robot_file(robot) else None
-    spec, path = load_spec(robot_file.model if robot_file else robot)
+    source = _robot_path(robot)  # a bundled name resolves to an MJCF or a robot file
+    robot_file = load_robot_file(source) if is_robot_file(source) else None
+    spec, path = load_spec(robot_file.model if robot_file else source)
     where = str(path)
+    converted = []
+    if robot_file is not None and robot_file.conversion is not None:
+        converted = convert(spec, robot_file.conversion, where)
     _validate_spec(spec, where)
     model = _compile(spec, where)
     _validate_model(model, where)
     description, notes = describe(model, where, robot_file)
+    notes = [*(f"conversion: {line}" for line in converted), *notes]
     _index(model, description, where)  # fail on the description's names before any edit
     return description, spec, model, notes
 

@@ -313,6 +313,64 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class TrackingConfig:
+    """``[tracking]``: the biped walking controller's task bandwidths and weights (its
+    ``WalkingGains``; the defaults are the bundled biped's). A robot whose trunk is a small
+    part of its mass (the legs a third each) needs a stiffer trunk task: the swing leg's
+    reaction otherwise rolls the trunk."""
+
+    trunk_omega: float = _key(
+        "float",
+        "bandwidth of the trunk orientation's PD; higher holds the trunk stiffer",
+        20.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_trunk: float = _key(
+        "float",
+        "weight of the trunk orientation task against the swing (30) and posture (0.3) tasks",
+        3.0,
+        low=0.0,
+        high=1e4,
+        low_open=True,
+    )
+    swing_omega: float = _key(
+        "float",
+        "bandwidth of the swing foot's PD (critically damped)",
+        40.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_swing: float = _key(
+        "float", "weight of the swing foot task", 30.0, low=0.0, high=1e4, low_open=True
+    )
+    posture_omega: float = _key(
+        "float",
+        "bandwidth of the joint-posture regularisation (holds joints no task uses: waist, arms)",
+        5.0,
+        unit="rad/s",
+        low=0.0,
+        high=200.0,
+        low_open=True,
+    )
+    w_posture: float = _key(
+        "float", "weight of the joint-posture task", 0.3, low=0.0, high=1e4, low_open=True
+    )
+    cop_margin: float = _key(
+        "float",
+        "each foot's CoP is kept this far inside its sole; larger is safer, leaves less reach",
+        0.01,
+        unit="m",
+        low=0.0,
+        high=0.1,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class TerrainConfig:
     """``[terrain]``: the ground the robot walks on."""
 
@@ -451,8 +509,9 @@ class Scenario:
     description: str = _key("str", "one-line description shown by `zmpwalk list`", "")
     robot: str = _key(
         "str",
-        "bundled robot (biped, quadruped), or path to an MJCF .xml file or a robot .toml file "
-        "(docs/robots.md), relative to the scenario file",
+        "bundled robot (biped, quadruped; the published go2, berkeley_humanoid, booster_t1), "
+        "or path to an MJCF .xml file or a robot .toml file (docs/robots.md), relative to the "
+        "scenario file",
     )
     duration: float = _key("float", "simulated time", unit="s", low=0.0, high=3600.0, low_open=True)
     seed: int = _key(
@@ -481,6 +540,10 @@ class Scenario:
     planner: PlannerConfig = field(
         default_factory=PlannerConfig,
         metadata={"section": PlannerConfig, "doc": "RHC planner and solver"},
+    )
+    tracking: TrackingConfig = field(
+        default_factory=TrackingConfig,
+        metadata={"section": TrackingConfig, "doc": "biped walking controller's task gains"},
     )
     terrain: TerrainConfig = field(
         default_factory=TerrainConfig, metadata={"section": TerrainConfig, "doc": "ground shape"}
@@ -636,20 +699,12 @@ class _Checker:
         return MappingProxyType(out)
 
 
-def _bundled_robot_names() -> tuple[str, ...]:
-    try:
-        assets = resources.data_dir("assets")
-    except FileNotFoundError:
-        return ()
-    return tuple(sorted(p.stem for p in assets.glob("*.xml")))
-
-
 def _resolve_robot(robot: str, checker: _Checker) -> str:
     """A bundled robot's name as is, or an MJCF or robot-file path made absolute (relative to
     the scenario file)."""
     looks_like_path = robot.endswith((".xml", ".toml")) or "/" in robot or os.sep in robot
     if not looks_like_path:
-        names = _bundled_robot_names()
+        names = resources.bundled_robot_names()
         if robot not in names:
             raise checker.fail(
                 "robot",

@@ -104,6 +104,10 @@ class WalkingGains:
     cop_margin: float = 0.01
 
 
+FRICTION_VELOCITY = 0.05
+"""[rad/s] joint speed over which the friction-loss feedforward reaches tanh(1) of its size
+(smooth through zero, where the friction holds the joint)."""
+
 STEP_LIFT = 0.25
 """Fraction of a swing over a step's edge the foot rises before it moves (see swing_path)."""
 
@@ -244,9 +248,10 @@ def swing_path(phase, t: float, p0, yaw0: float, ground: float, height: float, l
 MODEL_LEG = "left"  # the biped leg whose geometry the RHC's 2-link leg takes (both are alike)
 
 
-def lumped_leg(robot: Robot, leg: Leg):
+def lumped_leg(robot: Robot, leg: Leg, end_geom: int | None = None):
     """A leg as the seed's 2-link leg (Fig. 13, l_c = l) at the zero pose: (l1, l2), hip pitch
-    axis → knee axis → end (the foot body's origin), and (m1, m2), the first link's mass at
+    axis → knee axis → end (the foot body's origin, or the centre of the geom ``end_geom``:
+    a point foot's sphere), and (m1, m2), the first link's mass at
     the knee and the second's at the end, each lumped so that its gravity moment about the
     joint above is the robot's [m, kg]; and the model's data at that pose. The first link is
     the leg's bodies from the hip pitch joint's down to the knee's (exclusive), the second the
@@ -254,6 +259,7 @@ def lumped_leg(robot: Robot, leg: Leg):
 
     Args:
         leg: The leg, from the robot's description.
+        end_geom: The geom whose centre is the leg's end (None: the foot body's origin).
     """
     model = robot.model
     data = mujoco.MjData(model)
@@ -264,7 +270,7 @@ def lumped_leg(robot: Robot, leg: Leg):
     split = bodies.index(model.jnt_bodyid[model.joint(leg.knee).id])
     start = bodies.index(model.jnt_bodyid[model.joint(leg.hip_pitch).id])
     foot = model.body(leg.foot).id
-    end = data.xpos[foot]
+    end = data.xpos[foot] if end_geom is None else data.geom_xpos[end_geom]
     l1, l2 = float(np.linalg.norm(knee - hip)), float(np.linalg.norm(end - knee))
 
     def moment(body, joint):  # the body's mass × its CoM's distance from the joint
@@ -558,6 +564,12 @@ class WalkingController:
         self._trunk_xmat = data.xmat[idx.trunk_body]
         self._com = data.subtree_com[idx.base_body]
         self._damping = model.dof_damping
+        # the joints' dry friction (MJCF frictionloss): a constraint force the QP's dynamics
+        # (M q̈ + h − q_passive) lack; on a light robot with geared joints it holds back every
+        # slow motion (the CoM lags its plan by centimetres), so the motors add it along the
+        # commanded motion. None: no friction loss (the QP's torques as they are)
+        friction = model.dof_frictionloss[idx.actuator_dof] / idx.actuator_gear
+        self._friction = friction.copy() if np.any(friction > 0.0) else None
         # the walking controller needs box soles (CoPs); their centre is half the box's
         # height below the geom's centre, along its z axis
         self._contact_geoms = np.asarray(idx.contact_geoms)
@@ -861,6 +873,12 @@ class WalkingController:
             self._headings[self._phase_index], self._foot_ground, self._foot_pitch,
             self.last_zmp_command,
         )  # fmt: skip
+        if self._friction is not None:
+            dof = idx.actuator_dof
+            motion = np.tanh((qvel[dof] + qacc[dof] * self.period) / FRICTION_VELOCITY)
+            raw = ctrl + self._friction * motion
+            ctrl = np.minimum(np.maximum(raw, idx.ctrl_low), idx.ctrl_high)
+            saturated = saturated | (ctrl != raw)
         ref = PostureReference(
             qpos=qpos.copy(), qvel=qvel.copy(), qacc=qacc, com=plan.com, zmp=zmp_ref
         )
