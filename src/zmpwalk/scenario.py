@@ -276,11 +276,22 @@ class PlannerConfig:
         low_open=True,
     )
     gmres_iterations: int = _key("int", "GMRES (Krylov) iterations per update", 10, low=1, high=100)
+    formulation: str = _key(
+        "str",
+        "RHC: \"decoupled\" solves the CoG RHC, then (with planner.swing_leg) a swing-leg RHC "
+        "along its plan; \"appended\" solves one RHC of the CoG with the swinging leg "
+        "appended (the seed's eq. 4.11: nonlinear leg, slack clearance, the ZMP an input; the "
+        "point mass alone in double support; the biped on flat ground)",
+        "decoupled",
+        choices=("decoupled", "appended"),
+    )
     swing_leg: bool = _key(
         "bool",
         "RHC: plan each swing with the seed's swing-leg RHC (slack clearance, §4; the biped's "
         "2-link leg, a trot's swinging diagonal pair; not the crawl, not on terrain); false "
-        "(and the preview baseline): the swing feet follow their paths",
+        "(and the preview baseline): the swing feet follow their paths. The decoupled "
+        "formulation's second RHC: the appended one plans the swing leg in its own problem "
+        "either way",
         False,
     )
 

@@ -53,7 +53,13 @@ from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
 from zmpwalk.gait import TrotGait, TrotPhase, plan_biped_walk
 from zmpwalk.leg_planner import SwingLegRhc
-from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
+from zmpwalk.planner import (
+    AppendedPlanner,
+    HeightProfile,
+    PreviewPlanner,
+    RhcPlanner,
+    ZmpTrack,
+)
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
@@ -137,6 +143,14 @@ def _place_on_ground(robot: Robot, data: mujoco.MjData) -> None:
 
 def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     gait = scenario.gait
+    appended = scenario.planner.formulation == "appended"
+    if appended and not (scenario.planner.kind == "rhc" and gait.kind == "walk"):
+        raise ScenarioError(
+            'planner.formulation = "appended" is available for the biped\'s walk with '
+            'planner.kind = "rhc": use "decoupled" here',
+            path=scenario.source,
+            key="planner.formulation",
+        )
     if gait.kind == "walk" and robot.family == "biped":
         return _walking_controller(scenario, robot, stance)
     if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
@@ -211,8 +225,12 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     if p.kind == "rhc":
         settings = dict(height=height, dt=period, horizon=p.horizon, n_div=p.n_div, zeta=p.zeta,
                         gmres_iterations=p.gmres_iterations, ground=ground)  # fmt: skip
-        planner = RhcPlanner(track, **settings)
-        if p.swing_leg:
+        if p.formulation == "appended":
+            _check_appended(scenario, terrain)
+            planner = AppendedPlanner(track, leg=leg_geometry(robot), **settings)
+        else:
+            planner = RhcPlanner(track, **settings)
+        if p.swing_leg and p.formulation == "decoupled":
             if terrain is not None:
                 raise ScenarioError(
                     "planner.swing_leg plans the swing over flat ground: set it false on "
@@ -231,6 +249,17 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         robot, q0, gait, planner, control_period=period, ground=ground, adjustment=adjustment,
         terrain=terrain, swing_rhc=swing_rhc,
     )  # fmt: skip
+
+
+def _check_appended(scenario: Scenario, terrain) -> None:
+    """The appended formulation's limit, as a scenario error: flat ground."""
+    if terrain is not None:
+        raise ScenarioError(
+            'planner.formulation = "appended" plans the swing over flat ground: use '
+            '"decoupled" on terrain (terrain.slope, terrain.step_height)',
+            path=scenario.source,
+            key="planner.formulation",
+        )
 
 
 def biped_hip_offset(robot: Robot) -> tuple[float, float]:
@@ -857,6 +886,7 @@ def run_scenario(
             else "posture (computed torque)"
         ),
         "gait": scenario.gait.kind,
+        "formulation": scenario.planner.formulation,
         "solver_fallbacks": values["solver_fallbacks"],
         "ctrl_rejected": ctrl_rejected,
     }

@@ -58,6 +58,7 @@ from zmpwalk._walking_kernels import (
 )
 from zmpwalk.gait import BipedGait, Footstep, Side, SupportPhase, phase_span
 from zmpwalk.leg_planner import LegGeometry, LocalPlan, SwingLegRhc, ankle_path_spec
+from zmpwalk.planner import AppendedPlanner
 from zmpwalk.robot import Robot
 from zmpwalk.robot_description import Leg
 from zmpwalk.terrain import Terrain
@@ -619,7 +620,10 @@ class WalkingController:
         # of a swing it takes the swing leg's hip and ankle (positions and velocities,
         # through their Jacobians) and gives the swing foot's sagittal acceleration
         self.swing_rhc = swing_rhc
-        if swing_rhc is not None:
+        # the appended formulation: one planner for the CoG and the swing leg, which measures
+        # the leg before it plans (see _measure_appended)
+        self._appended = isinstance(planner, AppendedPlanner)
+        if swing_rhc is not None or self._appended:
             legs = {side: robot.description.leg(side.value) for side in Side}
             self._leg_bodies = {
                 self._side[side]: (model.jnt_bodyid[model.joint(leg.hip_pitch).id],
@@ -628,7 +632,8 @@ class WalkingController:
             }  # fmt: skip
             # hip, ankle (the last requests'): the points and Jacobians the RHC measures
             self._leg_points = self._request_points[-2:]
-            self._local_plan = LocalPlan(swing_rhc.settings.horizon)  # the plan it follows
+            if swing_rhc is not None:  # the plan it follows
+                self._local_plan = LocalPlan(swing_rhc.settings.horizon)
             self._leg_jacs = self._jacobian_rows[n_kin + 3 : n_kin + 9].reshape(2, 3, nv)
             self._hip_jac_dot = self._jacobian_rows[n_kin + 9 :]
             for foot, (hip, ankle) in self._leg_bodies.items():
@@ -639,7 +644,7 @@ class WalkingController:
         # the swing leg's hip and ankle bodies (-1: its points not wanted)
         none = (self._requests[None], np.full(2, -1, dtype=np.int64))
         self._frame_requests = dict.fromkeys((None, *range(nf)), none)
-        if swing_rhc is not None:
+        if swing_rhc is not None or self._appended:
             for foot, bodies in self._leg_bodies.items():
                 self._frame_requests[foot] = (self._requests[foot],
                                               np.array(bodies, dtype=np.int64))  # fmt: skip
@@ -781,11 +786,32 @@ class WalkingController:
             cached = self._swing_path = (phase, start, path[None])
         rhc.update(t, phase.start, cached[2], self._local_plan(t, com, com_vel, acc_des))
 
+    def _measure_appended(self, t: float, swing: int, com) -> None:
+        """Hand the appended planner the swing of this tick: its key (the phase's start), the
+        swing ankle's path and the leg's hip and ankle, measured (velocities from the
+        Jacobians :meth:`_frames` computed)."""
+        phase, start = self._phase, self._swing_start[swing]
+        cached = self._swing_path
+        if cached[0] is not phase or cached[1] is not start:
+            p0, yaw0, _ = start
+            path = ankle_path_spec(phase, self.ground, self.gait.swing_height,
+                                   self.planner.leg.sole, p0, yaw0)  # fmt: skip
+            cached = self._swing_path = (phase, start, path[None])
+        rot = self._trunk_xmat
+        hip, end = self._leg_points
+        qvel = self._qvel
+        self.planner.set_swing(phase.start, cached[2], yaw=math.atan2(rot[3], rot[0]), com=com,
+                               hip=hip, end=end, hip_vel=self._leg_jacs[0] @ qvel,
+                               end_vel=self._leg_jacs[1] @ qvel)  # fmt: skip
+
     def _legged_swing(self, swing: int, pos, vel, acc, point):
         """The swing foot's task with its sagittal part from the swing-leg RHC, relative to
         the hip (:meth:`~zmpwalk.leg_planner.SwingLegRhc.swing_task`; ``_jac`` and ``_jac_dot``
         are changed in place)."""
         jac, _, jac_dot, _ = self._jac_views[swing]  # its position rows
+        if self._appended:
+            return self.planner.swing_task(jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
+                                           self._qvel, point, (pos, vel, acc))  # fmt: skip
         return self.swing_rhc.swing_task(0, jac, jac_dot, self._leg_jacs[0], self._hip_jac_dot,
                                          self._qvel, point, (pos, vel, acc))  # fmt: skip
 
@@ -814,6 +840,13 @@ class WalkingController:
         com = self._com.copy()
         com_vel = self._jcom.dot(qvel)  # (the method: a third of @'s per-call cost)
 
+        target = None  # the swing foot's path at t (position, velocity, acceleration, yaw)
+        if self._appended:  # the leg is part of the plan: measured first
+            if swing is not None:
+                target = self._swing_target(swing, t)
+                self._measure_appended(t, swing, com)
+            else:
+                self.planner.set_swing(None)
         plan = self.planner.update(t, com, com_vel)
         self.last_plan = plan
         acc_des = plan.com_acc  # the plan's own arrays (a Plan is a value: never changed)
@@ -843,10 +876,12 @@ class WalkingController:
             h = com[2] - self.ground
             zmp = com[:2] - h * acc_des[:2] / (acc_des[2] + self.gravity)
         if swing is not None:
-            pos, vel, acc, yaw = self._swing_target(swing, t)
+            pos, vel, acc, yaw = target or self._swing_target(swing, t)
             if self.swing_rhc is not None:
                 self._plan_swing(t, swing, com, com_vel, acc_des)
-            if self.swing_rhc is not None and self.swing_rhc.ready:
+            if (self.swing_rhc is not None and self.swing_rhc.ready) or (
+                self._appended and self.planner.ready
+            ):
                 pos, vel, acc = self._legged_swing(swing, pos, vel, acc, points[swing])
         else:
             pos = vel = acc = self._zero3

@@ -829,6 +829,33 @@ class CGMRES(RecedingHorizonSolver):
         self.U[:] = U
         self._initialised = True
 
+    def refine(self, t: float, x, *, iterations: int, gmres_iterations: int | None = None) -> float:
+        """Damped Newton–GMRES on the current U at the horizon T(t) from (t, x): the short solve
+        after a :meth:`warm_start` from a neighbouring problem (a solution carried over where
+        the model changes, at a contact switch); the continuation's U̇ restarts from 0.
+
+        Args:
+            iterations: At most this many Newton steps.
+            gmres_iterations: Krylov size of each (default and at most: the
+                initialisation's).
+
+        Returns:
+            The residual (RMS of F over the stages) after the steps.
+        """
+        x = check_state(x, self.ocp.nx)
+        T = self.horizon(t)
+        P = self._params.at(t, T, self.n_div)
+        # (the Krylov work array holds the initialisation's size at most)
+        kmax = min(int(gmres_iterations or self.init_gmres_iterations), self._work.shape[0] - 6)
+        err, _ = self._newton(
+            self.U, x, T, P, self.n_div, kmax, self.h, int(iterations), self.tol * 1e-3,
+            self._X, self._L, self._dx, self._work, self._pc, self._use_pc,
+        )  # fmt: skip
+        self.Udot[:] = 0.0
+        self._factor_age = 0  # the next update factors the preconditioner at the new U
+        self._initialised = True
+        return float(err)
+
     def update(self, t: float, x) -> np.ndarray:
         """Advance the solution over one sampling period from (t, x); return the first input."""
         x = check_state(x, self.ocp.nx)
