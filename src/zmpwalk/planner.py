@@ -400,10 +400,14 @@ class AppendedWeights:
         baumgarte: ω [1/s] of the clearance's stabilisation (k1 = 2ω, k0 = ω²).
         margin: ε [m] the end point may go below its height over a flat sole on the ground (a
             foot on the ground has slack √ε, never the singular 0).
+        cost_scale: Factor on every weight of the appended problem (the point mass's
+            included): the same solution, its costates (and so the input rows of the
+            optimality residual) scaled by it. The leg's costates reach the CoG's inputs
+            through the hip's acceleration; at 1 they dominate the residual.
     """
 
     end: float = 3000.0
-    end_vel: float = 100.0
+    end_vel: float = 1000.0
     terminal: float = 1.0
     joint_rates: float = 0.1
     slack_rate: float = 0.1
@@ -411,6 +415,7 @@ class AppendedWeights:
     slack_acc: float = 0.1
     baumgarte: float = 20.0
     margin: float = 0.02
+    cost_scale: float = 0.1
 
 
 class AppendedPlanner:
@@ -506,6 +511,12 @@ class AppendedPlanner:
             ("floor", leg.sole[1] - lw.margin),
         ):  # fmt: skip
             base[idx[name]] = value
+        # scaling (the solution is the same): the cost by cost_scale, every weight of it; the
+        # clearance's constraint by 1/k0 (in metres)
+        weights_at = [k for k, n in enumerate(APPENDED_PARAMS)
+                      if n.split("_")[0] in ("q", "r", "sf")]  # fmt: skip
+        base[weights_at] *= lw.cost_scale
+        base[idx["c_scale"]] = 1.0 / max(lw.baumgarte**2, 1.0)
         self._base = base
         self._cols = self.cog._cols  # the point mass's columns come first
         self.solver = CGMRES(
@@ -572,7 +583,7 @@ class AppendedPlanner:
         self._pred_t = t + np.arange(N + 1) * (T / N)
         self._pred = np.stack([c * X[:, 0] + s * X[:, 1] + self._hip_f,
                                X[:, 2] + self._base[self._idx["hip_z"]],
-                               c * X[:, 5] + s * X[:, 6], X[:, 7]])  # fmt: skip  (4, N+1)
+                               c * X[:, 5] + s * X[:, 6], X[:, 7]])  # fmt: skip
 
     def _params(self, times) -> NDArray[np.float64]:
         """(K, np) stage parameters at times (K,): the point mass's (:func:`cog_params`) and
@@ -587,7 +598,7 @@ class AppendedPlanner:
         c, s = self.heading
         h = 2e-3
         pos = leg_paths(self._path, times)[:, 0]
-        vel = (leg_paths(self._path, times + h)[:, 0] - leg_paths(self._path, times - h)[:, 0])
+        vel = leg_paths(self._path, times + h)[:, 0] - leg_paths(self._path, times - h)[:, 0]
         vel /= 2 * h
         hip = [np.interp(times, self._pred_t, row) for row in self._pred]
         p[:, i["end_f"]] = c * pos[:, 0] + s * pos[:, 1] - hip[0]
@@ -635,6 +646,12 @@ class AppendedPlanner:
         nu = self.ocp.nu
         return np.array([0, 1, 2, 3, 4, nu, nu + 1])
 
+    @property
+    def _cog_scale(self) -> NDArray[np.float64]:
+        """(7,) the appended solution's CoG columns per the point mass's: the inputs the
+        same, the ZMP constraints' multipliers scaled with the cost (``cost_scale``)."""
+        return np.array([1.0] * 5 + [self.leg_weights.cost_scale] * 2)
+
     def _to_appended(self, t: float) -> None:
         """Lift-off: the appended solution from the point mass's and the measured leg (class
         docstring), then the short Newton solve."""
@@ -642,13 +659,13 @@ class AppendedPlanner:
         N, nb = solver.n_div, self.ocp.nu + self.ocp.nc
         cols = self._cog_columns()
         U = np.zeros((N, nb))
-        U[:, cols] = cog.U.reshape(N, -1)
+        U[:, cols] = cog.U.reshape(N, -1) * self._cog_scale
         solver.warm_start(U)
         self._predict_hip(t)  # the CoG's rollout does not depend on the leg's inputs
         U[:, 5:8] = self._leg_guess(t)
         solver.warm_start(U)
         udot = np.zeros((N, nb))
-        udot[:, cols] = cog.Udot.reshape(N, -1)
+        udot[:, cols] = cog.Udot.reshape(N, -1) * self._cog_scale
         self.switch_residuals.append(solver.refine(t, self.x, iterations=self.switch_iterations))
         solver.Udot[:] = udot.reshape(-1)  # the CoG's continuation rate carries over
         self._started = self._key
@@ -696,7 +713,7 @@ class AppendedPlanner:
         short Newton solve (the leg's costates no longer act on the CoG's inputs)."""
         cog, solver = self.cog.solver, self.solver
         N, nb = solver.n_div, self.ocp.nu + self.ocp.nc
-        cog.warm_start(solver.U.reshape(N, nb)[:, self._cog_columns()])
+        cog.warm_start(solver.U.reshape(N, nb)[:, self._cog_columns()] / self._cog_scale)
         state = np.concatenate([com, com_vel])
         state[2] -= self.ground
         self.switch_residuals.append(cog.refine(t, state, iterations=self.switch_iterations))

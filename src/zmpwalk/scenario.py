@@ -278,8 +278,8 @@ class PlannerConfig:
     gmres_iterations: int = _key("int", "GMRES (Krylov) iterations per update", 10, low=1, high=100)
     formulation: str = _key(
         "str",
-        "RHC: \"decoupled\" solves the CoG RHC, then (with planner.swing_leg) a swing-leg RHC "
-        "along its plan; \"appended\" solves one RHC of the CoG with the swinging leg "
+        'RHC: "decoupled" solves the CoG RHC, then (with planner.swing_leg) a swing-leg RHC '
+        'along its plan; "appended" solves one RHC of the CoG with the swinging leg '
         "appended (the seed's eq. 4.11: nonlinear leg, slack clearance, the ZMP an input; the "
         "point mass alone in double support; the biped on flat ground)",
         "decoupled",

@@ -19,10 +19,13 @@ CoG's equations.
 and the clearance of the leg's end point above the floor with its slack (eq. 4.5-4.10),
 
     S = z + o_z + l1 sin θ1 + l2 sin(θ1 + θ2) − floor − d² = 0,
-    C_S = S̈ + k1 Ṡ + k0 S = 0   (S̈ with the term −2 d u_slack, DESIGN.md §2),
+    C_S = σ (S̈ + k1 Ṡ + k0 S) = 0   (S̈ with the term −2 d u_slack, DESIGN.md §2),
 
 z being the CoG's height above the ground and ``floor`` the end point's lowest height (the
-sole's depth under the ankle less a margin). So nc = 3.
+sole's depth under the ankle less a margin). So nc = 3. The scale σ (``c_scale``, a stage
+parameter; 1/k0 puts C_S in metres, as the ZMP constraints' per unit u_z) changes the
+multiplier, not the solution: it balances the constraint's rows of the optimality residual
+against the others.
 
 **Cost** (eq. 4.4 without its ½, as the point mass's; diagonal weights): the point mass's of
 ``point_mass_3d`` (x_f, u_f, Q, R, S_f of its 6 states and 5 inputs, (u_z − g)² included)
@@ -60,7 +63,7 @@ LEG_PARAMS = (
     "heading_c", "heading_s", "hip_z", "floor",
     "end_f", "end_z", "end_vf", "end_vz",
     "q_end", "q_end_z", "q_end_vel", "q_rate", "q_slack_rate", "r_torque", "r_slack",
-    "sf_end", "sf_end_vel", "k0", "k1",
+    "sf_end", "sf_end_vel", "k0", "k1", "c_scale",
 )  # fmt: skip
 APPENDED_PARAMS = (*SPATIAL_PARAMS, *LEG_PARAMS)
 
@@ -119,7 +122,7 @@ def appended_model(leg: SwingLeg, *, height: float = 1.0) -> OcpDefinition:
     constraints = (
         zmp_constraint(cog[0], cog[2], ux, uz, uc[3]),
         zmp_constraint(cog[1], cog[2], uy, uz, uc[4]),
-        s_ddot + pm["k1"] * s_dot + pm["k0"] * clearance,
+        pm["c_scale"] * (s_ddot + pm["k1"] * s_dot + pm["k0"] * clearance),
     )
 
     end_cost = pm["q_end"] * (end_f - pm["end_f"]) ** 2 + pm["q_end_z"] * (end_z - pm["end_z"]) ** 2
@@ -145,7 +148,7 @@ def appended_model(leg: SwingLeg, *, height: float = 1.0) -> OcpDefinition:
                  "support_ay": 0.06}  # fmt: skip
     defaults |= {f"q_{v}": 1.0 for v in ("x", "y", "z", "dx", "dy", "dz")}
     defaults |= {f"r_{v}": 1.0 for v in ("u_x", "u_y", "u_z", "u_zmp_x", "u_zmp_y")}
-    defaults |= {"q_end": 1.0, "q_end_z": 1.0, "r_torque": 1.0, "r_slack": 1.0}
+    defaults |= {"q_end": 1.0, "q_end_z": 1.0, "r_torque": 1.0, "r_slack": 1.0, "c_scale": 1.0}
     return OcpDefinition(
         name="appended_3d_nl",
         x=states,
