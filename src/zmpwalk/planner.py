@@ -542,6 +542,10 @@ class AppendedPlanner:
         self.ready = False  # whether the last plan may drive the swing leg
         self.fallbacks = 0  # swing ticks handed back to the path
         self.switch_residuals: list[float] = []  # the residual after each switch's solve
+        self.swing_residuals: list[float] = []  # the residual of each single-support tick
+        # the swing sole's lowest planned height above the ground [m] (the plans' horizons,
+        # from each tick's state and solution; inf: no swing planned yet)
+        self.min_planned_sole_height = math.inf
 
     # ------------------------------------------------------------------ measurement
 
@@ -573,13 +577,20 @@ class AppendedPlanner:
         d = math.sqrt(max(h, 1e-4))
         x[10], x[11] = d, float(end_vel[2]) / (2.0 * d)
 
-    def _predict_hip(self, t: float) -> None:
+    def _predict_hip(self, t: float, plan: bool = True) -> None:
         """The hip's planned motion over the horizon in the leg's plane (forward, up, and
         their rates) from the current solution and state: the CoG's predicted states plus the
-        measured hip offset, at the node times."""
+        measured hip offset, at the node times. ``plan``: the solution is a plan (not a
+        lift-off's CoG-only start), whose sole height counts in ``min_planned_sole_height``."""
         X, T = self.solver.rollout(t, self.x)
         N = self.solver.n_div
         c, s = self.heading
+        # the planned sole's lowest height above the ground over the horizon [m]
+        (l1, l2), hip_z = self.leg.lengths, self._base[self._idx["hip_z"]]
+        ankle = X[:, 2] + hip_z + l1 * np.sin(X[:, 3]) + l2 * np.sin(X[:, 3] + X[:, 4])
+        if plan:
+            lowest = float(ankle.min()) - self.leg.sole[1]
+            self.min_planned_sole_height = min(self.min_planned_sole_height, lowest)
         self._pred_t = t + np.arange(N + 1) * (T / N)
         self._pred = np.stack([c * X[:, 0] + s * X[:, 1] + self._hip_f,
                                X[:, 2] + self._base[self._idx["hip_z"]],
@@ -629,6 +640,7 @@ class AppendedPlanner:
         elapsed = time.perf_counter() - start
         self._swinging = True
         err = float(self.solver.opt_error)
+        self.swing_residuals.append(err)
         self.ready = bool(np.all(np.isfinite(u)) and err <= self.max_residual)
         if self.ready:
             self.u = u
@@ -661,7 +673,7 @@ class AppendedPlanner:
         U = np.zeros((N, nb))
         U[:, cols] = cog.U.reshape(N, -1) * self._cog_scale
         solver.warm_start(U)
-        self._predict_hip(t)  # the CoG's rollout does not depend on the leg's inputs
+        self._predict_hip(t, plan=False)  # the CoG's rollout does not need the leg's inputs
         U[:, 5:8] = self._leg_guess(t)
         solver.warm_start(U)
         udot = np.zeros((N, nb))
@@ -773,5 +785,7 @@ class AppendedPlanner:
         self._started = None
         self.fallbacks = 0
         self.switch_residuals.clear()
+        self.swing_residuals.clear()
+        self.min_planned_sole_height = math.inf
         self.cog.solver.fallbacks = self.cog.solver.reinitialisations = 0
         self.solver.fallbacks = self.solver.reinitialisations = 0

@@ -316,6 +316,31 @@ def _swing_rhc_summary(ts: dict[str, np.ndarray], rhc: SwingLegRhc) -> dict[str,
     }
 
 
+def _appended_summary(ts: dict[str, np.ndarray], planner: AppendedPlanner) -> dict[str, Any]:
+    """The appended RHC's residual (median, p99) over all ticks and over the single-support
+    ones it solved, the residuals after its contact switches' solves (max), the planned
+    swing sole's lowest height [m], and the swing ticks handed back to the path."""
+    err = ts["opt_error"]
+    switches = planner.switch_residuals
+    swing = np.asarray(planner.swing_residuals, dtype=float)  # the appended problem's ticks
+
+    def q(v, p):
+        v = v[np.isfinite(v)]
+        return float(np.quantile(v, p)) if v.size else math.nan
+
+    return {
+        "opt_error_median": q(err, 0.5),
+        "opt_error_p99": q(err, 0.99),
+        "swing_ticks": int(swing.size),
+        "swing_opt_error_median": q(swing, 0.5),
+        "swing_opt_error_p99": q(swing, 0.99),
+        "switches": len(switches),
+        "switch_residual_max": max(switches) if switches else math.nan,
+        "min_planned_sole_height": planner.min_planned_sole_height,
+        "fallbacks": planner.fallbacks,
+    }
+
+
 def _push_responses(scenario: Scenario, ts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """Each push's impulse and the robot's response in the second after it started."""
     out = []
@@ -892,6 +917,9 @@ def run_scenario(
     }
     if swing_rhc is not None:
         extra["swing_leg_rhc"] = _swing_rhc_summary(ts, swing_rhc)
+    appended = getattr(controller, "planner", None)
+    if isinstance(appended, AppendedPlanner):
+        extra["appended_rhc"] = _appended_summary(ts, appended)
     if scenario.disturbances:
         extra["pushes"] = _push_responses(scenario, ts)
     moved = getattr(controller, "adjustments", None)
