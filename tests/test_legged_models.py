@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from zmpwalk.models.appended import appended_model
 from zmpwalk.models.elimination import eliminate_inputs
 from zmpwalk.models.point_mass import (
     GRAVITY,
@@ -34,6 +35,7 @@ BUILDERS = {
     "leg_linear": lambda: swing_leg_model(nonlinear=False),
     "leg_nonlinear": lambda: swing_leg_model(nonlinear=True),
     "trot_nonlinear": lambda: swing_leg_model(TROT, nonlinear=True),
+    "appended": lambda: appended_model(SwingLeg(lengths=(0.45, 0.5), masses=(2.0, 2.25))),
     "leg_reduced": lambda: (
         eliminate_inputs(
             swing_leg_model(nonlinear=True), ["u_zmp", "u_slack"], offsets={"u_z": GRAVITY}

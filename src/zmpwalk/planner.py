@@ -42,7 +42,7 @@ from zmpwalk.models.swing_leg import SwingLeg
 from zmpwalk.ocp import compile_ocp
 from zmpwalk.preview import PreviewController, preview_gains
 from zmpwalk.solvers import CGMRES, HorizonSchedule
-from zmpwalk.solvers.base import CompiledParams, node_times_into
+from zmpwalk.solvers.base import CompiledParams, SolverStatus, node_times_into
 
 __all__ = [
     "AppendedPlanner",
@@ -669,6 +669,8 @@ class AppendedPlanner:
         docstring), then the short Newton solve."""
         cog, solver = self.cog.solver, self.solver
         N, nb = solver.n_div, self.ocp.nu + self.ocp.nc
+        if cog.status is SolverStatus.NOT_STARTED:  # a swing first: the point mass's start
+            cog.initialise(t, self.x[[0, 1, 2, 5, 6, 7]])
         cols = self._cog_columns()
         U = np.zeros((N, nb))
         U[:, cols] = cog.U.reshape(N, -1) * self._cog_scale
