@@ -29,6 +29,7 @@ from pathlib import Path
 
 import mujoco
 
+from zmpwalk.errors import ZmpwalkError
 from zmpwalk.recording import NullRecorder, RerunRecorder
 from zmpwalk.scenario import load_scenario
 from zmpwalk.simulation import run_scenario
@@ -54,7 +55,14 @@ def physics_only(result, scenario) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default="biped_walk")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key by its dotted path, as zmpwalk run "
+        '(planner.formulation="appended")',
+    )
     ap.add_argument("--no-record", action="store_true")
     ap.add_argument(
         "--repeat",
@@ -67,7 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
-    scenario = load_scenario(args.scenario, overrides=args.set)
+    try:  # a bad scenario or --set: one line, exit 2 (as ``zmpwalk run``)
+        scenario = load_scenario(args.scenario, overrides=args.set)
+    except ZmpwalkError as exc:
+        print(f"bench_loop: error: {exc}", file=sys.stderr)
+        return 2
     run_scenario(load_scenario(args.scenario, overrides=[*args.set, "duration=0.1"]))  # warm-up
     best = None
     for _ in range(args.repeat):
