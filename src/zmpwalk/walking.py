@@ -457,8 +457,10 @@ class WalkingController:
         stance_qpos: (nq,) the starting posture (feet flat, trunk upright); its joints are the
             posture the regularisation pulls towards.
         gait: The footstep plan, in the world frame of the start.
-        planner: A :class:`~zmpwalk.planner.RhcPlanner` or
-            :class:`~zmpwalk.planner.PreviewPlanner`.
+        planner: A :class:`~zmpwalk.planner.RhcPlanner`,
+            :class:`~zmpwalk.planner.PreviewPlanner` or
+            :class:`~zmpwalk.planner.AppendedPlanner` (which also plans the swing leg: it is
+            handed the measured leg before it plans, and gives the swing foot's task).
         control_period: Period of :meth:`update` calls [s].
         ground: Ground height [m] (flat).
         terrain: The ground's shape (height and slope under each footstep); None: flat at
