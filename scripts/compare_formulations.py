@@ -55,6 +55,12 @@ def _quantile(v: np.ndarray, p: float) -> float:
     return float(np.quantile(v, p)) if v.size else math.nan
 
 
+def _metric(metrics: dict, key: str) -> float:
+    """A run metric, NaN where the run has none (absent, or None: a trot's sole metrics)."""
+    value = metrics.get(key)
+    return math.nan if value is None else float(value)
+
+
 def _swings(phase: np.ndarray) -> list[tuple[int, int, int]]:
     """(first, last + 1, foot) ticks of each swing: a foot off the ground between contacts."""
     out = []
@@ -110,8 +116,8 @@ def row(name: str, label: str, overrides: list[str]) -> dict:
     return out | {
         "status": result.status.value,
         "passed": bool(result.summary["passed"]),
-        "zmp_margin_p1_mm": 1e3 * m.get("min_ss_zmp_margin_p1", math.nan),
-        "tracking_rms_mm": 1e3 * m.get("max_ss_zmp_tracking_rms", math.nan),
+        "zmp_margin_p1_mm": 1e3 * _metric(m, "min_ss_zmp_margin_p1"),
+        "tracking_rms_mm": 1e3 * _metric(m, "max_ss_zmp_tracking_rms"),
         "swing_peak_min_mm": 1e3 * min(peaks) if peaks else math.nan,
         "swing_middle_min_mm": 1e3 * min(middles) if middles else math.nan,
         "touchdown_mean_ms": 1e3 * float(td.mean()) if td.size else math.nan,
