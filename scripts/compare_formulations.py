@@ -15,8 +15,9 @@ per run:
 - swing clearance: over each swing (a foot off the ground by the debounced contact), the
   lowest of the swings' highest sole points [mm], and the lowest sole point in the middle
   half of the swings [mm] (scuffing shows here; the ends of a swing are on the ground);
-- touchdown: the measured touchdowns' mean and largest |time − planned time| [ms] (biped;
-  planned: the gait's phase ends);
+- touchdown: the measured touchdowns' (the raw per-tick contact: the debounced one lags by
+  its 40 ms) mean and largest |time − planned time| [ms] (biped; planned: the gait's phase
+  ends);
 - torque: peak and RMS over every motor [N·m];
 - residual: the planner's optimality residual per tick, median and 99th percentile;
 - solve: the planner's time per tick (the swing-leg RHC's added in the decoupled runs),
@@ -110,7 +111,7 @@ def row(name: str, label: str, overrides: list[str]) -> dict:
         q = (b - a) // 4
         if b - a >= 4:
             middles.append(heights[a + q : b - q, f].min())
-    td = _touchdown_errors(scenario, ts["t"], phase)
+    td = _touchdown_errors(scenario, ts["t"], ts["foot_contact"])  # raw: the debounce lags
     torque = np.abs(ts["ctrl"] * result.model.actuator_gear[:, 0])
     solve = ts["solver_time"] + np.nan_to_num(ts["swing_solve_time"])
     return out | {
