@@ -139,3 +139,24 @@ def test_appended_refuses_what_it_does_not_plan_with_its_key(scenario, overrides
                                            "duration=0.01"])  # fmt: skip
     with pytest.raises(ScenarioError, match=r"planner\.formulation"):
         run_scenario(s)
+
+
+def test_biped_walk_appended_in_closed_loop_through_its_first_swing():
+    """The first two swings (lift-offs at 0.6 and 1.3 s, a touchdown between): the appended
+    RHC plans every single-support tick, each switch's solve converges, the residual stays
+    at the loop's level and the planned sole above the clearance's floor."""
+    s = load_scenario("biped_walk", overrides=['planner.formulation="appended"',
+                                               "duration=1.5"])  # fmt: skip
+    result = run_scenario(s)
+    summary = result.summary
+    assert result.status.value == "ok"
+    assert summary["formulation"] == "appended"
+    rhc = summary["appended_rhc"]
+    assert rhc["switches"] == 3  # lift-off, touchdown, lift-off
+    assert rhc["switch_residual_max"] < 1e-3  # converged, not merely improved
+    assert rhc["fallbacks"] == 0 and rhc["swing_ticks"] == 400  # 0.6-1.2 s and 1.3-1.5 s
+    # bundled walks: single-support median 0.2, p99 under 2 (the point mass's touchdown
+    # transients, up to ~20, are the decoupled formulation's too)
+    assert rhc["swing_opt_error_median"] < 0.5 and rhc["swing_opt_error_p99"] < 10.0
+    # the clearance holds the ankle above the floor: the sole at most the margin below ground
+    assert rhc["min_planned_sole_height"] > -AppendedWeights().margin
