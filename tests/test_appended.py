@@ -29,13 +29,16 @@ def _planner(weights: AppendedWeights | None = None) -> AppendedPlanner:
     )  # fmt: skip
 
 
+def phase_of_first_swing():
+    return next(p for p in _gait().phases if p.swing_to is not None)
+
+
 def _swing(planner: AppendedPlanner, t: float):
     """Set the first swing (its lift-off at t) with the leg where its path starts (the swing
     foot at its lift-off footstep, the CoM over the middle of the feet, at rest); return the
-    phase and the CoM."""
-    gait = _gait()
-    phase = next(p for p in gait.phases if p.swing_to is not None)
-    path = ankle_path_spec(phase, 0.0, gait.swing_height, LEG.sole)[None]
+    phase, the CoM and the hip."""
+    phase = phase_of_first_swing()
+    path = ankle_path_spec(phase, 0.0, _gait().swing_height, LEG.sole)[None]
     a = phase.swing_from.position
     end = np.array([a[0] - LEG.sole[0], a[1], LEG.sole[1]])
     com = np.array([0.0, 0.0, 0.95])
@@ -43,14 +46,13 @@ def _swing(planner: AppendedPlanner, t: float):
     zero = np.zeros(3)
     planner.set_swing(phase.start, path, com=com, hip=hip, end=end, hip_vel=zero,
                       end_vel=zero)  # fmt: skip
-    planner._last_measure = {"hip": hip}
-    return phase, com
+    return phase, com, hip
 
 
 def test_a_lift_off_starts_the_appended_problem_on_its_solution():
     planner = _planner()
     planner.update(0.598, np.array([0.0, 0.0, 0.95]), np.zeros(3))  # double support
-    phase, com = _swing(planner, 0.6)
+    phase, com, _ = _swing(planner, 0.6)
     plan = planner.update(phase.start, com, np.zeros(3))
     # the carried-over CoG part, the path-following leg guess and the short Newton solve:
     # well under the loop's residuals (0.1-1), which the continuation then keeps
@@ -65,16 +67,17 @@ def test_a_lift_off_starts_the_appended_problem_on_its_solution():
     assert planner.x[10] ** 2 == pytest.approx(LEG.sole[1] - floor, rel=1e-12)
 
 
-def _follow(planner: AppendedPlanner, start: float, com, ticks: int) -> None:
+def _follow(planner: AppendedPlanner, start: float, com, hip, ticks: int) -> None:
     """``ticks`` updates from ``start``, the measured CoM and leg moving as the plan's model
     says between them (Euler over the control period), the hip rigid on the CoM."""
     x = planner.x
-    hip_offset = np.array(planner._last_measure["hip"]) - com
+    hip_offset = np.asarray(hip) - com
     com, com_vel = np.array(com, dtype=float), np.zeros(3)
-    path = planner._path
+    path = ankle_path_spec(phase_of_first_swing(), 0.0, _gait().swing_height, LEG.sole)[None]
     for k in range(ticks):
         planner.update(start + 0.002 * k, com, com_vel)
-        xn = x + 0.002 * planner.ocp.dynamics(x, planner.u, planner._base)
+        # (f reads only the heading of the parameters: the defaults', along +x as here)
+        xn = x + 0.002 * planner.ocp.dynamics(x, planner.u, planner.ocp.default_params)
         com, com_vel = xn[0:3].copy(), xn[5:8].copy()
         th1, th2, w1, w2 = xn[3], xn[4], xn[8], xn[9]
         (l1, l2), t12 = LEG.lengths, th1 + th2
@@ -83,7 +86,7 @@ def _follow(planner: AppendedPlanner, start: float, com, ticks: int) -> None:
         rel_v = np.array([-l1 * math.sin(th1) * w1 - l2 * math.sin(t12) * (w1 + w2), 0.0,
                           l1 * math.cos(th1) * w1 + l2 * math.cos(t12) * (w1 + w2)])  # fmt: skip
         hip = com + hip_offset
-        planner.set_swing(planner._key, path, com=com, hip=hip, end=hip + rel,
+        planner.set_swing(start, path, com=com, hip=hip, end=hip + rel,
                           hip_vel=com_vel, end_vel=com_vel + rel_v)  # fmt: skip
 
 
@@ -93,8 +96,8 @@ def test_the_swing_task_follows_the_appended_plan_and_its_leg_weights():
     targets = []
     for weights in (AppendedWeights(), AppendedWeights(end=1000.0, end_vel=300.0)):
         planner = _planner(weights)
-        phase, com = _swing(planner, 0.6)
-        _follow(planner, phase.start, com, 25)  # 50 ms into the swing
+        phase, com, hip = _swing(planner, 0.6)
+        _follow(planner, phase.start, com, hip, 25)  # 50 ms into the swing
         assert planner.ready and planner.swing_residuals[-1] < 1.0  # the loop's level
         nv = 6
         rng = np.random.default_rng(0)
@@ -110,7 +113,7 @@ def test_the_swing_task_follows_the_appended_plan_and_its_leg_weights():
 
 def test_a_touchdown_hands_the_cog_part_back_to_the_point_mass():
     planner = _planner()
-    phase, com = _swing(planner, 0.6)
+    phase, com, _ = _swing(planner, 0.6)
     for k in range(5):
         planner.update(phase.start + 0.002 * k, com, np.zeros(3))
     planner.set_swing(None)
