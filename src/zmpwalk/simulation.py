@@ -53,7 +53,13 @@ from zmpwalk import metrics as metrics_mod
 from zmpwalk.errors import ScenarioError
 from zmpwalk.gait import TrotGait, TrotPhase, plan_biped_walk
 from zmpwalk.leg_planner import SwingLegRhc
-from zmpwalk.planner import HeightProfile, PreviewPlanner, RhcPlanner, ZmpTrack
+from zmpwalk.planner import (
+    AppendedPlanner,
+    HeightProfile,
+    PreviewPlanner,
+    RhcPlanner,
+    ZmpTrack,
+)
 from zmpwalk.quadruped import QuadrupedController, gait_metrics, quadruped_controller
 from zmpwalk.recording import NullRecorder, Recorder
 from zmpwalk.results import RunResult, RunStatus, make_summary
@@ -138,6 +144,14 @@ def _place_on_ground(robot: Robot, data: mujoco.MjData) -> None:
 
 def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     gait = scenario.gait
+    appended = scenario.planner.formulation == "appended"
+    if appended and not (scenario.planner.kind == "rhc" and gait.kind == "walk"):
+        raise ScenarioError(
+            'planner.formulation = "appended" is available for the biped\'s walk with '
+            'planner.kind = "rhc": use "decoupled" here',
+            path=scenario.source,
+            key="planner.formulation",
+        )
     if gait.kind == "walk" and robot.family == "biped":
         return _walking_controller(scenario, robot, stance)
     if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
@@ -212,8 +226,12 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     if p.kind == "rhc":
         settings = dict(height=height, dt=period, horizon=p.horizon, n_div=p.n_div, zeta=p.zeta,
                         gmres_iterations=p.gmres_iterations, ground=ground)  # fmt: skip
-        planner = RhcPlanner(track, **settings)
-        if p.swing_leg:
+        if p.formulation == "appended":
+            _check_appended(scenario, terrain)
+            planner = AppendedPlanner(track, leg=leg_geometry(robot), **settings)
+        else:
+            planner = RhcPlanner(track, **settings)
+        if p.swing_leg and p.formulation == "decoupled":
             if terrain is not None:
                 raise ScenarioError(
                     "planner.swing_leg plans the swing over flat ground: set it false on "
@@ -237,6 +255,17 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
         robot, q0, gait, planner, control_period=period, ground=ground, gains=gains,
         adjustment=adjustment, terrain=terrain, swing_rhc=swing_rhc,
     )  # fmt: skip
+
+
+def _check_appended(scenario: Scenario, terrain) -> None:
+    """The appended formulation's limit, as a scenario error: flat ground."""
+    if terrain is not None:
+        raise ScenarioError(
+            'planner.formulation = "appended" plans the swing over flat ground: use '
+            '"decoupled" on terrain (terrain.slope, terrain.step_height)',
+            path=scenario.source,
+            key="planner.formulation",
+        )
 
 
 def biped_hip_offset(robot: Robot) -> tuple[float, float]:
@@ -290,6 +319,31 @@ def _swing_rhc_summary(ts: dict[str, np.ndarray], rhc: SwingLegRhc) -> dict[str,
         "solve_time_median": q(solve, 0.5),
         "solve_time_p99": q(solve, 0.99),
         "fallbacks": rhc.fallbacks,
+    }
+
+
+def _appended_summary(ts: dict[str, np.ndarray], planner: AppendedPlanner) -> dict[str, Any]:
+    """The appended RHC's residual (median, p99) over all ticks and over the single-support
+    ones it solved, the residuals after its contact switches' solves (max), the planned
+    swing sole's lowest height [m], and the swing ticks handed back to the path."""
+    err = ts["opt_error"]
+    switches = planner.switch_residuals
+    swing = np.asarray(planner.swing_residuals, dtype=float)  # the appended problem's ticks
+
+    def q(v, p):
+        v = v[np.isfinite(v)]
+        return float(np.quantile(v, p)) if v.size else math.nan
+
+    return {
+        "opt_error_median": q(err, 0.5),
+        "opt_error_p99": q(err, 0.99),
+        "swing_ticks": int(swing.size),
+        "swing_opt_error_median": q(swing, 0.5),
+        "swing_opt_error_p99": q(swing, 0.99),
+        "switches": len(switches),
+        "switch_residual_max": max(switches) if switches else math.nan,
+        "min_planned_sole_height": planner.min_planned_sole_height,
+        "fallbacks": planner.fallbacks,
     }
 
 
@@ -869,11 +923,15 @@ def run_scenario(
             else "posture (computed torque)"
         ),
         "gait": scenario.gait.kind,
+        "formulation": scenario.planner.formulation,
         "solver_fallbacks": values["solver_fallbacks"],
         "ctrl_rejected": ctrl_rejected,
     }
     if swing_rhc is not None:
         extra["swing_leg_rhc"] = _swing_rhc_summary(ts, swing_rhc)
+    appended = getattr(controller, "planner", None)
+    if isinstance(appended, AppendedPlanner):
+        extra["appended_rhc"] = _appended_summary(ts, appended)
     if scenario.disturbances:
         extra["pushes"] = _push_responses(scenario, ts)
     moved = getattr(controller, "adjustments", None)
