@@ -100,12 +100,36 @@ def closed_loop(
     return MethodRun(solver.name, t, x, u, horizon, err, cost_time, diverged_at)
 
 
-def _trapezoid_cost(ocp: CompiledOcp, run: MethodRun, p=None) -> float:
-    """Closed-loop cost: trapezoid of L over the logged samples plus φ at the last state."""
+def _closed_loop_cost(ocp: CompiledOcp, run: MethodRun, p=None, max_substep: float = 1e-3) -> float:
+    """Closed-loop cost J = ∫ L dt + φ(x(t_end)) of the inputs as the plant received them.
+
+    Each logged input u[k] is held over [t[k], t[k+1]) (the last row's input is not applied), so
+    the running cost is integrated along that held input with the plant's own RK4 sub-steps,
+    the cost as one more state. A trapezoid over the logged samples would average u[k]² with
+    u[k+1]² across an interval where only u[k] acted: on the gradient method's 50 ms holds that
+    understates J by 0.2 %, enough to put it below the full-horizon optimum.
+    """
     if run.diverged_at is not None:
         return math.inf
-    running = np.array([ocp.stage_cost(xk, uk, p) for xk, uk in zip(run.x, run.u, strict=True)])
-    return float(np.trapezoid(running, run.t) + ocp.terminal_cost(run.x[-1], p))
+
+    def rate(x, u):  # (nx + 1,): ẋ and L
+        return np.append(ocp.dynamics(x, u, p), ocp.stage_cost(x, u, p))
+
+    running = 0.0
+    for k in range(len(run.t) - 1):
+        dt = run.t[k + 1] - run.t[k]
+        n = max(1, math.ceil(dt / max_substep - 1e-9))
+        h = dt / n
+        y = np.append(run.x[k], 0.0)
+        u = run.u[k]
+        for _ in range(n):
+            k1 = rate(y[:-1], u)
+            k2 = rate(y[:-1] + 0.5 * h * k1[:-1], u)
+            k3 = rate(y[:-1] + 0.5 * h * k2[:-1], u)
+            k4 = rate(y[:-1] + h * k3[:-1], u)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        running += y[-1]
+    return float(running + ocp.terminal_cost(run.x[-1], p))
 
 
 def _last_finite(x: np.ndarray) -> int:
@@ -125,7 +149,7 @@ def _method_summary(
     err = run.opt_error[late & np.isfinite(run.opt_error)]
     times = run.solver_time[np.isfinite(run.solver_time)]
     return {
-        "closed_loop_cost": _trapezoid_cost(ocp, run, p),
+        "closed_loop_cost": _closed_loop_cost(ocp, run, p),
         "residual_kind": residual_kind
         or (
             "transversality error |λ(t,T) − φ_x(x(t,T))| (eq. 2.6)"
