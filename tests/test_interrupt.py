@@ -114,7 +114,8 @@ def test_interrupt_in_the_loop_writes_an_interrupted_run(tmp_path, delays):
         assert summary["stopped_at_time"] == pytest.approx(ts["t"][-1])
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["summary.json", "timeseries.npz", "recording.rrd", "model.mjb",
-                            "scenario.toml"])  # fmt: skip  (no staged recording left)
+                            "scenario.toml", "robot.json", "summary.png"])  # fmt: skip
+    # (no staged recording left)
     verify = rrd_verify(out / "recording.rrd")
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
