@@ -82,8 +82,11 @@ def test_no_kernel_is_compiled_after_the_warm_up_on_empty_caches(tmp_path):
 
     env = dict(os.environ, ZMPWALK_CACHE_DIR=str(tmp_path / "zmpwalk"),
                NUMBA_CACHE_DIR=str(tmp_path / "numba"))  # fmt: skip
-    runs = [("biped_walk", ["duration=1.5"]), ("quadruped_trot", ["duration=1.5"])]
-    assert _kernels_met_in_the_loop(runs, env) == ["biped_walk []", "quadruped_trot []"]
+    # the trot alone: the robot whose warm-up once missed kernels on empty caches; the next
+    # test runs both robots in a fresh process, where every kernel passes numba's compile()
+    # at its first call as well (a load from the disk cache happens there too)
+    runs = [("quadruped_trot", ["duration=1.5"])]
+    assert _kernels_met_in_the_loop(runs, env) == ["quadruped_trot []"]
     assert any((tmp_path / "numba").rglob("*.nbi"))  # the caches it filled were the empty ones
 
 

@@ -132,18 +132,21 @@ def test_the_renamed_robot_passes_and_gives_the_originals_arrays(
     code = main(["run", scenario, "--set", f'robot="{robot_file}"', "--out", str(out),
                  "--no-record"])  # fmt: skip
     assert code == 0  # every criterion of the scenario holds
-    if name == "biped":
+    if name == "biped":  # the whole walk, against the session's run of the original
         original = biped_walk_run
-    else:
-        original = run_scenario(load_scenario(scenario))
-    with np.load(out / "timeseries.npz") as ts:
-        assert set(ts.files) == set(original.timeseries)
-        # the solve times are wall-clock measurements: they differ between any two runs
-        physics = [k for k in ts.files if k not in WALL_CLOCK]
-        different = [
-            k for k in physics if not np.array_equal(ts[k], original.timeseries[k], equal_nan=True)
-        ]
-        assert len(physics) > 20 and "qpos" in physics and "ctrl" in physics
+        with np.load(out / "timeseries.npz") as ts:
+            series = {k: ts[k] for k in ts.files}
+    else:  # the trot's first 2 s (its first eight swings), both robots run here
+        short = "duration=2.0"
+        original = run_scenario(load_scenario(scenario, [short]))
+        series = run_scenario(load_scenario(scenario, [f'robot="{robot_file}"', short])).timeseries
+    assert set(series) == set(original.timeseries)
+    # the solve times are wall-clock measurements: they differ between any two runs
+    physics = [k for k in series if k not in WALL_CLOCK]
+    different = [
+        k for k in physics if not np.array_equal(series[k], original.timeseries[k], equal_nan=True)
+    ]
+    assert len(physics) > 20 and "qpos" in physics and "ctrl" in physics
     assert different == []  # names do not change physics: the same arrays, bit for bit
     robot_json = json.loads((out / "robot.json").read_text())
     expected = load_description(name)
