@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         write_section(
             DOCS / "performance.md",
-            f"bench_loop:{args.scenario}",
+            f"bench_loop:{args.scenario}" + "".join(f" --set {s}" for s in args.set),
             provenance(command) + _docs(report),
         )
     return 0
