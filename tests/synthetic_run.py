@@ -1,5 +1,5 @@
 """A small, fully known `zmpwalk run` directory, written without simulating: the bundled biped's
-compiled model and hand-made time series (DESIGN.md §5 keys) with known ranges, a push and a
+compiled model and hand-made time series (README keys) with known ranges, a push and a
 fall. The figure and video tests read it as they would read a real run's."""
 
 from __future__ import annotations

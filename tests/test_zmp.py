@@ -109,7 +109,7 @@ def test_zmp_on_plane_without_normal_force_is_nan():
 
 
 def test_dynamics_zmp_is_the_inverted_pendulum_formula():
-    # DESIGN.md §2: x_zmp = x − z ẍ / (z̈ + g) with g = +9.81 and z̈ the vertical acceleration
+    # docs/method.md §7: x_zmp = x − z ẍ / (z̈ + g) with g = +9.81 and z̈ the vertical acceleration
     plane = GroundPlane(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]))
     com = np.array([0.1, -0.05, 0.9])
     acc = np.array([0.7, -0.4, 0.5])

@@ -45,7 +45,7 @@ FIGURE_FILE = "summary.png"
 
 _REQUIRED = ("t", "ctrl", "xfrc_applied", "zmp_ref", "zmp_measured", "support_polygon",
              "cog_ref", "cog", "solver_time", "opt_error")  # fmt: skip
-"""``timeseries.npz`` keys the figure reads (DESIGN.md §5)."""
+"""``timeseries.npz`` keys the figure reads (README)."""
 
 # one colour per signal, the same in every panel
 _REF = "tab:blue"
@@ -63,7 +63,7 @@ class RunData:
     Attributes:
         name: Scenario name.
         summary: ``summary.json`` as read.
-        ts: ``timeseries.npz`` arrays by key (DESIGN.md §5).
+        ts: ``timeseries.npz`` arrays by key (README).
         ctrl_limit: Per actuator, the largest ``|ctrl|`` its model allows (nu,), inf if
             unlimited; None without ``model.mjb``.
         actuator_names: (nu,) names, ``ctrl0``... without ``model.mjb``.

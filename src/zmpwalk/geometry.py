@@ -1,10 +1,10 @@
 """Planar geometry of support polygons: convex hull and signed margin (pure numpy).
 
-Conventions (DESIGN.md §4): polygons are in the ground plane, vertices counter-clockwise, without
-repetition of the first vertex. The *margin* of a point is its signed distance to the polygon
-boundary, positive inside. A degenerate polygon (a segment or a single point, e.g. the diagonal
-support of a trotting quadruped with point feet) has no interior, so its margin is ≤ 0: minus the
-distance to the segment or point.
+Conventions (docs/method.md §6): polygons are in the ground plane, vertices counter-clockwise,
+without repetition of the first vertex. The *margin* of a point is its signed distance
+to the polygon boundary, positive inside. A degenerate polygon (a segment or a single point,
+e.g. the diagonal support of a trotting quadruped with point feet) has no interior, so its
+margin is ≤ 0: minus the distance to the segment or point.
 """
 
 from __future__ import annotations

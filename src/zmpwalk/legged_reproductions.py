@@ -9,7 +9,7 @@ Cases (registered in :mod:`zmpwalk.reproductions`):
   T_f 0.1 s, 5 divisions, ζ = 450, d0 = √h0; the solver settings Table 3 does not fix (horizon
   schedule, GMRES iterations, RHGM metric, Baumgarte gains) are listed at SWING_LEG_SETTINGS.
 - ``swing-leg-tuned``: nonlinear case with R(u_θ2) = 1, ẋ_f = 0, d_f = √h_f, T_f = 0.5 s,
-  10 divisions (DESIGN.md §2: Table 3 contradicts itself).
+  10 divisions (docs/method.md §7: Table 3 contradicts itself).
 
 Methods: ``cgmres`` and ``sweep`` solve the constrained problems with multipliers. ``rhgm``
 refuses constraints, so it solves the equivalent unconstrained problem of
@@ -781,7 +781,7 @@ def _pseudo_zmp_figure(path: Path, runs: list[MethodRun], mass: float) -> None:
 # - Δt = 10 ms for every method (plant, C/GMRES and sweep updates, RHGM's stage length): RHGM's
 #   grid is Δτ = Δt, so a 1 s horizon is 100 stages at 10 ms (≈ 5 ms per update) but 500 at
 #   2 ms (40 ms per update, too slow for the test budget); C/GMRES at 2 ms gave the same margin.
-# - Horizon T = 1.0 s (about one step, DESIGN.md §2) fixed from the start, 20 divisions; a
+# - Horizon T = 1.0 s (about one step, docs/method.md §7) fixed from the start, 20 divisions; a
 #   linearly growing horizon let the C/GMRES ZMP leave the sole by 1.8 cm at the first transfer.
 #   RHGM too starts at the full horizon (100 stages, converged by the first update): with the
 #   seed's growth of one stage per update its horizon was only 0.5-0.6 s at the first transfer

@@ -21,7 +21,7 @@ SETTLE_TIME = 0.5
 """[s] transient after the start excluded from the "after settling" metrics."""
 
 TOUCHDOWN_DEBOUNCE = 0.04
-"""[s] a contact phase change counts once it has lasted this long (DESIGN.md §4)."""
+"""[s] a contact phase change counts once it has lasted this long (docs/method.md §6)."""
 
 
 def _nanmax(x: np.ndarray) -> float:

@@ -2,7 +2,7 @@
 
 Each case runs every receding-horizon method in closed loop on the continuous system, integrated
 by RK4 (sub-steps ≤ 1 ms) under a zero-order hold of each input, and writes the run directory of
-DESIGN.md §5: ``summary.json``, ``timeseries.npz`` (``<method>/{t,x,u,horizon,opt_error,
+README: ``summary.json``, ``timeseries.npz`` (``<method>/{t,x,u,horizon,opt_error,
 solver_time}``, one row per update, states and inputs in the seed's order), ``recording.rrd`` and
 a PNG figure in the manner of the seed's Fig. 3 / Fig. 5.
 

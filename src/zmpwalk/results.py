@@ -49,8 +49,8 @@ class RunResult:
 
     Attributes:
         status: How the run ended.
-        summary: JSON-able summary (see :func:`make_summary`, DESIGN.md §5).
-        timeseries: Per-control-tick arrays, keys as in ``timeseries.npz`` (DESIGN.md §5).
+        summary: JSON-able summary (see :func:`make_summary`, README).
+        timeseries: Per-control-tick arrays, keys as in ``timeseries.npz`` (README).
         model: The compiled ``mujoco.MjModel`` actually simulated, or None.
         robot: The resolved robot description as ``robot.json`` stores it
             (:meth:`~zmpwalk.robot_description.RobotDescription.to_json`), or None.
@@ -104,7 +104,7 @@ def make_summary(
     metric_values: Mapping[str, float],
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``summary.json`` of a run (DESIGN.md §5).
+    """The ``summary.json`` of a run (README).
 
     Args:
         status: How the run ended.

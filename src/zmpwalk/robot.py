@@ -3,7 +3,7 @@
 A robot is an MJCF file that describes the whole world (the robot and a ground plane in the
 worldbody), optionally with a robot file (:mod:`zmpwalk.robot_file`) that completes its
 description. :func:`load_robot` reads it with MuJoCo's model-editing API (``mujoco.MjSpec``),
-checks it is something zmpwalk can control (DESIGN.md §5-§6), describes it
+checks it is something zmpwalk can control (README), describes it
 (:func:`zmpwalk.robot_inference.describe`: trunk, legs, feet, floor, stance), applies the
 scenario's robot variation and terrain to the spec, compiles it and resolves the description's
 names once into a :class:`RobotIndex`. Anything malformed or incompatible raises

@@ -207,7 +207,7 @@ def write_reproduction_dir(
 ) -> Path:
     """Write a model-only reproduction's ``summary.json`` and ``timeseries.npz``.
 
-    Keys of ``timeseries`` are ``<method>/t``, ``<method>/x``, ... (DESIGN.md §5). The figure
+    Keys of ``timeseries`` are ``<method>/t``, ``<method>/x``, ... (README). The figure
     and the recording are written by their producers into the same directory.
 
     Returns:

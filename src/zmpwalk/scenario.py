@@ -578,7 +578,7 @@ class Scenario:
 
 
 BUNDLED_ROBOTS = ("biped", "quadruped")
-"""Robots shipped in ``assets/`` (DESIGN.md §5)."""
+"""Robots shipped in ``assets/`` (README)."""
 
 
 # --------------------------------------------------------------------------------------------

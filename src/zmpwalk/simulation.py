@@ -8,7 +8,7 @@ Each control tick k (t_k = k · control_period):
    recorded: the state (read before the step), ctrl, applied forces, and, from the kinematics
    and constraint forces the step computed before integrating, the contact forces and
    measured ZMP of *this* state and ctrl: what ``mj_forward`` gives, without computing it a
-   second time (the same-instant convention of DESIGN.md §5: replaying qpos, qvel, ctrl,
+   second time (the same-instant convention of README: replaying qpos, qvel, ctrl,
    xfrc_applied of row k through ``mj_forward`` on ``model.mjb`` reproduces its
    ``zmp_measured``);
 4. the tick's other ``control_period / timestep − 1`` physics steps (``mj_step``), then
@@ -577,7 +577,7 @@ def run_scenario(
             compiling, a library's lock).
 
     Returns:
-        Status, summary (``results.make_summary``), the per-tick arrays of DESIGN.md §5 plus
+        Status, summary (``results.make_summary``), the per-tick arrays of README plus
         extras (``zmp_wbd``, ``contact_force_total``, ``foot_contact`` (raw, 2 % of the
         weight), ``foot_phase`` (debounced over 40 ms), ``foot_force``,
         ``com_velocity``, ``angular_momentum``, ``base_height``, ``trunk_tilt``,
@@ -890,7 +890,7 @@ def run_scenario(
     ts["saturation"] = saturated[:n_done].sum(axis=1, dtype=int)
     gravity = model.opt.gravity.copy()
     ts["zmp_wbd"] = _wbd_zmp(ts, robot.total_mass(), gravity, plane, period)
-    # contact phases debounced over 40 ms (DESIGN.md §4); foot_contact stays the raw per-tick
+    # contact phases debounced over 40 ms (docs/method.md §6); foot_contact stays the raw per-tick
     # threshold, which is what the support polygon of the same row uses
     debounce_ticks = max(1, round(metrics_mod.TOUCHDOWN_DEBOUNCE / period))
     ts["foot_phase"] = metrics_mod.debounce(ts["foot_contact"], debounce_ticks)

@@ -1,6 +1,6 @@
 """The ground a walking controller plans on: height and normal at (x, y) (pure numpy).
 
-The scenario's ``[terrain]`` (DESIGN.md §5) tilts the floor about the world's y axis by
+The scenario's ``[terrain]`` (README) tilts the floor about the world's y axis by
 ``slope`` (uphill along +x) and raises it by ``step_height`` beyond ``step_x``, measured along
 the slope (:func:`zmpwalk.robot._apply_terrain` builds the same shape in MuJoCo). In the slope's
 frame (u along the surface, w along its normal) the surface is w = 0 before the edge and

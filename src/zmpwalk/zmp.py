@@ -1,6 +1,6 @@
 """ZMP measured from MuJoCo's contact forces, support polygon, margin, whole-body-dynamics ZMP.
 
-Frames and signs (DESIGN.md §4): ``mj_contactForce`` gives contact ``i``'s force in its contact
+Frames and signs (docs/method.md §6): ``mj_contactForce`` gives contact ``i``'s force in its contact
 frame, whose axes are the rows of ``data.contact[i].frame`` (first row: the normal, pointing
 from geom 0 to geom 1 of the pair). That force acts on geom 1; geom 0 receives its opposite. So
 the force on the robot is ``frame.T @ f`` when the robot's geom is geom 1, and minus that when it

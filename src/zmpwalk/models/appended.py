@@ -19,7 +19,7 @@ CoG's equations.
 and the clearance of the leg's end point above the floor with its slack (eq. 4.5-4.10),
 
     S = z + o_z + l1 sin θ1 + l2 sin(θ1 + θ2) − floor − d² = 0,
-    C_S = σ (S̈ + k1 Ṡ + k0 S) = 0   (S̈ with the term −2 d u_slack, DESIGN.md §2),
+    C_S = σ (S̈ + k1 Ṡ + k0 S) = 0   (S̈ with the term −2 d u_slack, docs/method.md §7),
 
 z being the CoG's height above the ground and ``floor`` the end point's lowest height (the
 sole's depth under the ankle less a margin). So nc = 3. The scale σ (``c_scale``, a stage

@@ -1,6 +1,6 @@
 """The CoG as a point mass with the ZMP as an input (seed §3.2-3.3), sagittal and 3D.
 
-Conventions (DESIGN.md §2, section 4 of the seed): u_z is the vertical specific contact force,
+Conventions (docs/method.md §7, section 4 of the seed): u_z is the vertical specific contact force,
 so z̈ = u_z − g with g = +9.81, and the ZMP of a point mass at height z above flat ground is
 
     x_zmp = x − z ẍ / (z̈ + g) = x − z u_x / u_z.
@@ -106,7 +106,7 @@ def point_mass_sagittal(*, height: float = 1.0, support: bool = True) -> OcpDefi
     penalty = w * ((u[2] - c) / a) ** SUPPORT_POWER if support else 0
     default = (
         (0.0, height, 0.0, 0.0)  # noqa: RUF005 (one row per block reads best)  x_f
-        + (0.0, GRAVITY, 0.0)  # u_f: (u_z − g)² (DESIGN.md §2)
+        + (0.0, GRAVITY, 0.0)  # u_f: (u_z − g)² (docs/method.md §7)
         + (1.0, 1.0, 1.0, 1.0)  # Q
         + (1.0, 1.0, 1.0)  # R
         + (10.0, 10.0, 1.0, 1.0)  # S_f

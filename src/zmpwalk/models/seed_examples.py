@@ -40,7 +40,7 @@ class ThreeLinkParameters:
     """Physical parameters of the seed's Table 2 arm [kg, m].
 
     The seed gives no inertia: each link is taken as a slender rod, I = m l² / 12 about its CoM
-    (DESIGN.md §2).
+    (docs/method.md §7).
     """
 
     masses: tuple[float, float, float] = (0.5, 0.5, 0.5)

@@ -1,6 +1,6 @@
 """Swing legs appended to the sagittal CoG model, with the slack-variable clearance (seed §4).
 
-State and input order (seed eq. 4.11, Table 3; DESIGN.md §2) for one leg::
+State and input order (seed eq. 4.11, Table 3; docs/method.md §7) for one leg::
 
     x = [x, z, θ1, θ2, ẋ, ż, θ̇1, θ̇2, d, ḋ],   u = [u_x, u_z, u_zmp, u_θ1, u_θ2, u_slack]
 
@@ -14,8 +14,8 @@ k sits at the CoG plus a fixed offset (o_x, o_z) and receives the CoG accelerati
     h = z + o_z + l1 sin θ1 + l2 sin(θ1 + θ2) ≥ 0   becomes   S = h − d² = 0,
 
 with the slack d a state, ḋ its rate and d̈ = u_slack (eq. 4.9-4.10). S is differentiated twice
-along f until u_slack appears (eq. 4.7-4.8, with the term −2 d u_slack the seed omits, DESIGN.md
-§2); the equality constraint is
+along f until u_slack appears (eq. 4.7-4.8, with the term −2 d u_slack the seed omits,
+docs/method.md §7); the equality constraint is
 
     C_S = S̈ + k1 Ṡ + k0 S = 0,   S̈ = z̈ + ḧ_leg − 2 ḋ² − 2 d u_slack,
 
@@ -197,7 +197,7 @@ def swing_leg_model(
     )
 
 
-# Table 3 as printed, with DESIGN.md §2's reading: 10 states (the joint rates are the omitted
+# Table 3 as printed, with docs/method.md §7's reading: 10 states (the joint rates are the omitted
 # entries of x0, x_f), Q padded with 1.0, d0 = √h0 (0.36² misses h0 = 0.1311 by 1.7 mm).
 TABLE_3 = {
     "sf": (10.0, 200.0, 20.0, 10.0, 1e-4, 1e-4, 1e-4, 1e-4, 1.0, 1.0),

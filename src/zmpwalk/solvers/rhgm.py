@@ -13,7 +13,7 @@ RHGM, the seed's algorithm (1)-(11) with dτ = dt fixed, so the grid gets longer
 4.-6. States forward (Euler), co-states backward (discrete adjoint), gradient H_u per stage:
    with J = φ(x_N) + Σ L(x_i, u_i) dτ, ∂J/∂u_i = H_u(x_i, u_i, λ_{i+1}) dτ exactly.
 7. Stop when the RMS of H_u over the stages is below ``tol``.
-8.-9. Descent u ← u − α H_u (the seed prints "+ α · gradient"; DESIGN.md §2). Step size
+8.-9. Descent u ← u − α H_u (the seed prints "+ α · gradient"; docs/method.md §7). Step size
    (unspecified in the seed): Armijo backtracking, J(u − α g) ≤ J(u) − 1e-4 α dτ ‖g‖²,
    starting from twice the last accepted α and halving on failure; at most ``max_iterations``
    (Table 1: 40) gradient steps per update.

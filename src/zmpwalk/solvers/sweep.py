@@ -1,6 +1,6 @@
 """Continuation with the backward sweep (Ohtsuka and Fujii 1997; seed §3.1), from its principle.
 
-The seed's eq. 3.15-3.23 are garbled (DESIGN.md §2); this is the derivation implemented here.
+The seed's eq. 3.15-3.23 are garbled (docs/method.md §7); this is the derivation implemented here.
 
 **Unknown.** At real time t the optimal trajectory over τ ∈ [0, T(t)] is fixed by the initial
 co-state λ(t) = λ*(t, 0): integrating the Euler–Lagrange equations forward in τ from (x(t), λ(t)),
