@@ -64,7 +64,7 @@ __all__ = [
     "zmp_from_velocities",
 ]
 
-ZMP_TOL = 1e-3  # [m] issue acceptance
+ZMP_TOL = 1e-3  # [m] acceptance tolerance
 FOOT_TOL = -1e-3  # [m]
 SLACK_TOL = 1e-3  # [m]
 RESIDUAL_TOL = 1e-2
@@ -846,8 +846,8 @@ TROT_ZMP_SETTINGS = WALK_SETTINGS | {
     "n_div_by_method": {"sweep": 50},
 }
 
-BIPED_MARGIN_TOL = 0.01  # [m] issue acceptance: planned ZMP ≥ 1 cm inside the planned support
-TROT_SEGMENT_TOL = 0.015  # [m] issue acceptance: within 1.5 cm of the diagonal support segment
+BIPED_MARGIN_TOL = 0.01  # [m] acceptance: planned ZMP ≥ 1 cm inside the planned support
+TROT_SEGMENT_TOL = 0.015  # [m] acceptance: within 1.5 cm of the diagonal support segment
 WALK_ZMP_COLS = ((0, 2, 3, 5, 3), (1, 2, 4, 5, 4))  # point_mass_3d: x, z, ẋ, ż, u_zmp per axis
 
 
