@@ -233,3 +233,67 @@ def test_the_loops_body_poses_are_forward_kinematics_of_the_logged_states(tmp_pa
         got_pos, got_quat = captured[f"world/robot/{model.body(b).name}"]
         np.testing.assert_array_equal(got_pos, pos[:, j])
         np.testing.assert_array_equal(got_quat, quat[:, j])
+
+
+def test_a_published_robots_recording_has_its_meshes(tmp_path):
+    """go2_stand's recording holds each body's mesh geoms (the Go2's visual meshes), placed in
+    the body's frame and read back with their triangles; its hidden collision primitives
+    (geom group 3) are not drawn over them."""
+    import mujoco
+    import rerun.chunk
+
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    path = tmp_path / "go2.rrd"
+    with RerunRecorder(path, recording_name="go2") as rec:
+        result = run_scenario(load_scenario("go2_stand", ["duration=0.1"]), recorder=rec)
+    assert rrd("verify", str(path)).returncode == 0
+    model = result.model
+    meshes = {}
+    for chunk in rerun.chunk.RrdReader(path).stream():
+        if chunk.is_static and chunk.entity_path.endswith("/meshes"):
+            batch = chunk.to_record_batch()
+            vertices = np.array(batch.column("Mesh3D:vertex_positions").to_pylist()[0])
+            triangles = np.array(batch.column("Mesh3D:triangle_indices").to_pylist()[0])
+            meshes[chunk.entity_path] = (vertices, triangles)
+        if chunk.entity_path.startswith("/world/robot/"):  # no collision box, capsule, ball
+            assert not chunk.entity_path.endswith(("/boxes", "/capsules", "/spheres"))
+    mesh_geoms = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
+    bodies = {model.body(model.geom_bodyid[g]).name for g in mesh_geoms}
+    assert set(meshes) == {f"/world/robot/{b}/meshes" for b in bodies}
+    # the trunk's: every vertex of its mesh geoms, each moved by its geom's pose
+    trunk = model.body("base").id
+    expected = []
+    for g in mesh_geoms[model.geom_bodyid[mesh_geoms] == trunk]:
+        m = model.geom_dataid[g]
+        first = model.mesh_vertadr[m]
+        local = model.mesh_vert[first : first + model.mesh_vertnum[m]]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+        expected.append(local @ rot.reshape(3, 3).T + model.geom_pos[g])
+    vertices, triangles = meshes["/world/robot/base/meshes"]
+    np.testing.assert_allclose(vertices, np.concatenate(expected), atol=1e-6)  # float32 storage
+    assert triangles.shape[1] == 3 and triangles.max() < len(vertices)
+
+
+def test_the_bundled_biped_records_no_meshes(tmp_path):
+    """The bundled biped (boxes and capsules, no mesh) records the same entities as before
+    meshes were drawn: one per body with its boxes or capsules, no ``meshes`` entity."""
+    from zmpwalk.scenario import load_scenario
+    from zmpwalk.simulation import run_scenario
+
+    path = tmp_path / "biped.rrd"
+    with RerunRecorder(path, recording_name="biped") as rec:
+        run_scenario(load_scenario("biped_stand", ["duration=0.1"]), recorder=rec)
+    chunks = [c for c in rrd("print", "-v", str(path)).stdout.splitlines()
+              if c.startswith("Chunk(")]  # fmt: skip
+    robot = sorted({c.split(" - ")[1] for c in chunks if " - /world/robot/" in c})
+    bodies = ["torso", "left_thigh", "left_shank", "left_foot",
+              "right_thigh", "right_shank", "right_foot"]  # fmt: skip
+    kinds = {"torso": "boxes", "left_foot": "boxes", "right_foot": "boxes"}
+    expected = sorted(
+        [f"/world/robot/{b}" for b in bodies]
+        + [f"/world/robot/{b}/{kinds.get(b, 'capsules')}" for b in bodies]
+    )
+    assert robot == expected

@@ -25,7 +25,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["TIMELINE", "NullRecorder", "Recorder", "RerunRecorder", "Shape", "walking_layout"]
+__all__ = [
+    "TIMELINE",
+    "Mesh",
+    "NullRecorder",
+    "Recorder",
+    "RerunRecorder",
+    "Shape",
+    "walking_layout",
+]
 
 TIMELINE = "time"
 """Name of the timeline every recorder logs on: simulated time [s]."""
@@ -64,6 +72,40 @@ class Shape:
     position: tuple[float, float, float]
     quaternion: tuple[float, float, float, float]
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh in its entity's frame: vertices (V, 3) [m], triangles (F, 3) indices
+    into them, counter-clockwise seen from outside; colour RGBA in [0, 1]."""
+
+    vertices: np.ndarray  # (V, 3)
+    triangles: np.ndarray  # (F, 3)
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1.0)
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, dtype=np.float32)
+        f = np.asarray(self.triangles, dtype=np.uint32)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise ValueError(f"mesh vertices must have shape (V, 3), got {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise ValueError(f"mesh triangles must have shape (F, 3), got {f.shape}")
+        if f.size and int(f.max()) >= len(v):
+            raise ValueError(f"mesh triangle index {int(f.max())} beyond its {len(v)} vertices")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "triangles", f)
+
+
+def _vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(V, 3) unit normals: each vertex's sum of its triangles' area-weighted normals (a vertex
+    no triangle uses gets +z)."""
+    a, b, c = (vertices[triangles[:, k]].astype(np.float64) for k in range(3))
+    face = np.cross(b - a, c - a)  # (F, 3), length twice the area
+    normals = np.zeros((len(vertices), 3))
+    for k in range(3):
+        np.add.at(normals, triangles[:, k], face)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.where(length > 0.0, normals / np.where(length > 0.0, length, 1.0), [0.0, 0.0, 1.0])
 
 
 def _as_polygons(times: ArrayLike, polygons: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -125,6 +167,9 @@ class Recorder:
 
     def shapes(self, entity_path: str, shapes: Sequence[Shape]) -> None:
         """Record static geometry in an entity's own frame (boxes, capsules, spheres)."""
+
+    def meshes(self, entity_path: str, meshes: Sequence[Mesh]) -> None:
+        """Record static triangle meshes in an entity's own frame (one entity for them all)."""
 
     def poses(
         self, entity_path: str, times: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
@@ -282,6 +327,27 @@ class RerunRecorder(Recorder):
                 half_sizes=[[b.size[0]] * 3 for b in balls], centers=[b.position for b in balls],
                 colors=[rgba(b.rgba) for b in balls], fill_mode="solid",
             ), static=True)  # fmt: skip
+
+    def meshes(self, entity_path: str, meshes: Sequence[Mesh]) -> None:
+        self._check_open()
+        if not meshes:
+            return
+        # one Mesh3D for all of them: the triangles re-indexed into the stacked vertices, the
+        # colours per vertex
+        offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+        vertices = np.concatenate([m.vertices for m in meshes])
+        triangles = np.concatenate(
+            [m.triangles + np.uint32(o) for m, o in zip(meshes, offsets, strict=True)]
+        )
+        colors = np.concatenate([
+            np.tile(np.round(255 * np.asarray(m.rgba)).astype(np.uint8), (len(m.vertices), 1))
+            for m in meshes
+        ])  # fmt: skip
+        self._stream.log(f"{entity_path}/meshes", self._rr.Mesh3D(
+            vertex_positions=vertices, triangle_indices=triangles,
+            vertex_normals=_vertex_normals(vertices, triangles).astype(np.float32),
+            vertex_colors=colors,
+        ), static=True)  # fmt: skip
 
     def poses(self, entity_path, times, positions, quaternions) -> None:
         self._check_open()

@@ -2,8 +2,11 @@
 
 One batched call per signal, after the loop (the loop itself never waits on the recorder):
 
-- ``world/robot/<body>``: every collidable or visual box, capsule and sphere of the MJCF,
-  static in the body's frame, and the body's pose every tick (bodies are separate entities);
+- ``world/robot/<body>``: the body's boxes, capsules and spheres and its meshes (one
+  ``meshes`` entity, each geom's vertices placed in the body's frame, coloured by its material
+  or rgba), static in the body's frame, and the body's pose every tick (bodies are separate
+  entities); only the geoms of the groups MuJoCo's viewer shows by default (0-2), so a
+  published model's hidden collision primitives (group 3) stay out of its visual meshes;
   ``world/floor``: the ground;
 - ``world/zmp`` (measured from the contact forces), ``world/zmp_reference``,
   ``world/zmp_whole_body``, ``world/com``, ``world/com_reference``: points;
@@ -27,13 +30,14 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from zmpwalk.recording import Recorder, Shape, walking_layout
+from zmpwalk.recording import Mesh, Recorder, Shape, walking_layout
 
 __all__ = ["FORCE_SCALE", "record_run"]
 
 FORCE_SCALE = 1e-3  # [m per N] arrow length of contact forces and pushes
 FOOTHOLD_RADIUS = 0.025  # [m] ring drawn at a point foot's planned foothold
 _RING = np.linspace(0.0, 2.0 * np.pi, 13)
+VISIBLE_GROUPS = 3  # geom groups 0-2: those MuJoCo's viewer shows by default
 
 _KINDS = {
     int(mujoco.mjtGeom.mjGEOM_BOX): "box",
@@ -46,6 +50,8 @@ def _body_shapes(model: mujoco.MjModel, body: int) -> list[Shape]:
     shapes = []
     for g in range(model.ngeom):
         if model.geom_bodyid[g] != body or int(model.geom_type[g]) not in _KINDS:
+            continue
+        if model.geom_group[g] >= VISIBLE_GROUPS:
             continue
         kind = _KINDS[int(model.geom_type[g])]
         size = model.geom_size[g]
@@ -60,6 +66,32 @@ def _body_shapes(model: mujoco.MjModel, body: int) -> list[Shape]:
             )
         )
     return shapes
+
+
+def _geom_rgba(model: mujoco.MjModel, g: int) -> tuple[float, float, float, float]:
+    """The geom's colour as MuJoCo draws it: its material's, if it has one, else its rgba."""
+    mat = int(model.geom_matid[g])
+    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+    return tuple(float(x) for x in rgba)
+
+
+def _body_meshes(model: mujoco.MjModel, body: int) -> list[Mesh]:
+    """The body's mesh geoms, each mesh's vertices moved by the geom's pose into the body's
+    frame (the compiled mesh is in the geom's frame)."""
+    meshes = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != body or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        if model.geom_group[g] >= VISIBLE_GROUPS:
+            continue
+        m = int(model.geom_dataid[g])
+        v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+        vertices = model.mesh_vert[v0 : v0 + nv] @ rot.reshape(3, 3).T + model.geom_pos[g]
+        meshes.append(Mesh(vertices, model.mesh_face[f0 : f0 + nf], _geom_rgba(model, g)))
+    return meshes
 
 
 def _sole_outline(x: float, y: float, yaw: float, length: float, width: float) -> np.ndarray:
@@ -138,6 +170,7 @@ def record_run(
     for j, b in enumerate(bodies):
         entity = f"world/robot/{model.body(b).name or f'body{b}'}"
         recorder.shapes(entity, _body_shapes(model, b))
+        recorder.meshes(entity, _body_meshes(model, b))
         recorder.poses(entity, t, pos[:, j], quat[:, j])
     # ZMPs and CoG on the ground / in space
     for name, key in (("zmp", "zmp_measured"), ("zmp_reference", "zmp_ref"),
