@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from zmpwalk.results import RunStatus
-from zmpwalk.robot import Robot
+from zmpwalk.robot import Robot, load_robot
 from zmpwalk.scenario import load_scenario
 from zmpwalk.simulation import run_scenario
 
@@ -115,3 +115,63 @@ def test_berkeley_humanoid_walks_with_its_criteria():
     assert criteria["min_ss_zmp_margin_p1"]["value"] >= 0.005
     assert criteria["max_ss_zmp_tracking_rms"]["value"] <= 0.02
 
+
+# --- pushes -----------------------------------------------------------------------------------
+
+PUSH_RATE = 1.0  # [N per kg] for 0.1 s: an impulse of 0.1 N·s per kg of robot mass
+PUSH_DURATION = 0.1  # [s]
+FIRST_PUSH = 1.5  # [s] after the first steps (the walks start at 0.5 s)
+RECOVERY = 1.5  # [s] simulated after each push starts
+PHASES = 4  # push instants spread over one gait cycle
+# the walks shortened to the steps the runs reach (the gait ends after the run: the multibody
+# correction pass costs its length)
+PUSH_WALKS = {"go2_trot": 14, "berkeley_walk": 8, "t1_walk": 8}
+# pushes a walk does not survive yet, (scenario, direction, phase index): the Berkeley
+# Humanoid's 5 N·m ankle-roll motors hold its CoP in a 5.5 cm wide sole, so a lateral push moves
+# its footstep by up to 0.17 m, and its trunk rolls over (its stance foot flat, no motor
+# saturated) before the moved foot lands
+FALLS = {("berkeley_walk", "lateral", k) for k in (0, 2, 3)}
+
+
+def _push_case(name: str, direction: str, k: int):
+    nominal = load_scenario(name)
+    cycle = 2 * (nominal.gait.single_support + nominal.gait.double_support)  # two steps
+    start = round(FIRST_PUSH + k * cycle / PHASES, 3)
+    marks = ()
+    if (name, direction, k) in FALLS:
+        marks = pytest.mark.xfail(strict=True, reason="the trunk rolls over (see FALLS)")
+    return pytest.param(name, direction, start, id=f"{name}-{direction}-{start:g}s", marks=marks)
+
+
+PUSHES = [_push_case(n, d, k) for n in PUSH_WALKS for d in ("forward", "lateral")
+           for k in range(PHASES)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "direction", "start"), PUSHES)
+def test_published_walks_survive_a_push_at_any_phase(name, direction, start):
+    """A push of 0.1 N·s per kg of the robot's mass (1 N per kg for 0.1 s) at the trunk,
+    forward (+x) or lateral (+y; the gait cycle's other half meets it from the other side), at
+    four instants over one gait cycle: the walk goes on without a fall for 1.5 s, the trunk
+    tilts no more than the walk's own criterion allows and the torques stay in range."""
+    nominal = load_scenario(name)
+    mass = load_robot(nominal.robot).total_mass()  # [kg] the model's, whatever its file says
+    f = PUSH_RATE * mass  # [N]
+    fx, fy = (f, 0.0) if direction == "forward" else (0.0, f)
+    push = (f'[{{body="trunk", force=[{fx!r}, {fy!r}, 0.0], start={start!r}, '
+            f"duration={PUSH_DURATION!r}}}]")  # fmt: skip
+    overrides = [f"gait.n_steps={PUSH_WALKS[name]}", f"duration={start + RECOVERY!r}",
+                 f"disturbances={push}"]  # fmt: skip
+    result = run_scenario(load_scenario(name, overrides=overrides))
+    assert result.status is RunStatus.OK, result.summary.get("reason")
+    (response,) = result.summary["pushes"]
+    assert response["impulse"] == pytest.approx(0.1 * mass, rel=1e-12)  # [N·s] as asked
+    # the robot was walking: a foot touched down after the push
+    ts = result.timeseries
+    phase = ts["foot_phase"]
+    after = ts["t"][1:] > start
+    assert (phase[1:] & ~phase[:-1])[after].any()
+    assert response["max_tilt_deg"] <= nominal.criteria["max_tilt_deg"]
+    model = result.model
+    torque = ts["ctrl"] * model.actuator_gear[:, 0]
+    low, high = (model.actuator_ctrlrange * model.actuator_gear[:, :1]).T
+    assert np.all((torque >= low - 1e-9) & (torque <= high + 1e-9))  # float rounding only
