@@ -297,3 +297,19 @@ def test_the_bundled_biped_records_no_meshes(tmp_path):
         + [f"/world/robot/{b}/{kinds.get(b, 'capsules')}" for b in bodies]
     )
     assert robot == expected
+
+
+def test_mesh_normals_point_out_and_bad_meshes_are_refused():
+    from zmpwalk.recording import Mesh, _vertex_normals
+
+    # a tetrahedron, its triangles counter-clockwise seen from outside (MuJoCo's winding)
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    triangles = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    normals = _vertex_normals(vertices, triangles)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, rtol=1e-12)
+    centre = vertices.mean(axis=0)
+    assert np.all(np.einsum("ij,ij->i", normals, vertices - centre) > 0.0)  # outwards
+    with pytest.raises(ValueError, match="triangle index 4 beyond its 4 vertices"):
+        Mesh(vertices, [[0, 1, 4]])
+    with pytest.raises(ValueError, match=r"vertices must have shape \(V, 3\)"):
+        Mesh(vertices[:, :2], triangles)
