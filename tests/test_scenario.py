@@ -309,7 +309,8 @@ def test_required_top_level_keys(tmp_path, key):
 @pytest.mark.parametrize(
     ("robot", "fragment"),
     [
-        ("hexapod", "unknown bundled robot 'hexapod': expected one of biped, quadruped"),
+        ("hexapod", "unknown bundled robot 'hexapod': expected one of berkeley_humanoid, biped, "
+                    "booster_t1, go2, quadruped"),
         ("missing.xml", "does not exist"),
         ("models/robot.urdf", "must be an MJCF file ending in .xml"),
     ],
