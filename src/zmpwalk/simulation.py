@@ -142,7 +142,10 @@ def _place_on_ground(robot: Robot, data: mujoco.MjData) -> None:
     mujoco.mj_kinematics(model, data)
 
 
-def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
+def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray, memo: dict | None = None):
+    """The scenario's controller for ``robot`` standing at ``stance``. ``memo`` keeps set-up
+    results that depend only on these arguments (the multibody ZMP pass), so a second
+    controller of the same run (the warm-up's) reuses them instead of computing them again."""
     gait = scenario.gait
     appended = scenario.planner.formulation == "appended"
     if appended and not (scenario.planner.kind == "rhc" and gait.kind == "walk"):
@@ -153,7 +156,7 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
             key="planner.formulation",
         )
     if gait.kind == "walk" and robot.family == "biped":
-        return _walking_controller(scenario, robot, stance)
+        return _walking_controller(scenario, robot, stance, {} if memo is None else memo)
     if gait.kind in ("trot", "crawl") and robot.family == "quadruped":
         return quadruped_controller(scenario, robot, stance)
     if gait.kind not in ("stand", "sway"):
@@ -173,7 +176,7 @@ def _controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     return controller
 
 
-def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
+def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray, memo: dict):
     """Gait plan from the feet where they stand, planner, and the walking controller."""
     posture = PostureController(robot, stance, control_period=scenario.sim.control_period)
     q0 = posture.stance_qpos
@@ -217,8 +220,11 @@ def _walking_controller(scenario: Scenario, robot: Robot, stance: np.ndarray):
     stand = float(com[2] - ground)
     drop = walking_height(robot, q0, g.step_length)
     height = HeightProfile(stand=stand, walk=stand - drop, ramp_end=g.start_delay)
-    offset = multibody_zmp_offset(robot, q0, gait, ground=ground, height=height,
-                                  terrain=terrain)  # fmt: skip
+    if "multibody_zmp_offset" not in memo:
+        memo["multibody_zmp_offset"] = multibody_zmp_offset(
+            robot, q0, gait, ground=ground, height=height, terrain=terrain
+        )
+    offset = memo["multibody_zmp_offset"]
     track = ZmpTrack(gait, offset=offset, terrain=terrain)
     period = scenario.sim.control_period
     p = scenario.planner
@@ -602,8 +608,10 @@ def run_scenario(
     nominal = load_robot(scenario.robot, known, scenario.terrain)
     stance = data.qpos.copy()
 
+    memo: dict = {}
+
     def make_controller():  # the run's, and the warm-up's own
-        made = _controller(scenario, nominal, stance.copy())
+        made = _controller(scenario, nominal, stance.copy(), memo)
         solver = getattr(getattr(made, "planner", None), "solver", None)
         if isinstance(solver, CGMRES):
             solver.enable_fallback(max_residual=1e3)  # > 40× the largest residual of the walks
