@@ -249,10 +249,20 @@ def _headline(summary: Mapping[str, Any]) -> str:
         value = summary.get(key)
         return None if not isinstance(value, int | float) else f"{value * scale:.{digits}g} {unit}"
 
+    def criterion(word: str, fallback: str, label: str) -> tuple[str, str | None]:
+        # the value the scenario's criteria judge (the console shows the same one), by its
+        # criterion's name; without such a criterion the summary's headline metric
+        criteria = summary.get("criteria") or {}
+        name = next((n for n in criteria if word in n), None)
+        value = None if name is None else criteria[name].get("value")
+        if not isinstance(value, int | float):
+            return label, num(fallback, 1e3, "mm")
+        return name, f"{value * 1e3:.3g} mm"
+
     items = (
         ("distance", num("distance", 1.0, "m")),
-        ("min ZMP margin", num("min_zmp_margin", 1e3, "mm")),
-        ("ZMP tracking RMS", num("zmp_tracking_rms", 1e3, "mm")),
+        criterion("margin", "min_zmp_margin", "min ZMP margin"),
+        criterion("rms", "zmp_tracking_rms", "ZMP tracking RMS"),
         ("solve median / p99", None),
         ("realtime factor", num("realtime_factor", 1.0, "×")),
     )
