@@ -139,7 +139,11 @@ def _push_case(name: str, direction: str, k: int):
     start = round(FIRST_PUSH + k * cycle / PHASES, 3)
     marks = ()
     if (name, direction, k) in FALLS:
-        marks = pytest.mark.xfail(strict=True, reason="the trunk rolls over (see FALLS)")
+        marks = pytest.mark.xfail(
+            strict=True,
+            reason="a known limit of the Berkeley Humanoid: its 5 N·m ankle-roll motors and "
+            "5.5 cm sole cannot catch this lateral push; the trunk rolls over (docs/robots.md)",
+        )
     return pytest.param(name, direction, start, id=f"{name}-{direction}-{start:g}s", marks=marks)
 
 
